@@ -1,0 +1,30 @@
+# CUMCM 2022 Problem B, sub-problem 1(3): the paper's Table A1.
+# FY00 at the centre, FY01..FY09 on a 100 m circle, slots every 40 deg.
+# Every round FY00 and at most three ring UAVs transmit; the rest adjust.
+# ROS 2 parameter file: `/**` applies to every node of the package.
+/**:
+  ros__parameters:
+    formation:
+      shape: circle
+      clusters: 1
+      ring_size: 9
+      radius_m: 100.0
+      # Initial polar positions FY00..FY09 (Table A1), metres and degrees.
+      initial_rho_m: [0.0, 100.0, 98.0, 112.0, 105.0, 98.0, 112.0, 105.0, 98.0, 112.0]
+      initial_theta_deg: [0.0, 0.0, 40.10, 80.21, 119.75, 159.86, 199.96, 240.07, 280.17, 320.28]
+    assignment:
+      # K: at most this many ring UAVs transmit per round (electromagnetic silence).
+      max_ring_transmitters: 3
+      # Receivers with eps above this listen to three ring transmitters, others to two.
+      strong_deviation_threshold: 0.5
+    target:
+      # The paper's correction coefficients (eq. 19): k1 = 0.5, k2 = 1.
+      k1: 0.5
+      k2: 1.0
+      constraint_probability: 0.9
+      samples: 1000
+    simulation:
+      rounds: 10
+      bearing_noise_deg: 0.0
+      seed: 0
+      scheme: paper

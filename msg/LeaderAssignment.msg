@@ -1,0 +1,18 @@
+# One round of the transformed leader-follower program: who transmits, who listens to whom.
+
+std_msgs/Header header
+# Round number, increasing; never reused.
+uint32 round
+# Cluster this assignment is for.
+uint16 cluster_id
+# The round's transmitters: the centre UAV first, then ring UAVs.
+uint16[] transmitter_ids
+# Where each transmitter is believed to be, formation frame, m, same order as transmitter_ids.
+geometry_msgs/Point[] transmitter_positions
+# One plan per receiver.
+ListenPlan[] plans
+# Standard-deviation weights P1 (distance) and P2 (angle).
+float64 distance_weight
+float64 angle_weight
+# Value of the program's objective (sum of eps * xi over all listen plans).
+float64 objective

@@ -1,0 +1,16 @@
+# One sampled setpoint of a minimum-jerk quintic trajectory.
+# Positions are in the frame the UAV's navigation believes (see launch_notes.md).
+
+std_msgs/Header header
+# Number of the UAV.
+uint16 uav_id
+# Round whose target this trajectory flies to.
+uint32 round
+# Position, m.
+geometry_msgs/Point position
+# Velocity, m/s.
+geometry_msgs/Vector3 velocity
+# Acceleration, m/s^2.
+geometry_msgs/Vector3 acceleration
+# Jerk, m/s^3.
+geometry_msgs/Vector3 jerk

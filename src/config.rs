@@ -1,0 +1,489 @@
+//! Typed, defaulted and validated configuration, read from ROS 2 parameters.
+//!
+//! Every parameter has a name with its unit, a default and an allowed range;
+//! a value out of range, of the wrong type, or a parameter this package does not
+//! know is an error that names the parameter, the value and what is allowed,
+//! reported before anything starts. This module turns parameters into plain
+//! structs; it does not know what runs them.
+
+use crate::geometry::{Cluster, Formation, GeometryError, Polar};
+use crate::params::{read_params_yaml, ParamError, ParamMap, ParamValue};
+use nalgebra::Vector2;
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+use std::collections::BTreeSet;
+use thiserror::Error;
+
+/// The built-in data set: CUMCM 2022 B problem 1(3), paper Table A1.
+pub const TABLE_A1_YAML: &str = include_str!("../config/cumcm_table_a1.yaml");
+
+/// Errors of configuration; each names the parameter, the value and what is allowed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ConfigError {
+    /// A parameter file or override could not be read.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// A value outside its allowed range.
+    #[error("parameter '{name}' = {value} is out of range: allowed {allowed}")]
+    OutOfRange {
+        /// Parameter name.
+        name: String,
+        /// The value given.
+        value: String,
+        /// The allowed range or set.
+        allowed: String,
+    },
+    /// A value of the wrong type.
+    #[error("parameter '{name}' = {value} has type {got}, expected {expected}")]
+    WrongType {
+        /// Parameter name.
+        name: String,
+        /// The value given.
+        value: String,
+        /// Its type.
+        got: &'static str,
+        /// The type wanted.
+        expected: &'static str,
+    },
+    /// A parameter this package does not know (a typo would otherwise be ignored).
+    #[error("unknown parameter '{name}' (known: {known})")]
+    Unknown {
+        /// Parameter name.
+        name: String,
+        /// The known names.
+        known: String,
+    },
+    /// Parameters that are fine alone but not together.
+    #[error("{0}")]
+    Inconsistent(String),
+    /// The formation the parameters describe cannot be built.
+    #[error("formation: {0}")]
+    Geometry(#[from] GeometryError),
+}
+
+/// Reads typed values out of a parameter map, remembering which names were used
+/// so that the leftovers can be reported as unknown.
+pub struct ParamReader<'a> {
+    map: &'a ParamMap,
+    used: BTreeSet<String>,
+}
+
+impl<'a> ParamReader<'a> {
+    /// Starts reading `map`.
+    pub fn new(map: &'a ParamMap) -> Self {
+        Self {
+            map,
+            used: BTreeSet::new(),
+        }
+    }
+
+    fn take(&mut self, name: &str) -> Option<&'a ParamValue> {
+        self.used.insert(name.to_owned());
+        self.map.get(name)
+    }
+
+    /// A double in `[min, max]` (integers are accepted and converted).
+    pub fn double(
+        &mut self,
+        name: &str,
+        default: f64,
+        min: f64,
+        max: f64,
+    ) -> Result<f64, ConfigError> {
+        let v = match self.take(name) {
+            None => default,
+            Some(ParamValue::Double(v)) => *v,
+            Some(ParamValue::Integer(v)) => *v as f64,
+            Some(other) => return Err(wrong_type(name, other, "double")),
+        };
+        if v.is_finite() && v >= min && v <= max {
+            Ok(v)
+        } else {
+            Err(ConfigError::OutOfRange {
+                name: name.to_owned(),
+                value: format!("{v:?}"),
+                allowed: format!("[{min}, {max}]"),
+            })
+        }
+    }
+
+    /// An integer in `[min, max]`.
+    pub fn integer(
+        &mut self,
+        name: &str,
+        default: i64,
+        min: i64,
+        max: i64,
+    ) -> Result<i64, ConfigError> {
+        let v = match self.take(name) {
+            None => default,
+            Some(ParamValue::Integer(v)) => *v,
+            Some(other) => return Err(wrong_type(name, other, "integer")),
+        };
+        if v >= min && v <= max {
+            Ok(v)
+        } else {
+            Err(ConfigError::OutOfRange {
+                name: name.to_owned(),
+                value: v.to_string(),
+                allowed: format!("[{min}, {max}]"),
+            })
+        }
+    }
+
+    /// A string from a fixed set of choices.
+    pub fn choice(
+        &mut self,
+        name: &str,
+        default: &str,
+        choices: &[&str],
+    ) -> Result<String, ConfigError> {
+        let v = match self.take(name) {
+            None => default.to_owned(),
+            Some(ParamValue::String(v)) => v.clone(),
+            Some(other) => return Err(wrong_type(name, other, "string")),
+        };
+        if choices.contains(&v.as_str()) {
+            Ok(v)
+        } else {
+            Err(ConfigError::OutOfRange {
+                name: name.to_owned(),
+                value: format!("'{v}'"),
+                allowed: format!("one of {}", choices.join(", ")),
+            })
+        }
+    }
+
+    /// A double array whose every element is finite (integers accepted).
+    pub fn double_array(&mut self, name: &str) -> Result<Vec<f64>, ConfigError> {
+        let v = match self.take(name) {
+            None => Vec::new(),
+            Some(ParamValue::DoubleArray(v)) => v.clone(),
+            Some(ParamValue::IntegerArray(v)) => v.iter().map(|&i| i as f64).collect(),
+            Some(other) => return Err(wrong_type(name, other, "double[]")),
+        };
+        if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(ConfigError::OutOfRange {
+                name: format!("{name}[{i}]"),
+                value: format!("{x:?}"),
+                allowed: "finite numbers".into(),
+            });
+        }
+        Ok(v)
+    }
+
+    /// Errors on any parameter in the map that was never read.
+    pub fn finish(self) -> Result<(), ConfigError> {
+        if let Some(name) = self.map.keys().find(|k| !self.used.contains(*k)) {
+            return Err(ConfigError::Unknown {
+                name: name.clone(),
+                known: self.used.iter().cloned().collect::<Vec<_>>().join(", "),
+            });
+        }
+        Ok(())
+    }
+}
+
+fn wrong_type(name: &str, v: &ParamValue, expected: &'static str) -> ConfigError {
+    ConfigError::WrongType {
+        name: name.to_owned(),
+        value: v.to_string(),
+        got: v.type_name(),
+        expected,
+    }
+}
+
+/// The shape of every cluster of the formation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeKind {
+    /// Centre plus a ring on a circle.
+    Circle,
+    /// The CUMCM 15-UAV cone.
+    Cone,
+}
+
+/// Where the UAVs start.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialPositions {
+    /// Every UAV at its slot.
+    AtSlots,
+    /// Polar positions about the cluster centre, one per UAV of a cluster in id
+    /// order (the same for every cluster).
+    Explicit {
+        /// Radii, metres.
+        rho_m: Vec<f64>,
+        /// Polar angles, degrees.
+        theta_deg: Vec<f64>,
+    },
+    /// Gaussian deviations from the slots (anchors stay at their slots).
+    Random {
+        /// Radial standard deviation, metres.
+        radial_stddev_m: f64,
+        /// Angular standard deviation, degrees.
+        angular_stddev_deg: f64,
+    },
+}
+
+/// The formation to fly and where it starts.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FormationConfig {
+    /// Shape of each cluster.
+    pub shape: ShapeKind,
+    /// Number of clusters.
+    pub clusters: usize,
+    /// Ring UAVs per circle cluster.
+    pub ring_size: usize,
+    /// Circle radius, metres.
+    pub radius_m: f64,
+    /// Cone neighbour spacing, metres.
+    pub spacing_m: f64,
+    /// Initial positions.
+    pub initial: InitialPositions,
+}
+
+/// Leader-assignment parameters (model section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AssignmentConfig {
+    /// `K`: at most this many ring UAVs transmit per round.
+    pub max_ring_transmitters: usize,
+    /// Receivers whose `eps` exceeds this listen to three ring transmitters, others two.
+    pub strong_deviation_threshold: f64,
+}
+
+/// Monte Carlo endpoint-target parameters (model section 7).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TargetConfig {
+    /// Distance correction coefficient `k1`.
+    pub k1: f64,
+    /// Angle correction coefficient `k2`.
+    pub k2: f64,
+    /// Probability with which the constraints must hold.
+    pub constraint_probability: f64,
+    /// Number of Monte Carlo samples.
+    pub samples: usize,
+}
+
+/// The offline simulation that `formation plan` runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimulationConfig {
+    /// Rounds to run.
+    pub rounds: usize,
+    /// Bearing noise, 1-sigma, degrees.
+    pub bearing_noise_deg: f64,
+    /// Seed of every random draw.
+    pub seed: u64,
+    /// Scheme name.
+    pub scheme: String,
+}
+
+/// Everything `formation plan` needs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlanConfig {
+    /// The formation.
+    pub formation: FormationConfig,
+    /// Leader assignment.
+    pub assignment: AssignmentConfig,
+    /// Endpoint targets.
+    pub target: TargetConfig,
+    /// The simulation.
+    pub simulation: SimulationConfig,
+}
+
+/// The schemes `formation plan` can run.
+pub const SCHEMES: &[&str] = &["paper"];
+
+impl PlanConfig {
+    /// Reads and validates a plan configuration from parameters; unknown names are errors.
+    pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
+        let mut r = ParamReader::new(map);
+        let shape = match r
+            .choice("formation.shape", "circle", &["circle", "cone"])?
+            .as_str()
+        {
+            "cone" => ShapeKind::Cone,
+            _ => ShapeKind::Circle,
+        };
+        let clusters = r.integer("formation.clusters", 1, 1, 4096)? as usize;
+        let ring_size = r.integer("formation.ring_size", 9, 3, 1000)? as usize;
+        let radius_m = r.double("formation.radius_m", 100.0, 1e-3, 1e6)?;
+        let spacing_m = r.double("formation.spacing_m", 50.0, 1e-3, 1e6)?;
+        let rho_m = r.double_array("formation.initial_rho_m")?;
+        let theta_deg = r.double_array("formation.initial_theta_deg")?;
+        let radial_stddev_m = r.double("formation.initial_radial_stddev_m", 0.0, 0.0, 1e4)?;
+        let angular_stddev_deg =
+            r.double("formation.initial_angular_stddev_deg", 0.0, 0.0, 90.0)?;
+        let initial = if !rho_m.is_empty() || !theta_deg.is_empty() {
+            if radial_stddev_m > 0.0 || angular_stddev_deg > 0.0 {
+                return Err(ConfigError::Inconsistent(
+                    "give either formation.initial_rho_m/initial_theta_deg or the random deviations, not both".into(),
+                ));
+            }
+            InitialPositions::Explicit { rho_m, theta_deg }
+        } else if radial_stddev_m > 0.0 || angular_stddev_deg > 0.0 {
+            InitialPositions::Random {
+                radial_stddev_m,
+                angular_stddev_deg,
+            }
+        } else {
+            InitialPositions::AtSlots
+        };
+        let formation = FormationConfig {
+            shape,
+            clusters,
+            ring_size,
+            radius_m,
+            spacing_m,
+            initial,
+        };
+        let max_ring_transmitters =
+            r.integer("assignment.max_ring_transmitters", 3, 2, 64)? as usize;
+        let strong_deviation_threshold =
+            r.double("assignment.strong_deviation_threshold", 0.5, 0.0, 1.0)?;
+        let assignment = AssignmentConfig {
+            max_ring_transmitters,
+            strong_deviation_threshold,
+        };
+        let target = TargetConfig {
+            k1: r.double("target.k1", 0.5, 0.0, 1.0)?,
+            k2: r.double("target.k2", 1.0, 0.0, 1.0)?,
+            constraint_probability: r.double("target.constraint_probability", 0.9, 0.0, 1.0)?,
+            samples: r.integer("target.samples", 1000, 1, 10_000_000)? as usize,
+        };
+        let simulation = SimulationConfig {
+            rounds: r.integer("simulation.rounds", 10, 0, 1_000_000)? as usize,
+            bearing_noise_deg: r.double("simulation.bearing_noise_deg", 0.0, 0.0, 10.0)?,
+            seed: r.integer("simulation.seed", 0, 0, i64::MAX)? as u64,
+            scheme: r.choice("simulation.scheme", "paper", SCHEMES)?,
+        };
+        r.finish()?;
+        let config = Self {
+            formation,
+            assignment,
+            target,
+            simulation,
+        };
+        config.formation.build()?;
+        Ok(config)
+    }
+
+    /// Reads a plan configuration from a ROS 2 parameter YAML text (the section for
+    /// node `/formation_plan`, or any wildcard that matches it).
+    pub fn from_yaml(text: &str, source_name: &str) -> Result<Self, ConfigError> {
+        let mut map = ParamMap::new();
+        read_params_yaml(text, source_name, "/formation_plan", &mut map)?;
+        Self::from_params(&map)
+    }
+
+    /// The built-in CUMCM 1(3) configuration (Table A1).
+    pub fn table_a1() -> Result<Self, ConfigError> {
+        Self::from_yaml(TABLE_A1_YAML, "config/cumcm_table_a1.yaml")
+    }
+}
+
+impl FormationConfig {
+    /// Builds the formation's slots.
+    pub fn build(&self) -> Result<Formation, ConfigError> {
+        let formation = match self.shape {
+            ShapeKind::Circle => Formation::circles(self.clusters, self.ring_size, self.radius_m)?,
+            ShapeKind::Cone => Formation::cones(self.clusters, self.spacing_m)?,
+        };
+        if let InitialPositions::Explicit { rho_m, theta_deg } = &self.initial {
+            let per = formation.clusters.first().map_or(0, |c| c.ring.len() + 1);
+            for (name, len) in [
+                ("formation.initial_rho_m", rho_m.len()),
+                ("formation.initial_theta_deg", theta_deg.len()),
+            ] {
+                if len != per {
+                    return Err(ConfigError::OutOfRange {
+                        name: name.into(),
+                        value: format!("{len} values"),
+                        allowed: format!(
+                            "exactly {per} values, one per UAV of a cluster in id order"
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(formation)
+    }
+
+    /// The initial true positions of every cluster's members (centre first, then
+    /// ring order), formation frame. `seed` drives the random deviations.
+    pub fn initial_positions(
+        &self,
+        formation: &Formation,
+        seed: u64,
+    ) -> Result<Vec<Vec<Vector2<f64>>>, ConfigError> {
+        let mut rng = ChaCha12Rng::seed_from_u64(seed);
+        formation
+            .clusters
+            .iter()
+            .map(|cluster| self.cluster_initial(cluster, &mut rng))
+            .collect()
+    }
+
+    fn cluster_initial(
+        &self,
+        cluster: &Cluster,
+        rng: &mut ChaCha12Rng,
+    ) -> Result<Vec<Vector2<f64>>, ConfigError> {
+        let members: Vec<_> = cluster.members().copied().collect();
+        match &self.initial {
+            InitialPositions::AtSlots => Ok(members.iter().map(|s| s.position_m).collect()),
+            InitialPositions::Explicit { rho_m, theta_deg } => {
+                // Given in id order; members are centre first then ring order.
+                let first_id = members.iter().map(|s| s.id).min().unwrap_or(0);
+                members
+                    .iter()
+                    .map(|s| {
+                        let k = (s.id - first_id) as usize;
+                        let p = Polar::from_deg(rho_m[k], theta_deg[k]).to_cartesian();
+                        if cluster.is_anchor(s.id) && (p - s.position_m).norm() > 1e-6 {
+                            return Err(ConfigError::OutOfRange {
+                                name: format!("formation.initial_rho_m/initial_theta_deg[{k}]"),
+                                value: format!("({}, {})", rho_m[k], theta_deg[k]),
+                                allowed: format!(
+                                    "the slot of anchor FY{:02} ({:.6}, {:.6}): anchors are at their slots by definition",
+                                    s.id,
+                                    s.polar().rho_m,
+                                    s.polar().theta_deg()
+                                ),
+                            });
+                        }
+                        Ok(if cluster.is_anchor(s.id) { s.position_m } else { p })
+                    })
+                    .collect()
+            }
+            InitialPositions::Random {
+                radial_stddev_m,
+                angular_stddev_deg,
+            } => {
+                let radial = Normal::new(0.0, *radial_stddev_m)
+                    .map_err(|e| ConfigError::Inconsistent(format!("radial deviation: {e}")))?;
+                let angular = Normal::new(0.0, *angular_stddev_deg)
+                    .map_err(|e| ConfigError::Inconsistent(format!("angular deviation: {e}")))?;
+                Ok(members
+                    .iter()
+                    .map(|s| {
+                        let dr = radial.sample(rng);
+                        let dt = angular.sample(rng);
+                        if cluster.is_anchor(s.id) {
+                            s.position_m
+                        } else {
+                            let p = s.polar();
+                            Polar {
+                                rho_m: (p.rho_m + dr).max(0.05 * p.rho_m),
+                                theta_rad: p.theta_rad + dt.to_radians(),
+                            }
+                            .to_cartesian()
+                        }
+                    })
+                    .collect())
+            }
+        }
+    }
+}

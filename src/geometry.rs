@@ -1,0 +1,517 @@
+//! Formation geometry: clusters, slots, the formation frame and angle arithmetic.
+//!
+//! A *cluster* is a centre UAV (the paper's FY00) and ring UAVs around it; its
+//! *formation frame* has the origin at the centre's slot and the x axis towards
+//! the *reference* UAV's slot (FY01 on the paper's circle). Both are anchors: they
+//! are at their slots by definition, which is what fixes the scale and the
+//! rotation of a formation that bearings alone cannot fix.
+//!
+//! This module knows nothing about time, noise, messages or middleware: it is
+//! plain geometry on `f64`.
+
+use nalgebra::Vector2;
+use serde::Serialize;
+use std::f64::consts::PI;
+use thiserror::Error;
+
+/// A UAV number (FY00 is 0, FY01 is 1, ...). `u16` is the wire type.
+pub type UavId = u16;
+
+/// Wraps an angle to (-pi, pi].
+///
+/// Angle differences are always wrapped before taking absolute values: a UAV
+/// at 359.9 deg whose slot is at 0 deg is 0.1 deg off, not 359.9.
+pub fn wrap_angle_rad(angle_rad: f64) -> f64 {
+    let two_pi = 2.0 * PI;
+    let mut a = angle_rad % two_pi;
+    if a <= -PI {
+        a += two_pi;
+    } else if a > PI {
+        a -= two_pi;
+    }
+    a
+}
+
+/// Wraps an angle to (-180, 180] degrees.
+pub fn wrap_angle_deg(angle_deg: f64) -> f64 {
+    let mut a = angle_deg % 360.0;
+    if a <= -180.0 {
+        a += 360.0;
+    } else if a > 180.0 {
+        a -= 360.0;
+    }
+    a
+}
+
+/// Normalises an angle to [0, 360) degrees, the range messages use for polar angles.
+pub fn normalize_deg(angle_deg: f64) -> f64 {
+    let a = angle_deg % 360.0;
+    let a = if a < 0.0 { a + 360.0 } else { a };
+    // -1e-17 % 360 + 360 rounds to 360.0 exactly; keep the half-open range.
+    if a >= 360.0 {
+        0.0
+    } else {
+        a
+    }
+}
+
+/// A point in polar coordinates of the formation frame (radius in metres,
+/// angle in radians, counter-clockwise from the x axis).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Polar {
+    /// Distance from the cluster centre, metres.
+    pub rho_m: f64,
+    /// Polar angle, radians.
+    pub theta_rad: f64,
+}
+
+impl Polar {
+    /// Builds a polar point from metres and degrees, the units of the paper's tables.
+    pub fn from_deg(rho_m: f64, theta_deg: f64) -> Self {
+        Self {
+            rho_m,
+            theta_rad: theta_deg.to_radians(),
+        }
+    }
+
+    /// The Cartesian point.
+    pub fn to_cartesian(self) -> Vector2<f64> {
+        Vector2::new(
+            self.rho_m * self.theta_rad.cos(),
+            self.rho_m * self.theta_rad.sin(),
+        )
+    }
+
+    /// The polar angle in degrees, in [0, 360).
+    pub fn theta_deg(self) -> f64 {
+        normalize_deg(self.theta_rad.to_degrees())
+    }
+}
+
+/// Polar coordinates of a Cartesian point (angle in (-pi, pi]).
+pub fn to_polar(point_m: Vector2<f64>) -> Polar {
+    Polar {
+        rho_m: point_m.norm(),
+        theta_rad: point_m.y.atan2(point_m.x),
+    }
+}
+
+/// Where one UAV should be, in its cluster's formation frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Slot {
+    /// The UAV's number.
+    pub id: UavId,
+    /// The slot position, metres, formation frame.
+    pub position_m: Vector2<f64>,
+}
+
+impl Slot {
+    /// The slot in polar coordinates about the cluster centre.
+    pub fn polar(&self) -> Polar {
+        to_polar(self.position_m)
+    }
+}
+
+/// The shape a cluster was built from; kept so reports can say what it is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "shape", rename_all = "snake_case")]
+pub enum Shape {
+    /// A centre UAV and `n` ring UAVs evenly on a circle.
+    Circle {
+        /// Circle radius, metres.
+        radius_m: f64,
+    },
+    /// The CUMCM problem 2 cone: rows of 1-2-3-4-5 UAVs, neighbours `spacing_m` apart.
+    Cone {
+        /// Distance between neighbours along every line of the triangle, metres.
+        spacing_m: f64,
+    },
+    /// Any explicit list of slots.
+    Explicit,
+}
+
+/// Errors building a cluster or a formation; each names the offending value.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum GeometryError {
+    /// A ring needs at least three UAVs to define a formation that bearings can fix.
+    #[error("a ring needs at least 3 UAVs, got {ring_size}")]
+    RingTooSmall {
+        /// The ring size asked for.
+        ring_size: usize,
+    },
+    /// Radii and spacings must be positive and finite.
+    #[error("{name} must be finite and > 0, got {value}")]
+    NonPositiveLength {
+        /// Which length.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// Slot coordinates must be finite.
+    #[error("slot of FY{id:02} has a non-finite coordinate ({x}, {y})")]
+    NonFiniteSlot {
+        /// The UAV.
+        id: UavId,
+        /// x, metres.
+        x: f64,
+        /// y, metres.
+        y: f64,
+    },
+    /// A UAV number used twice (in a cluster or across clusters).
+    #[error("UAV number {id} is used twice")]
+    DuplicateId {
+        /// The repeated number.
+        id: UavId,
+    },
+    /// The UAV numbers would not fit in the wire type.
+    #[error("UAV numbers from {first_id} for {count} UAVs exceed {max}", max = UavId::MAX - 1)]
+    IdOverflow {
+        /// First number asked for.
+        first_id: u32,
+        /// How many numbers.
+        count: u32,
+    },
+    /// The centre or reference UAV is not a member of the cluster.
+    #[error("{role} FY{id:02} is not a member of the cluster")]
+    UnknownAnchor {
+        /// "centre" or "reference".
+        role: &'static str,
+        /// The UAV.
+        id: UavId,
+    },
+    /// The reference UAV must stand away from the centre to define the x axis.
+    #[error("reference FY{reference:02} coincides with centre FY{centre:02}")]
+    ReferenceAtCentre {
+        /// Centre UAV.
+        centre: UavId,
+        /// Reference UAV.
+        reference: UavId,
+    },
+    /// Two slots at the same place cannot both be flown.
+    #[error("slots of FY{a:02} and FY{b:02} coincide")]
+    CoincidentSlots {
+        /// First UAV.
+        a: UavId,
+        /// Second UAV.
+        b: UavId,
+    },
+}
+
+/// One cluster: a centre UAV and its ring, each with a slot in the formation frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Cluster {
+    /// The cluster's number (unique in a formation).
+    pub cluster_id: u16,
+    /// What the cluster was built from.
+    pub shape: Shape,
+    /// The centre UAV (the paper's FY00): origin of the formation frame.
+    pub centre: Slot,
+    /// The ring UAVs in ring order (counter-clockwise from the reference, which is first).
+    pub ring: Vec<Slot>,
+}
+
+impl Cluster {
+    /// The paper's circle: centre `first_id`, ring `first_id + 1 ..= first_id + ring_size`
+    /// evenly on radius `radius_m`, the first ring UAV on the x axis.
+    pub fn circle(
+        cluster_id: u16,
+        first_id: UavId,
+        ring_size: usize,
+        radius_m: f64,
+    ) -> Result<Self, GeometryError> {
+        if ring_size < 3 {
+            return Err(GeometryError::RingTooSmall { ring_size });
+        }
+        check_length("radius_m", radius_m)?;
+        check_id_range(first_id, ring_size + 1)?;
+        let ring = (0..ring_size)
+            .map(|k| Slot {
+                id: first_id + 1 + k as UavId,
+                position_m: Polar {
+                    rho_m: radius_m,
+                    theta_rad: 2.0 * PI * k as f64 / ring_size as f64,
+                }
+                .to_cartesian(),
+            })
+            .collect();
+        Ok(Self {
+            cluster_id,
+            shape: Shape::Circle { radius_m },
+            centre: Slot {
+                id: first_id,
+                position_m: Vector2::zeros(),
+            },
+            ring,
+        })
+    }
+
+    /// The CUMCM problem 2 cone: 15 UAVs numbered `first_id ..= first_id + 14` row by
+    /// row (1-2-3-4-5, apex first, left to right), neighbours `spacing_m` apart along
+    /// every line of the triangle.
+    ///
+    /// The centre is the middle UAV of the third row (FY05 for `first_id = 1`): its six
+    /// neighbours stand on a hexagon of radius `spacing_m` about it, the nearest this
+    /// triangle has to the paper's circle. The reference is the apex (FY01), so the
+    /// formation frame's x axis points along the direction of flight.
+    pub fn cone(cluster_id: u16, first_id: UavId, spacing_m: f64) -> Result<Self, GeometryError> {
+        check_length("spacing_m", spacing_m)?;
+        check_id_range(first_id, 15)?;
+        let row_step_m = spacing_m * (3.0_f64).sqrt() / 2.0;
+        let mut slots = Vec::with_capacity(15);
+        let mut id = first_id;
+        for row in 0..5_usize {
+            for k in 0..=row {
+                // Centre of the third row (row 2, k 1) at the origin; the apex ahead on +x;
+                // within a row, left to right is +y to -y as seen flying along +x.
+                let x = (2.0 - row as f64) * row_step_m;
+                let y = (row as f64 / 2.0 - k as f64) * spacing_m;
+                slots.push(Slot {
+                    id,
+                    position_m: Vector2::new(x, y),
+                });
+                id += 1;
+            }
+        }
+        let mut cluster = Self::from_slots(cluster_id, slots, first_id + 4, first_id)?;
+        cluster.shape = Shape::Cone { spacing_m };
+        Ok(cluster)
+    }
+
+    /// A cluster from any explicit list of slots (any frame): `centre` becomes the origin
+    /// and `reference` the x axis; the ring is ordered by polar angle from the reference.
+    pub fn from_slots(
+        cluster_id: u16,
+        slots: Vec<Slot>,
+        centre: UavId,
+        reference: UavId,
+    ) -> Result<Self, GeometryError> {
+        for s in &slots {
+            if !s.position_m.x.is_finite() || !s.position_m.y.is_finite() {
+                return Err(GeometryError::NonFiniteSlot {
+                    id: s.id,
+                    x: s.position_m.x,
+                    y: s.position_m.y,
+                });
+            }
+        }
+        let mut ids: Vec<UavId> = slots.iter().map(|s| s.id).collect();
+        ids.sort_unstable();
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(GeometryError::DuplicateId { id: w[0] });
+        }
+        if slots.len() < 4 {
+            return Err(GeometryError::RingTooSmall {
+                ring_size: slots.len().saturating_sub(1),
+            });
+        }
+        let find = |role: &'static str, id: UavId| {
+            slots
+                .iter()
+                .find(|s| s.id == id)
+                .copied()
+                .ok_or(GeometryError::UnknownAnchor { role, id })
+        };
+        let centre_slot = find("centre", centre)?;
+        let reference_slot = find("reference", reference)?;
+        let axis = reference_slot.position_m - centre_slot.position_m;
+        if axis.norm() == 0.0 {
+            return Err(GeometryError::ReferenceAtCentre { centre, reference });
+        }
+        // Rotate so that the reference lies on +x; translate so that the centre is the origin.
+        let angle = axis.y.atan2(axis.x);
+        let (s, c) = (-angle).sin_cos();
+        let to_frame = |p: Vector2<f64>| {
+            let d = p - centre_slot.position_m;
+            Vector2::new(c * d.x - s * d.y, s * d.x + c * d.y)
+        };
+        let mut ring: Vec<Slot> = slots
+            .iter()
+            .filter(|s| s.id != centre)
+            .map(|s| Slot {
+                id: s.id,
+                position_m: if s.id == reference {
+                    // Exactly on the axis, so the reference's slot angle is exactly 0.
+                    Vector2::new(axis.norm(), 0.0)
+                } else {
+                    to_frame(s.position_m)
+                },
+            })
+            .collect();
+        for (i, a) in ring.iter().enumerate() {
+            if a.position_m.norm() == 0.0 {
+                return Err(GeometryError::CoincidentSlots { a: centre, b: a.id });
+            }
+            if let Some(b) = ring[i + 1..].iter().find(|b| b.position_m == a.position_m) {
+                return Err(GeometryError::CoincidentSlots { a: a.id, b: b.id });
+            }
+        }
+        // Ring order: polar angle in [0, 2 pi) from the reference, then radius, then id.
+        ring.sort_by(|a, b| {
+            let key = |s: &Slot| {
+                let t = s.position_m.y.atan2(s.position_m.x);
+                let t = if t < 0.0 { t + 2.0 * PI } else { t };
+                (t, s.position_m.norm(), s.id)
+            };
+            key(a)
+                .partial_cmp(&key(b))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        Ok(Self {
+            cluster_id,
+            shape: Shape::Explicit,
+            centre: Slot {
+                id: centre,
+                position_m: Vector2::zeros(),
+            },
+            ring,
+        })
+    }
+
+    /// The reference UAV (second anchor): the first ring UAV.
+    pub fn reference(&self) -> Slot {
+        // `from_slots` and `circle` both put the reference first; a cluster has a ring of >= 3.
+        self.ring.first().copied().unwrap_or(self.centre)
+    }
+
+    /// Number of ring UAVs.
+    pub fn ring_size(&self) -> usize {
+        self.ring.len()
+    }
+
+    /// All members, centre first then ring order.
+    pub fn members(&self) -> impl Iterator<Item = &Slot> {
+        std::iter::once(&self.centre).chain(self.ring.iter())
+    }
+
+    /// The slot of a member, if it belongs to this cluster.
+    pub fn slot(&self, id: UavId) -> Option<Slot> {
+        self.members().find(|s| s.id == id).copied()
+    }
+
+    /// Ring index (0 = reference) of a ring member.
+    pub fn ring_index(&self, id: UavId) -> Option<usize> {
+        self.ring.iter().position(|s| s.id == id)
+    }
+
+    /// True for the two anchors, which are at their slots by definition.
+    pub fn is_anchor(&self, id: UavId) -> bool {
+        id == self.centre.id || id == self.reference().id
+    }
+}
+
+/// Several clusters flown at once; UAV numbers are unique across all of them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Formation {
+    /// The clusters, in order.
+    pub clusters: Vec<Cluster>,
+}
+
+impl Formation {
+    /// Checks that UAV numbers and cluster numbers are unique across clusters.
+    pub fn new(clusters: Vec<Cluster>) -> Result<Self, GeometryError> {
+        let mut ids: Vec<UavId> = clusters
+            .iter()
+            .flat_map(|c| c.members().map(|s| s.id))
+            .collect();
+        ids.sort_unstable();
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(GeometryError::DuplicateId { id: w[0] });
+        }
+        let mut cluster_ids: Vec<u16> = clusters.iter().map(|c| c.cluster_id).collect();
+        cluster_ids.sort_unstable();
+        if let Some(w) = cluster_ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(GeometryError::DuplicateId { id: w[0] });
+        }
+        Ok(Self { clusters })
+    }
+
+    /// `count` circles of `ring_size` ring UAVs, numbered consecutively (cluster `c`
+    /// starts at `c * (ring_size + 1)`, so one cluster of nine is FY00..FY09).
+    pub fn circles(count: usize, ring_size: usize, radius_m: f64) -> Result<Self, GeometryError> {
+        let per = ring_size + 1;
+        check_id_range(0, count.saturating_mul(per))?;
+        let clusters = (0..count)
+            .map(|c| Cluster::circle(c as u16, (c * per) as UavId, ring_size, radius_m))
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::new(clusters)
+    }
+
+    /// `count` CUMCM cones, numbered consecutively from FY01.
+    pub fn cones(count: usize, spacing_m: f64) -> Result<Self, GeometryError> {
+        check_id_range(1, count.saturating_mul(15))?;
+        let clusters = (0..count)
+            .map(|c| Cluster::cone(c as u16, (1 + 15 * c) as UavId, spacing_m))
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::new(clusters)
+    }
+
+    /// The cluster a UAV belongs to.
+    pub fn cluster_of(&self, id: UavId) -> Option<&Cluster> {
+        self.clusters.iter().find(|c| c.slot(id).is_some())
+    }
+
+    /// Total number of UAVs.
+    pub fn uav_count(&self) -> usize {
+        self.clusters.iter().map(|c| c.ring.len() + 1).sum()
+    }
+}
+
+fn check_length(name: &'static str, value: f64) -> Result<(), GeometryError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(GeometryError::NonPositiveLength { name, value })
+    }
+}
+
+fn check_id_range(first_id: UavId, count: usize) -> Result<(), GeometryError> {
+    // UavId::MAX is the wire's UNKNOWN_ID, so the last usable number is MAX - 1.
+    let last = first_id as u64 + count as u64;
+    if count == 0 || last > UavId::MAX as u64 {
+        return Err(GeometryError::IdOverflow {
+            first_id: first_id as u32,
+            count: count.min(u32::MAX as usize) as u32,
+        });
+    }
+    Ok(())
+}
+
+/// The CUMCM 1(3) initial positions, paper Table A1 (polar, metres and degrees),
+/// FY00..FY09 in order.
+pub const TABLE_A1_POLAR_DEG: [(f64, f64); 10] = [
+    (0.0, 0.0),
+    (100.0, 0.0),
+    (98.0, 40.10),
+    (112.0, 80.21),
+    (105.0, 119.75),
+    (98.0, 159.86),
+    (112.0, 199.96),
+    (105.0, 240.07),
+    (98.0, 280.17),
+    (112.0, 320.28),
+];
+
+/// Table A1 as Cartesian points in the formation frame, FY00..FY09.
+pub fn table_a1_positions_m() -> Vec<Vector2<f64>> {
+    TABLE_A1_POLAR_DEG
+        .iter()
+        .map(|&(rho, theta)| Polar::from_deg(rho, theta).to_cartesian())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wraps_into_half_open_ranges() {
+        assert_eq!(wrap_angle_deg(359.9 - 0.0), 359.9 - 360.0);
+        assert_eq!(wrap_angle_deg(180.0), 180.0);
+        assert_eq!(wrap_angle_deg(-180.0), 180.0);
+        assert_eq!(wrap_angle_rad(PI), PI);
+        assert_eq!(wrap_angle_rad(-PI), PI);
+        assert!((wrap_angle_rad(3.0 * PI + 0.1) - (-PI + 0.1)).abs() < 1e-12);
+        assert_eq!(normalize_deg(-1e-17), 0.0);
+        assert_eq!(normalize_deg(-90.0), 270.0);
+    }
+}

@@ -1,0 +1,28 @@
+//! # formation_keeping
+//!
+//! Onboard formation keeping for UAV clusters with passive (bearing-only)
+//! positioning, after "Predefined Location Formation: Keeping Control for UAV
+//! Clusters Based on Monte Carlo Strategy" (the 2022 CUMCM Problem B setting),
+//! with the paper's misprints fixed as `docs/model.md` states.
+//!
+//! The library is pure maths first, glue last:
+//!
+//! - [`geometry`]: clusters, slots, the formation frame, angle arithmetic;
+//! - [`weights`]: the standard-deviation weights and deviation factors;
+//! - [`assignment`]: the exact leader assignment (who transmits, who listens);
+//! - [`fix`]: the passive position fix, its covariance and the Cramér-Rao bound;
+//! - [`monte_carlo`]: endpoint targets by Monte Carlo;
+//! - [`trajectory`]: minimum-jerk piecewise quintic trajectories;
+//! - [`simulation`]: the round-by-round simulation behind `formation plan`;
+//! - [`params`], [`config`]: ROS 2 parameters and the typed configuration;
+//! - [`cli`]: the `formation` tool's commands.
+//!
+//! None of the maths modules imports the middleware, tokio or a clock:
+//! randomness and time are arguments.
+
+pub mod config;
+pub mod geometry;
+pub mod params;
+pub mod weights;
+
+pub use geometry::UavId;

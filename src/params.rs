@@ -1,0 +1,347 @@
+//! ROS 2 parameters: values, parameter YAML files and `name:=value` overrides.
+//!
+//! A ROS 2 parameter file maps node-name patterns to `ros__parameters`:
+//!
+//! ```yaml
+//! /**:                       # every node
+//!   ros__parameters:
+//!     formation:
+//!       radius_m: 100.0      # nested keys flatten to `formation.radius_m`
+//! /fy03/follower_node:       # one node, by fully qualified name
+//!   ros__parameters:
+//!     uav_id: 3
+//! ```
+//!
+//! Patterns follow rcl: `*` matches one name segment, `**` any number, and a key
+//! without a leading `/` is taken from the root namespace. Sections apply in file
+//! order, so a later match overrides an earlier one. This module only reads and
+//! types values; what a parameter means, and its allowed range, is the job of
+//! the typed configuration that consumes it.
+
+use serde::Serialize;
+use serde_yaml_ng::Value;
+use std::collections::BTreeMap;
+use std::fmt;
+use thiserror::Error;
+
+/// A parameter value of one of the ROS 2 parameter types.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum ParamValue {
+    /// `bool`.
+    Bool(bool),
+    /// `integer` (int64).
+    Integer(i64),
+    /// `double`.
+    Double(f64),
+    /// `string`.
+    String(String),
+    /// `bool[]`.
+    BoolArray(Vec<bool>),
+    /// `integer[]`.
+    IntegerArray(Vec<i64>),
+    /// `double[]`.
+    DoubleArray(Vec<f64>),
+    /// `string[]`.
+    StringArray(Vec<String>),
+}
+
+impl ParamValue {
+    /// The ROS 2 type name, for messages.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Self::Bool(_) => "bool",
+            Self::Integer(_) => "integer",
+            Self::Double(_) => "double",
+            Self::String(_) => "string",
+            Self::BoolArray(_) => "bool[]",
+            Self::IntegerArray(_) => "integer[]",
+            Self::DoubleArray(_) => "double[]",
+            Self::StringArray(_) => "string[]",
+        }
+    }
+}
+
+impl fmt::Display for ParamValue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Bool(v) => write!(f, "{v}"),
+            Self::Integer(v) => write!(f, "{v}"),
+            Self::Double(v) => write!(f, "{v:?}"),
+            Self::String(v) => write!(f, "'{v}'"),
+            Self::BoolArray(v) => write!(f, "{v:?}"),
+            Self::IntegerArray(v) => write!(f, "{v:?}"),
+            Self::DoubleArray(v) => write!(f, "{v:?}"),
+            Self::StringArray(v) => write!(f, "{v:?}"),
+        }
+    }
+}
+
+/// Errors reading parameters; each says where and what.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ParamError {
+    /// The file is not YAML.
+    #[error("{source_name}: not valid YAML: {message}")]
+    Yaml {
+        /// File name or other origin.
+        source_name: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// The file's structure is not that of a ROS 2 parameter file.
+    #[error("{source_name}: {message}")]
+    Structure {
+        /// File name or other origin.
+        source_name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value that is not one of the ROS 2 parameter types.
+    #[error("parameter '{name}': {message}")]
+    BadValue {
+        /// Parameter name.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A `-p` argument without `:=`.
+    #[error("parameter override '{argument}' is not of the form name:=value")]
+    BadOverride {
+        /// The argument as given.
+        argument: String,
+    },
+}
+
+/// Parameters by fully flattened name (`formation.radius_m`), sorted.
+pub type ParamMap = BTreeMap<String, ParamValue>;
+
+/// Reads the parameters a ROS 2 parameter YAML text gives the node with fully
+/// qualified name `node_fqn` (e.g. `/fy03/follower_node`), merged into `into`.
+pub fn read_params_yaml(
+    text: &str,
+    source_name: &str,
+    node_fqn: &str,
+    into: &mut ParamMap,
+) -> Result<(), ParamError> {
+    let doc: Value = serde_yaml_ng::from_str(text).map_err(|e| ParamError::Yaml {
+        source_name: source_name.to_owned(),
+        message: e.to_string(),
+    })?;
+    let structure = |message: String| ParamError::Structure {
+        source_name: source_name.to_owned(),
+        message,
+    };
+    let top = match doc {
+        Value::Mapping(m) => m,
+        Value::Null => return Ok(()),
+        _ => {
+            return Err(structure(
+                "the top level must map node names to sections".into(),
+            ))
+        }
+    };
+    for (key, section) in top {
+        let pattern = key
+            .as_str()
+            .ok_or_else(|| structure(format!("node name {key:?} is not a string")))?;
+        if !node_pattern_matches(pattern, node_fqn) {
+            continue;
+        }
+        let section = match section {
+            Value::Mapping(m) => m,
+            _ => return Err(structure(format!("section '{pattern}' is not a mapping"))),
+        };
+        for (k, v) in section {
+            match k.as_str() {
+                Some("ros__parameters") => flatten("", &v, into)?,
+                _ => {
+                    return Err(structure(format!(
+                        "section '{pattern}' has key {k:?}; only 'ros__parameters' is allowed"
+                    )))
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Parses a `-p name:=value` override (the value is read as YAML, as ROS 2 does).
+pub fn parse_override(argument: &str) -> Result<(String, ParamValue), ParamError> {
+    let (name, value) = argument
+        .split_once(":=")
+        .ok_or_else(|| ParamError::BadOverride {
+            argument: argument.to_owned(),
+        })?;
+    if name.is_empty() {
+        return Err(ParamError::BadOverride {
+            argument: argument.to_owned(),
+        });
+    }
+    let v: Value = serde_yaml_ng::from_str(value).unwrap_or(Value::String(value.to_owned()));
+    Ok((name.to_owned(), to_param(name, &v)?))
+}
+
+/// True when a node-name key of a parameter file applies to `node_fqn`.
+pub fn node_pattern_matches(pattern: &str, node_fqn: &str) -> bool {
+    let pattern = pattern.strip_prefix('/').unwrap_or(pattern);
+    let pat: Vec<&str> = pattern.split('/').filter(|s| !s.is_empty()).collect();
+    let name: Vec<&str> = node_fqn.split('/').filter(|s| !s.is_empty()).collect();
+    segments_match(&pat, &name)
+}
+
+fn segments_match(pat: &[&str], name: &[&str]) -> bool {
+    match pat.split_first() {
+        None => name.is_empty(),
+        Some((&"**", rest)) => (0..=name.len()).any(|k| segments_match(rest, &name[k..])),
+        Some((&p, rest)) => match name.split_first() {
+            Some((&n, name_rest)) => (p == "*" || p == n) && segments_match(rest, name_rest),
+            None => false,
+        },
+    }
+}
+
+fn flatten(prefix: &str, v: &Value, into: &mut ParamMap) -> Result<(), ParamError> {
+    match v {
+        Value::Mapping(m) => {
+            for (k, child) in m {
+                let key = match k {
+                    Value::String(s) => s.clone(),
+                    Value::Number(n) => n.to_string(),
+                    Value::Bool(b) => b.to_string(),
+                    other => {
+                        return Err(ParamError::BadValue {
+                            name: prefix.to_owned(),
+                            message: format!("key {other:?} is not a name"),
+                        })
+                    }
+                };
+                let name = if prefix.is_empty() {
+                    key
+                } else {
+                    format!("{prefix}.{key}")
+                };
+                flatten(&name, child, into)?;
+            }
+            Ok(())
+        }
+        _ => {
+            into.insert(prefix.to_owned(), to_param(prefix, v)?);
+            Ok(())
+        }
+    }
+}
+
+fn to_param(name: &str, v: &Value) -> Result<ParamValue, ParamError> {
+    let bad = |message: String| ParamError::BadValue {
+        name: name.to_owned(),
+        message,
+    };
+    Ok(match v {
+        Value::Bool(b) => ParamValue::Bool(*b),
+        Value::Number(n) => {
+            if let Some(i) = n.as_i64() {
+                ParamValue::Integer(i)
+            } else if let Some(f) = n.as_f64() {
+                ParamValue::Double(f)
+            } else {
+                return Err(bad(format!("number {n} does not fit int64 or double")));
+            }
+        }
+        Value::String(s) => ParamValue::String(s.clone()),
+        Value::Sequence(items) => sequence(items).map_err(bad)?,
+        Value::Null => return Err(bad("has no value (null)".into())),
+        Value::Mapping(_) => return Err(bad("is a mapping, not a value".into())),
+        Value::Tagged(t) => return Err(bad(format!("tagged value {} is not supported", t.tag))),
+    })
+}
+
+fn sequence(items: &[Value]) -> Result<ParamValue, String> {
+    if items.is_empty() {
+        // ROS 2 cannot type an empty array either; an empty double array is the
+        // useful reading for every array parameter this package has.
+        return Ok(ParamValue::DoubleArray(Vec::new()));
+    }
+    if items.iter().all(|v| matches!(v, Value::Bool(_))) {
+        return Ok(ParamValue::BoolArray(
+            items.iter().filter_map(Value::as_bool).collect(),
+        ));
+    }
+    if items.iter().all(|v| v.as_i64().is_some()) {
+        return Ok(ParamValue::IntegerArray(
+            items.iter().filter_map(Value::as_i64).collect(),
+        ));
+    }
+    if items.iter().all(|v| matches!(v, Value::Number(_))) {
+        return Ok(ParamValue::DoubleArray(
+            items.iter().filter_map(Value::as_f64).collect(),
+        ));
+    }
+    if items.iter().all(|v| matches!(v, Value::String(_))) {
+        return Ok(ParamValue::StringArray(
+            items
+                .iter()
+                .filter_map(|v| v.as_str().map(str::to_owned))
+                .collect(),
+        ));
+    }
+    Err("an array must hold values of one type (bool, integer, double or string)".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wildcards_match_like_rcl() {
+        assert!(node_pattern_matches("/**", "/fy03/follower_node"));
+        assert!(node_pattern_matches(
+            "/**/follower_node",
+            "/fy03/follower_node"
+        ));
+        assert!(node_pattern_matches(
+            "/*/follower_node",
+            "/fy03/follower_node"
+        ));
+        assert!(!node_pattern_matches(
+            "/*/follower_node",
+            "/a/b/follower_node"
+        ));
+        assert!(node_pattern_matches("follower_node", "/follower_node"));
+        assert!(!node_pattern_matches(
+            "follower_node",
+            "/fy03/follower_node"
+        ));
+        assert!(node_pattern_matches(
+            "/fy03/follower_node",
+            "/fy03/follower_node"
+        ));
+    }
+
+    #[test]
+    fn later_sections_override_earlier_and_nesting_flattens() {
+        let text = "/**:\n  ros__parameters:\n    a:\n      b: 1\n    c: [1.0, 2]\n/n:\n  ros__parameters:\n    a.b: 2.5\n";
+        let mut map = ParamMap::new();
+        read_params_yaml(text, "t", "/n", &mut map).unwrap();
+        assert_eq!(map["a.b"], ParamValue::Double(2.5));
+        assert_eq!(map["c"], ParamValue::DoubleArray(vec![1.0, 2.0]));
+    }
+
+    #[test]
+    fn rejects_keys_other_than_ros_parameters() {
+        let text = "/**:\n  parameters:\n    a: 1\n";
+        let err = read_params_yaml(text, "f.yaml", "/n", &mut ParamMap::new()).unwrap_err();
+        assert!(err.to_string().contains("ros__parameters"), "{err}");
+    }
+
+    #[test]
+    fn overrides_are_typed_like_yaml() {
+        assert_eq!(parse_override("k:=3").unwrap().1, ParamValue::Integer(3));
+        assert_eq!(parse_override("k:=3.5").unwrap().1, ParamValue::Double(3.5));
+        assert_eq!(parse_override("k:=true").unwrap().1, ParamValue::Bool(true));
+        assert_eq!(
+            parse_override("k:=paper").unwrap().1,
+            ParamValue::String("paper".into())
+        );
+        assert!(parse_override("k=3").is_err());
+    }
+}

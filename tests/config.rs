@@ -1,0 +1,86 @@
+//! Configuration: the built-in data set, ROS 2 parameter files, and the errors
+//! that name the parameter, the value and the allowed range.
+
+use formation_keeping::config::{ConfigError, InitialPositions, PlanConfig};
+
+fn yaml(body: &str) -> String {
+    format!("/**:\n  ros__parameters:\n{body}")
+}
+
+#[test]
+fn the_built_in_configuration_is_table_a1() {
+    let c = PlanConfig::table_a1().unwrap();
+    assert_eq!(c.formation.ring_size, 9);
+    assert_eq!(c.formation.radius_m, 100.0);
+    assert_eq!(c.assignment.max_ring_transmitters, 3);
+    assert_eq!((c.target.k1, c.target.k2), (0.5, 1.0));
+    match &c.formation.initial {
+        InitialPositions::Explicit { rho_m, theta_deg } => {
+            assert_eq!(rho_m[3], 112.0);
+            assert_eq!(theta_deg[9], 320.28);
+        }
+        other => panic!("{other:?}"),
+    }
+    let f = c.formation.build().unwrap();
+    let p = c.formation.initial_positions(&f, 0).unwrap();
+    assert!((p[0][2].norm() - 98.0).abs() < 1e-12);
+}
+
+#[test]
+fn unknown_parameters_are_errors_not_ignored() {
+    let e = PlanConfig::from_yaml(&yaml("    formation:\n      radius: 100.0\n"), "t.yaml")
+        .unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::Unknown { name, .. } if name == "formation.radius"),
+        "{e}"
+    );
+}
+
+#[test]
+fn out_of_range_values_name_parameter_value_and_range() {
+    let e = PlanConfig::from_yaml(&yaml("    target:\n      k1: 1.5\n"), "t.yaml").unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("target.k1") && text.contains("1.5") && text.contains("[0, 1]"),
+        "{text}"
+    );
+    let e =
+        PlanConfig::from_yaml(&yaml("    formation:\n      ring_size: 2\n"), "t.yaml").unwrap_err();
+    assert!(e.to_string().contains("formation.ring_size"), "{e}");
+    let e = PlanConfig::from_yaml(&yaml("    simulation:\n      scheme: magic\n"), "t.yaml")
+        .unwrap_err();
+    assert!(e.to_string().contains("one of paper"), "{e}");
+}
+
+#[test]
+fn wrong_types_and_wrong_lengths_are_errors() {
+    let e = PlanConfig::from_yaml(&yaml("    formation:\n      ring_size: nine\n"), "t.yaml")
+        .unwrap_err();
+    assert!(matches!(e, ConfigError::WrongType { .. }), "{e}");
+    let e = PlanConfig::from_yaml(&yaml("    formation:\n      initial_rho_m: [0.0, 100.0]\n      initial_theta_deg: [0.0, 0.0]\n"), "t.yaml").unwrap_err();
+    assert!(e.to_string().contains("exactly 10 values"), "{e}");
+}
+
+#[test]
+fn anchors_must_start_at_their_slots() {
+    let body = "    formation:\n      initial_rho_m: [0.0, 101.0, 100, 100, 100, 100, 100, 100, 100, 100]\n      initial_theta_deg: [0, 0, 40, 80, 120, 160, 200, 240, 280, 320]\n";
+    let c = PlanConfig::from_yaml(&yaml(body), "t.yaml").unwrap();
+    let f = c.formation.build().unwrap();
+    let e = c.formation.initial_positions(&f, 0).unwrap_err();
+    assert!(e.to_string().contains("FY01"), "{e}");
+}
+
+#[test]
+fn random_initial_deviations_replay_with_the_seed() {
+    let body = "    formation:\n      initial_radial_stddev_m: 5.0\n      initial_angular_stddev_deg: 2.0\n";
+    let c = PlanConfig::from_yaml(&yaml(body), "t.yaml").unwrap();
+    let f = c.formation.build().unwrap();
+    let a = c.formation.initial_positions(&f, 7).unwrap();
+    let b = c.formation.initial_positions(&f, 7).unwrap();
+    let other = c.formation.initial_positions(&f, 8).unwrap();
+    assert_eq!(a, b);
+    assert_ne!(a, other);
+    // Anchors stay at their slots.
+    assert_eq!(a[0][0], f.clusters[0].centre.position_m);
+    assert_eq!(a[0][1], f.clusters[0].ring[0].position_m);
+}

@@ -1,0 +1,79 @@
+//! Reference figures of model section 9, reproduced from Table A1 to four decimals.
+
+use formation_keeping::geometry::{table_a1_positions_m, Cluster};
+use formation_keeping::weights::{deviation_factors, deviations, weights};
+use nalgebra::Vector2;
+
+fn table_a1_ring() -> (Cluster, Vec<Vector2<f64>>) {
+    let cluster = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    (cluster, table_a1_positions_m()[1..].to_vec())
+}
+
+fn round4(x: f64) -> f64 {
+    (x * 1e4).round() / 1e4
+}
+
+#[test]
+fn table_a1_weights_match_the_reference_figures() {
+    let (cluster, ring) = table_a1_ring();
+    let w = weights(&cluster, &ring).unwrap();
+    assert_eq!(round4(w.sigma_distance_m), 5.9275);
+    assert_eq!(round4(w.sigma_arc_m), 0.3531);
+    assert_eq!(round4(w.distance_weight), 0.9438);
+    assert_eq!(round4(w.angle_weight), 0.0562);
+    assert!((w.distance_weight + w.angle_weight - 1.0).abs() < 1e-15);
+}
+
+#[test]
+fn table_a1_deviation_factors_match_the_papers_table_2() {
+    let (cluster, ring) = table_a1_ring();
+    let w = weights(&cluster, &ring).unwrap();
+    let eps = deviation_factors(&cluster, &ring, &w).unwrap();
+    let expected = [
+        0.1669, 0.9997, 0.4173, 0.1671, 0.9988, 0.4164, 0.1673, 1.0000,
+    ];
+    assert_eq!(eps[0], 0.0, "FY01 is at its slot");
+    for (k, (&got, &want)) in eps[1..].iter().zip(&expected).enumerate() {
+        assert_eq!(round4(got), want, "eps of FY{:02}", k + 2);
+    }
+}
+
+#[test]
+fn angular_deviation_is_wrapped_before_taking_its_size() {
+    let cluster = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut ring: Vec<Vector2<f64>> = cluster.ring.iter().map(|s| s.position_m).collect();
+    // FY01 at 359.9 deg is 0.1 deg off, not 359.9.
+    ring[0] = Vector2::new(
+        100.0 * (-0.1f64).to_radians().cos(),
+        100.0 * (-0.1f64).to_radians().sin(),
+    );
+    let d = deviations(&cluster, &ring).unwrap();
+    assert!(
+        (d[0].angular_deg + 0.1).abs() < 1e-9,
+        "{}",
+        d[0].angular_deg
+    );
+}
+
+#[test]
+fn a_perfect_formation_has_zero_factors_and_even_weights() {
+    let cluster = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let ring: Vec<Vector2<f64>> = cluster.ring.iter().map(|s| s.position_m).collect();
+    let w = weights(&cluster, &ring).unwrap();
+    assert!(w.sigma_distance_m < 1e-12 && w.sigma_arc_m < 1e-9);
+    let eps = deviation_factors(&cluster, &ring, &w).unwrap();
+    assert!(
+        eps.iter().all(|&e| e == 0.0),
+        "rounding must not rank UAVs: {eps:?}"
+    );
+}
+
+#[test]
+fn wrong_lengths_and_non_finite_positions_are_named() {
+    let (cluster, mut ring) = table_a1_ring();
+    let err = weights(&cluster, &ring[..5]).unwrap_err();
+    assert!(err.to_string().contains("expected 9"), "{err}");
+    ring[3].x = f64::NAN;
+    let err = weights(&cluster, &ring).unwrap_err();
+    assert!(err.to_string().contains("FY04"), "{err}");
+}
