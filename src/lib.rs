@@ -20,6 +20,7 @@
 //! None of the maths modules imports the middleware, tokio or a clock:
 //! randomness and time are arguments.
 
+pub mod assignment;
 pub mod config;
 pub mod geometry;
 pub mod params;
