@@ -22,6 +22,7 @@
 
 pub mod assignment;
 pub mod config;
+pub mod fix;
 pub mod geometry;
 pub mod params;
 pub mod weights;
