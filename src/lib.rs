@@ -25,6 +25,7 @@ pub mod config;
 pub mod fix;
 pub mod geometry;
 pub mod params;
+pub mod trajectory;
 pub mod weights;
 
 pub use geometry::UavId;
