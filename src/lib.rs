@@ -24,6 +24,7 @@ pub mod assignment;
 pub mod config;
 pub mod fix;
 pub mod geometry;
+pub mod monte_carlo;
 pub mod params;
 pub mod trajectory;
 pub mod weights;

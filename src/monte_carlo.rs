@@ -1,0 +1,447 @@
+//! Endpoint targets by Monte Carlo (model section 7, paper eqs. 5-6, Appendix C).
+//!
+//! A receiver knows where it *believes* it is (its fix) but not where it is. This
+//! module draws samples of where it really is — re-solving the fix with fresh
+//! bearing noise and fresh transmitter-position errors (a parametric bootstrap) —
+//! and chooses the endpoint target that minimises the sample mean of the paper's
+//! objective `P1 |rho' - rho*| + P2 |theta' - theta*|` (theta in degrees), subject
+//! to the paper's correction constraints `|rho' - rho*| <= k1 |rho - rho*|` and
+//! `|theta' - theta*| <= k2 |theta - theta*|` holding with a stated probability.
+//!
+//! Sample `i` of seed `s` is drawn from its own ChaCha stream (`s`, stream `i`), so
+//! the same seed gives the same target bit for bit on any machine, and samples
+//! drawn in several calls and merged give exactly what one call gives. Noise-free,
+//! every sample is the fix itself and the target is the slot.
+//!
+//! This module knows nothing about rounds, messages or time.
+
+use crate::fix::{solve, Angle, Bearing, FixError, FixRequest, Observation};
+use crate::geometry::{to_polar, wrap_angle_deg, Polar};
+use nalgebra::{Matrix2, Vector2};
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+use std::ops::Range;
+use thiserror::Error;
+
+/// What the target is chosen for.
+#[derive(Debug, Clone)]
+pub struct TargetProblem {
+    /// The fix problem as measured: transmitters (believed positions and their
+    /// covariances), the bearings or angles, the prior and the noise level.
+    pub request: FixRequest,
+    /// The fix solved from `request`: where the UAV believes it is, metres.
+    pub fix_m: Vector2<f64>,
+    /// The UAV's slot, metres, formation frame (origin at the cluster centre).
+    pub slot_m: Vector2<f64>,
+    /// Distance weight `P1`.
+    pub distance_weight: f64,
+    /// Angle weight `P2`.
+    pub angle_weight: f64,
+    /// Distance correction coefficient `k1` in [0, 1].
+    pub k1: f64,
+    /// Angle correction coefficient `k2` in [0, 1].
+    pub k2: f64,
+    /// Probability with which both constraints must hold, in [0, 1].
+    pub constraint_probability: f64,
+}
+
+/// Errors of the target computation.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TargetError {
+    /// A parameter outside its range.
+    #[error("{name} = {value} is out of range: allowed {allowed}")]
+    OutOfRange {
+        /// Parameter.
+        name: &'static str,
+        /// Value given.
+        value: f64,
+        /// Allowed range.
+        allowed: &'static str,
+    },
+    /// No sample could be solved (each re-solve failed).
+    #[error("none of the {drawn} Monte Carlo samples could be solved; first failure: {first}")]
+    NoUsableSample {
+        /// Samples drawn.
+        drawn: usize,
+        /// The first solver failure.
+        first: String,
+    },
+    /// The slot sits at the cluster centre: polar deviations are undefined there.
+    #[error("the slot ({x}, {y}) is at the cluster centre; the centre UAV does not adjust")]
+    SlotAtCentre {
+        /// Slot x, metres.
+        x: f64,
+        /// Slot y, metres.
+        y: f64,
+    },
+    /// Samples of different problems or seeds cannot be merged.
+    #[error("cannot merge samples: {0}")]
+    Merge(String),
+}
+
+/// Samples of where the UAV really is, as offsets from its fix.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampleSet {
+    seed: u64,
+    range: Range<u64>,
+    /// `true position - fix` of every solvable sample, in sample order.
+    offsets_m: Vec<Vector2<f64>>,
+    failed: usize,
+    first_failure: Option<String>,
+}
+
+impl SampleSet {
+    /// Samples drawn (solved or not).
+    pub fn drawn(&self) -> usize {
+        (self.range.end - self.range.start) as usize
+    }
+
+    /// Samples whose re-solve failed (left out of the target).
+    pub fn failed(&self) -> usize {
+        self.failed
+    }
+
+    /// The offsets `true position - fix`, metres.
+    pub fn offsets_m(&self) -> &[Vector2<f64>] {
+        &self.offsets_m
+    }
+
+    /// Appends the samples of `next`, which must continue this set's range.
+    pub fn merge(mut self, next: SampleSet) -> Result<SampleSet, TargetError> {
+        if next.seed != self.seed {
+            return Err(TargetError::Merge(format!(
+                "seeds differ ({} and {})",
+                self.seed, next.seed
+            )));
+        }
+        if next.range.start != self.range.end {
+            return Err(TargetError::Merge(format!(
+                "ranges {:?} and {:?} do not join",
+                self.range, next.range
+            )));
+        }
+        self.range.end = next.range.end;
+        self.offsets_m.extend(next.offsets_m);
+        self.failed += next.failed;
+        if self.first_failure.is_none() {
+            self.first_failure = next.first_failure;
+        }
+        Ok(self)
+    }
+}
+
+/// The chosen endpoint target and what it is expected to achieve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EndpointTarget {
+    /// Where the UAV should fly to, in the frame it believes in, metres.
+    pub target_m: Vector2<f64>,
+    /// The commanded displacement `target - fix`, metres.
+    pub displacement_m: Vector2<f64>,
+    /// Sample mean of the paper's objective after the move.
+    pub expected_cost: f64,
+    /// Fraction of samples for which both correction constraints hold after the move.
+    pub constraint_probability: f64,
+    /// Whether that fraction reaches the required probability; when it cannot, the
+    /// target is the one that maximises it (ties by cost).
+    pub constraint_met: bool,
+    /// Samples used (solvable ones).
+    pub samples: usize,
+    /// Samples whose re-solve failed.
+    pub failed_samples: usize,
+}
+
+/// Draws samples `range` of `seed`: each re-solves the fix with the bearings
+/// perturbed by fresh noise and the transmitters moved by their own uncertainty.
+pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> SampleSet {
+    let sigma = problem.request.options.bearing_stddev_rad.max(0.0);
+    let chol: Vec<Matrix2<f64>> = problem
+        .request
+        .transmitters
+        .iter()
+        .map(|t| cholesky_psd(&t.covariance_m2))
+        .collect();
+    let mut offsets_m = Vec::with_capacity((range.end.saturating_sub(range.start)) as usize);
+    let mut failed = 0;
+    let mut first_failure = None;
+    let mut request = problem.request.clone();
+    request.prior_m = problem.fix_m;
+    for i in range.clone() {
+        let mut rng = ChaCha12Rng::seed_from_u64(seed);
+        rng.set_stream(i);
+        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+        // Transmitters first, then the measurements, in a fixed order: the draw of
+        // sample i depends on nothing but (seed, i).
+        for ((t, orig), l) in request
+            .transmitters
+            .iter_mut()
+            .zip(&problem.request.transmitters)
+            .zip(&chol)
+        {
+            let z = Vector2::new(normal(), normal());
+            t.position_m = orig.position_m + l * z;
+        }
+        match (&mut request.observation, &problem.request.observation) {
+            (Observation::Bearings(now), Observation::Bearings(orig)) => {
+                for (b, o) in now.iter_mut().zip(orig) {
+                    *b = Bearing {
+                        bearing_rad: crate::geometry::wrap_angle_rad(
+                            o.bearing_rad + sigma * normal(),
+                        ),
+                        ..*o
+                    };
+                }
+            }
+            (Observation::Angles(now), Observation::Angles(orig)) => {
+                // An angle is a difference of two bearings: its noise is the
+                // difference of their noises (variance 2 sigma^2).
+                for (a, o) in now.iter_mut().zip(orig) {
+                    let noisy = o.angle_rad + sigma * (normal() - normal());
+                    *a = Angle {
+                        angle_rad: noisy.abs().min(std::f64::consts::PI),
+                        ..*o
+                    };
+                }
+            }
+            _ => {}
+        }
+        match solve(&request) {
+            // The re-solved fix scatters about the fix as the fix scatters about the
+            // truth, so the truth scatters about the fix the other way round.
+            Ok(fix) => offsets_m.push(problem.fix_m - fix.position_m),
+            Err(e) => {
+                failed += 1;
+                if first_failure.is_none() {
+                    first_failure = Some(describe(&e));
+                }
+            }
+        }
+    }
+    SampleSet {
+        seed,
+        range,
+        offsets_m,
+        failed,
+        first_failure,
+    }
+}
+
+/// Draws `samples` samples of `seed` and chooses the target.
+pub fn endpoint_target(
+    problem: &TargetProblem,
+    seed: u64,
+    samples: usize,
+) -> Result<EndpointTarget, TargetError> {
+    validate(problem)?;
+    let set = draw_samples(problem, seed, 0..samples as u64);
+    choose_target(problem, &set)
+}
+
+/// Chooses the target that minimises the sample mean of the paper's objective
+/// subject to the constraints holding with the required probability.
+///
+/// The search is deterministic: it starts from the linearised optimum (the slot
+/// shifted by the median sample offset, radially and along the circle) and refines
+/// it by a compass search in polar coordinates with halving steps, comparing
+/// candidates first by feasibility, then (if feasible) by cost, else by
+/// probability and then cost.
+pub fn choose_target(
+    problem: &TargetProblem,
+    set: &SampleSet,
+) -> Result<EndpointTarget, TargetError> {
+    validate(problem)?;
+    if set.offsets_m.is_empty() {
+        return Err(TargetError::NoUsableSample {
+            drawn: set.drawn(),
+            first: set
+                .first_failure
+                .clone()
+                .unwrap_or_else(|| "no samples were drawn".into()),
+        });
+    }
+    let slot = to_polar(problem.slot_m);
+    let theta_slot_deg = slot.theta_rad.to_degrees();
+    // Each sample's deviation before the move, scaled by the correction coefficients:
+    // the bounds its deviation after the move must respect.
+    let bounds: Vec<(f64, f64)> = set
+        .offsets_m
+        .iter()
+        .map(|e| {
+            let before = to_polar(problem.fix_m + e);
+            (
+                problem.k1 * (before.rho_m - slot.rho_m).abs(),
+                problem.k2 * wrap_angle_deg(before.theta_rad.to_degrees() - theta_slot_deg).abs(),
+            )
+        })
+        .collect();
+    let evaluate = |candidate: Polar| -> Score {
+        let t = candidate.to_cartesian();
+        let mut cost = 0.0;
+        let mut held = 0usize;
+        for (e, &(rho_bound, theta_bound)) in set.offsets_m.iter().zip(&bounds) {
+            let after = to_polar(t + e);
+            let dr = (after.rho_m - slot.rho_m).abs();
+            let dt = wrap_angle_deg(after.theta_rad.to_degrees() - theta_slot_deg).abs();
+            cost += problem.distance_weight * dr + problem.angle_weight * dt;
+            if dr <= rho_bound && dt <= theta_bound {
+                held += 1;
+            }
+        }
+        let n = set.offsets_m.len() as f64;
+        let probability = held as f64 / n;
+        Score {
+            cost: cost / n,
+            probability,
+            feasible: probability >= problem.constraint_probability,
+        }
+    };
+    // Linearised start: radial and tangential components of the offsets at the slot.
+    let radial_dir = Vector2::new(slot.theta_rad.cos(), slot.theta_rad.sin());
+    let tangential_dir = Vector2::new(-radial_dir.y, radial_dir.x);
+    let mut radial: Vec<f64> = set.offsets_m.iter().map(|e| e.dot(&radial_dir)).collect();
+    let mut tangential: Vec<f64> = set
+        .offsets_m
+        .iter()
+        .map(|e| e.dot(&tangential_dir) / slot.rho_m)
+        .collect();
+    let mut best = Polar {
+        rho_m: slot.rho_m - median(&mut radial),
+        theta_rad: slot.theta_rad - median(&mut tangential),
+    };
+    let mut best_score = evaluate(best);
+    let spread_m = set
+        .offsets_m
+        .iter()
+        .map(|e| e.norm())
+        .fold(0.0_f64, f64::max);
+    // Steps from the sample spread down to far below anything a UAV can fly.
+    let mut step_m = spread_m.max(1e-9 * slot.rho_m);
+    let min_step_m = 1e-10 * slot.rho_m.max(1.0);
+    // The cap only guards against a pathological plateau; a search halves its step
+    // about 40 times and moves a few times per step.
+    let mut evaluations_left = 4 * 4096;
+    while step_m > min_step_m && spread_m > 0.0 && evaluations_left > 0 {
+        evaluations_left -= 4;
+        let mut improved = false;
+        for (dr, dt) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+            let candidate = Polar {
+                rho_m: best.rho_m + dr * step_m,
+                theta_rad: best.theta_rad + dt * step_m / slot.rho_m,
+            };
+            let score = evaluate(candidate);
+            if score.better_than(&best_score) {
+                best = candidate;
+                best_score = score;
+                improved = true;
+            }
+        }
+        if !improved {
+            step_m *= 0.5;
+        }
+    }
+    // With no spread at all (noise-free) the start is the slot itself: return the
+    // slot's own coordinates rather than a polar round trip of them.
+    let target_m = if spread_m == 0.0 {
+        problem.slot_m
+    } else {
+        best.to_cartesian()
+    };
+    Ok(EndpointTarget {
+        target_m,
+        displacement_m: target_m - problem.fix_m,
+        expected_cost: best_score.cost,
+        constraint_probability: best_score.probability,
+        constraint_met: best_score.feasible,
+        samples: set.offsets_m.len(),
+        failed_samples: set.failed,
+    })
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Score {
+    cost: f64,
+    probability: f64,
+    feasible: bool,
+}
+
+impl Score {
+    fn better_than(&self, other: &Score) -> bool {
+        match (self.feasible, other.feasible) {
+            (true, false) => true,
+            (false, true) => false,
+            (true, true) => self.cost < other.cost,
+            (false, false) => {
+                self.probability > other.probability
+                    || (self.probability == other.probability && self.cost < other.cost)
+            }
+        }
+    }
+}
+
+fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
+    let unit = |name: &'static str, value: f64| {
+        if (0.0..=1.0).contains(&value) {
+            Ok(())
+        } else {
+            Err(TargetError::OutOfRange {
+                name,
+                value,
+                allowed: "[0, 1]",
+            })
+        }
+    };
+    unit("k1", problem.k1)?;
+    unit("k2", problem.k2)?;
+    unit("constraint_probability", problem.constraint_probability)?;
+    unit("distance_weight", problem.distance_weight)?;
+    unit("angle_weight", problem.angle_weight)?;
+    for (name, v) in [
+        ("fix x", problem.fix_m.x),
+        ("fix y", problem.fix_m.y),
+        ("slot x", problem.slot_m.x),
+        ("slot y", problem.slot_m.y),
+    ] {
+        if !v.is_finite() {
+            return Err(TargetError::OutOfRange {
+                name,
+                value: v,
+                allowed: "finite",
+            });
+        }
+    }
+    if problem.slot_m.norm() == 0.0 {
+        return Err(TargetError::SlotAtCentre {
+            x: problem.slot_m.x,
+            y: problem.slot_m.y,
+        });
+    }
+    Ok(())
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
+}
+
+/// Lower-triangular `L` with `L L^T = c` for a positive semi-definite 2x2 `c`
+/// (zero where `c` is zero, so exact transmitters stay exact).
+fn cholesky_psd(c: &Matrix2<f64>) -> Matrix2<f64> {
+    let a = c[(0, 0)].max(0.0);
+    let l00 = a.sqrt();
+    let l10 = if l00 > 0.0 { c[(1, 0)] / l00 } else { 0.0 };
+    let l11 = (c[(1, 1)] - l10 * l10).max(0.0).sqrt();
+    Matrix2::new(l00, 0.0, l10, l11)
+}
+
+fn describe(e: &FixError) -> String {
+    e.to_string()
+}

@@ -1,0 +1,170 @@
+//! Monte Carlo endpoint targets: the slot when nothing is uncertain, bit-for-bit
+//! replay with a seed, and the same answer however the samples are split.
+
+use formation_keeping::fix::{
+    solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter,
+};
+use formation_keeping::geometry::{Cluster, Polar};
+use formation_keeping::monte_carlo::{
+    choose_target, draw_samples, endpoint_target, TargetError, TargetProblem,
+};
+use nalgebra::{Matrix2, Vector2};
+
+/// FY02 displaced to (98 m, 40.10 deg), hearing FY00, FY01, FY05 (slots), heading 0.4 rad.
+fn problem(sigma_rad: f64, transmitter_sigma_m: f64) -> TargetProblem {
+    let cluster = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let truth = Polar::from_deg(98.0, 40.10).to_cartesian();
+    let heading = 0.4;
+    let transmitters: Vec<Transmitter> = [0u16, 1, 5]
+        .iter()
+        .map(|&id| Transmitter {
+            id,
+            position_m: cluster.slot(id).unwrap().position_m,
+            covariance_m2: if id == 5 {
+                Matrix2::identity() * transmitter_sigma_m.powi(2)
+            } else {
+                Matrix2::zeros()
+            },
+        })
+        .collect();
+    let bearings = transmitters
+        .iter()
+        .map(|t| {
+            let d = t.position_m - truth;
+            let b = d.y.atan2(d.x) - heading;
+            Bearing {
+                source: Source::Known(t.id),
+                bearing_rad: b.sin().atan2(b.cos()),
+            }
+        })
+        .collect();
+    let request = FixRequest {
+        transmitters,
+        observation: Observation::Bearings(bearings),
+        prior_m: cluster.slot(2).unwrap().position_m,
+        receiver_id: Some(2),
+        options: FixOptions {
+            bearing_stddev_rad: sigma_rad,
+            ..FixOptions::default()
+        },
+    };
+    let fix = solve(&request).unwrap();
+    TargetProblem {
+        request,
+        fix_m: fix.position_m,
+        slot_m: cluster.slot(2).unwrap().position_m,
+        distance_weight: 0.9438,
+        angle_weight: 0.0562,
+        k1: 0.5,
+        k2: 1.0,
+        constraint_probability: 0.9,
+    }
+}
+
+#[test]
+fn noise_free_target_is_the_slot() {
+    let p = problem(0.0, 0.0);
+    for samples in [1, 100] {
+        let t = endpoint_target(&p, 11, samples).unwrap();
+        assert!(
+            (t.target_m - p.slot_m).norm() < 1e-9,
+            "{:?}",
+            t.target_m - p.slot_m
+        );
+        assert_eq!(t.samples, samples);
+        assert_eq!(t.constraint_probability, 1.0);
+        assert!(t.constraint_met);
+        assert!(t.expected_cost < 1e-9);
+        assert!((t.displacement_m - (p.slot_m - p.fix_m)).norm() < 1e-12);
+    }
+}
+
+#[test]
+fn same_seed_gives_the_same_target_bit_for_bit() {
+    let p = problem(0.1f64.to_radians(), 0.5);
+    let a = endpoint_target(&p, 42, 2000).unwrap();
+    let b = endpoint_target(&p, 42, 2000).unwrap();
+    assert_eq!(a.target_m.x.to_bits(), b.target_m.x.to_bits());
+    assert_eq!(a.target_m.y.to_bits(), b.target_m.y.to_bits());
+    assert_eq!(a, b);
+    let c = endpoint_target(&p, 43, 2000).unwrap();
+    assert_ne!(a.target_m, c.target_m, "another seed draws other samples");
+}
+
+#[test]
+fn splitting_the_samples_over_two_calls_changes_nothing() {
+    let p = problem(0.1f64.to_radians(), 0.5);
+    let whole = draw_samples(&p, 9, 0..1000);
+    let first = draw_samples(&p, 9, 0..371);
+    let second = draw_samples(&p, 9, 371..1000);
+    let joined = first.merge(second).unwrap();
+    assert_eq!(joined, whole);
+    assert_eq!(
+        choose_target(&p, &joined).unwrap(),
+        choose_target(&p, &whole).unwrap()
+    );
+    // Ranges that do not join, or other seeds, are refused.
+    assert!(draw_samples(&p, 9, 0..10)
+        .merge(draw_samples(&p, 9, 11..20))
+        .is_err());
+    assert!(draw_samples(&p, 9, 0..10)
+        .merge(draw_samples(&p, 8, 10..20))
+        .is_err());
+}
+
+#[test]
+fn samples_scatter_like_the_fix_covariance() {
+    // The bootstrap offsets should have the covariance the fix reports.
+    let p = problem(0.05f64.to_radians(), 0.0);
+    let fix = solve(&p.request).unwrap();
+    let set = draw_samples(&p, 5, 0..4000);
+    let n = set.offsets_m().len() as f64;
+    let mean: Vector2<f64> = set.offsets_m().iter().sum::<Vector2<f64>>() / n;
+    let cov = set
+        .offsets_m()
+        .iter()
+        .map(|e| (e - mean) * (e - mean).transpose())
+        .sum::<Matrix2<f64>>()
+        / n;
+    let ratio = cov.trace() / fix.covariance_m2.trace();
+    assert!(
+        (0.9..1.1).contains(&ratio),
+        "sample trace / reported trace = {ratio}"
+    );
+}
+
+#[test]
+fn noisy_target_is_near_the_slot_and_reports_cost_and_probability() {
+    let p = problem(0.1f64.to_radians(), 0.5);
+    let t = endpoint_target(&p, 3, 3000).unwrap();
+    let fix = solve(&p.request).unwrap();
+    // The target differs from the slot only by the sample scatter's median offset.
+    assert!((t.target_m - p.slot_m).norm() < 3.0 * fix.covariance_m2.trace().sqrt() + 0.5);
+    assert!((0.0..=1.0).contains(&t.constraint_probability));
+    assert!(t.expected_cost > 0.0 && t.expected_cost.is_finite());
+    assert_eq!(t.samples + t.failed_samples, 3000);
+    // The chosen target is no worse than flying to the slot itself.
+    let at_slot = {
+        let mut q = p.clone();
+        q.constraint_probability = 0.0;
+        endpoint_target(&q, 3, 3000).unwrap()
+    };
+    assert!(t.expected_cost <= at_slot.expected_cost + 1e-9 || t.constraint_met);
+}
+
+#[test]
+fn out_of_range_parameters_are_named() {
+    let mut p = problem(0.0, 0.0);
+    p.k1 = 1.5;
+    let e = endpoint_target(&p, 0, 10).unwrap_err();
+    assert!(
+        matches!(e, TargetError::OutOfRange { name: "k1", .. }),
+        "{e}"
+    );
+    let mut p = problem(0.0, 0.0);
+    p.slot_m = Vector2::zeros();
+    assert!(matches!(
+        endpoint_target(&p, 0, 10),
+        Err(TargetError::SlotAtCentre { .. })
+    ));
+}
