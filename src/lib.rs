@@ -21,11 +21,13 @@
 //! randomness and time are arguments.
 
 pub mod assignment;
+pub mod cli;
 pub mod config;
 pub mod fix;
 pub mod geometry;
 pub mod monte_carlo;
 pub mod params;
+pub mod simulation;
 pub mod trajectory;
 pub mod weights;
 

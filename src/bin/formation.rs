@@ -1,0 +1,120 @@
+//! `formation`: offline planning, checks and (later) echoing for formation_keeping.
+//!
+//! A thin shell over `formation_keeping::cli`: parse flags, open files, call, report.
+
+use clap::{Parser, Subcommand};
+use formation_keeping::cli::{
+    plan_config, run_fix, run_plan, run_trajectory, CliError, PlanOverrides,
+};
+use std::io::{self, BufWriter};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "formation",
+    version,
+    about = "Formation keeping with passive (bearing-only) positioning: offline tools"
+)]
+struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Passive position fixes: JSON Lines requests on stdin, one JSON response per line on stdout.
+    ///
+    /// Request: {"transmitters":[{"id":0,"x":0.0,"y":0.0,"sigma_m":0.0},...],
+    /// "bearings":[{"id":0,"rad":1.2},...] (id null: number not told) or
+    /// "angles":[{"a":0,"b":1,"rad":0.7},...] (a string names an unknown transmitter),
+    /// "sigma_rad":0.0017, "prior":{"x":76.6,"y":64.3}, optional "receiver_id", "max_iterations"}.
+    /// Response: {"status":"ok","x","y","heading","covariance","rms_residual","gdop","iterations","ids"}
+    /// or {"status":"degenerate"|"insufficient"|"invalid_input"|"not_converged"|"ambiguous","error":...}.
+    Fix,
+    /// Minimum-jerk quintic through waypoints: one JSON request on stdin, the plan on stdout.
+    ///
+    /// Request: {"times":[...],"waypoints":[[x,y],...],"start_velocity":[vx,vy],
+    /// "end_velocity":[vx,vy],"rate_hz":50} (2 or 3 dimensions; velocities default to zero).
+    Trajectory,
+    /// Round-by-round simulation of the formation (default data: CUMCM 1(3), Table A1).
+    Plan {
+        /// ROS 2 parameter YAML file describing the formation (see config/).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Number of rounds.
+        #[arg(long, value_name = "N")]
+        rounds: Option<usize>,
+        /// Bearing noise, 1-sigma, degrees.
+        #[arg(long = "noise-deg", value_name = "S")]
+        noise_deg: Option<f64>,
+        /// Seed of every random draw.
+        #[arg(long, value_name = "K")]
+        seed: Option<u64>,
+        /// Scheme: paper.
+        #[arg(long, value_name = "NAME")]
+        scheme: Option<String>,
+        /// JSON Lines output: one object per round, then {"summary":...}.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let (name, result) = match args.command {
+        Command::Fix => (
+            "fix",
+            run_fix(io::stdin().lock(), BufWriter::new(io::stdout().lock())).map(|_| ()),
+        ),
+        Command::Trajectory => (
+            "trajectory",
+            run_trajectory(io::stdin().lock(), BufWriter::new(io::stdout().lock())),
+        ),
+        Command::Plan {
+            config,
+            rounds,
+            noise_deg,
+            seed,
+            scheme,
+            json,
+        } => (
+            "plan",
+            plan(
+                config,
+                PlanOverrides {
+                    rounds,
+                    noise_deg,
+                    seed,
+                    scheme,
+                },
+                json,
+            ),
+        ),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        // A closed pipe (`formation plan | head`) is the reader's choice, not a failure.
+        Err(CliError::Io(e)) if e.kind() == io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("formation {name}: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn plan(config: Option<PathBuf>, overrides: PlanOverrides, json: bool) -> Result<(), CliError> {
+    let text = match &config {
+        Some(path) => Some(
+            std::fs::read_to_string(path)
+                .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?,
+        ),
+        None => None,
+    };
+    let name = config
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    let cfg = plan_config(text.as_deref().map(|t| (t, name.as_str())), &overrides)?;
+    run_plan(cfg, json, BufWriter::new(io::stdout().lock()))
+}

@@ -1,0 +1,215 @@
+//! The `formation` tool as a user runs it: a process, stdin, stdout, exit code.
+
+use serde_json::Value;
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+fn formation(args: &[&str], stdin: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the formation binary starts");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
+}
+
+fn json_lines(out: &Output) -> Vec<Value> {
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect()
+}
+
+/// Bearings a receiver at `p` with heading `psi` measures to `(id, x, y)` transmitters.
+fn bearings(p: (f64, f64), psi: f64, tx: &[(u16, f64, f64)]) -> Vec<f64> {
+    tx.iter()
+        .map(|&(_, x, y)| {
+            let b = (y - p.1).atan2(x - p.0) - psi;
+            b.sin().atan2(b.cos())
+        })
+        .collect()
+}
+
+fn polar(rho: f64, deg: f64) -> (f64, f64) {
+    (rho * deg.to_radians().cos(), rho * deg.to_radians().sin())
+}
+
+#[test]
+fn fix_answers_every_line_and_survives_a_malformed_one() {
+    let fy01 = polar(100.0, 0.0);
+    let fy05 = polar(100.0, 160.0);
+    let tx = [(0u16, 0.0, 0.0), (1, fy01.0, fy01.1), (5, fy05.0, fy05.1)];
+    let truth = polar(98.0, 40.10);
+    let b = bearings(truth, 0.3, &tx);
+    let transmitters = r#"[{"id":0,"x":0.0,"y":0.0},{"id":1,"x":100.0,"y":0.0},{"id":5,"x":-93.96926207859083,"y":34.20201433256688}]"#;
+    let signed = format!(
+        r#"{{"transmitters":{transmitters},"bearings":[{{"id":0,"rad":{}}},{{"id":1,"rad":{}}},{{"id":5,"rad":{}}}],"sigma_rad":0.0,"prior":{{"x":76.6,"y":64.3}}}}"#,
+        b[0], b[1], b[2]
+    );
+    let angle = |i: usize, j: usize| {
+        let d = b[i] - b[j];
+        d.sin().atan2(d.cos()).abs()
+    };
+    let unsigned = format!(
+        r#"{{"transmitters":{transmitters},"angles":[{{"a":0,"b":1,"rad":{}}},{{"a":0,"b":5,"rad":{}}},{{"a":1,"b":5,"rad":{}}}],"prior":{{"x":76.6,"y":64.3}}}}"#,
+        angle(0, 1),
+        angle(0, 2),
+        angle(1, 2)
+    );
+    let input = format!("{signed}\nthis is not json\n\n{unsigned}\n{{\"transmitters\":[]}}\n");
+    let out = formation(&["fix"], &input);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json_lines(&out);
+    assert_eq!(r.len(), 4, "one response per non-blank line");
+    assert_eq!(r[0]["status"], "ok", "{}", r[0]);
+    assert!((r[0]["x"].as_f64().unwrap() - truth.0).abs() < 1e-6);
+    assert!((r[0]["y"].as_f64().unwrap() - truth.1).abs() < 1e-6);
+    assert!((r[0]["heading"].as_f64().unwrap() - 0.3).abs() < 1e-9);
+    assert_eq!(r[0]["ids"], serde_json::json!([0, 1, 5]));
+    assert_eq!(r[0]["covariance"].as_array().unwrap().len(), 4);
+    assert_eq!(r[1]["status"], "invalid_input");
+    assert!(r[1]["error"].as_str().unwrap().len() > 5);
+    assert_eq!(r[2]["status"], "ok", "{}", r[2]);
+    assert!(
+        r[2]["heading"].is_null(),
+        "unsigned angles carry no heading"
+    );
+    assert!((r[2]["x"].as_f64().unwrap() - truth.0).abs() < 1e-6);
+    assert_eq!(r[3]["status"], "invalid_input");
+}
+
+#[test]
+fn fix_reports_statuses_by_name() {
+    // Two bearings cannot fix three unknowns.
+    let insufficient = r#"{"transmitters":[{"id":0,"x":0,"y":0},{"id":1,"x":100,"y":0}],"bearings":[{"id":0,"rad":1.0},{"id":1,"rad":2.0}],"prior":{"x":50,"y":50}}"#;
+    // A bearing from a transmitter nobody listed.
+    let unknown = r#"{"transmitters":[{"id":0,"x":0,"y":0},{"id":1,"x":100,"y":0},{"id":2,"x":0,"y":100}],"bearings":[{"id":0,"rad":1.0},{"id":1,"rad":2.0},{"id":7,"rad":3.0}],"prior":{"x":50,"y":50}}"#;
+    let nan = r#"{"transmitters":[{"id":0,"x":0,"y":0},{"id":1,"x":100,"y":0},{"id":2,"x":0,"y":100}],"bearings":[{"id":0,"rad":1.0},{"id":1,"rad":2.0},{"id":2,"rad":3.0}],"sigma_rad":-1.0,"prior":{"x":50,"y":50}}"#;
+    let out = formation(&["fix"], &format!("{insufficient}\n{unknown}\n{nan}\n"));
+    let r = json_lines(&out);
+    assert_eq!(r[0]["status"], "insufficient", "{}", r[0]);
+    assert_eq!(r[1]["status"], "invalid_input", "{}", r[1]);
+    assert!(r[1]["error"].as_str().unwrap().contains('7'), "{}", r[1]);
+    assert_eq!(r[2]["status"], "invalid_input", "{}", r[2]);
+}
+
+#[test]
+fn trajectory_plans_samples_and_reports_limits() {
+    let out = formation(
+        &["trajectory"],
+        r#"{"times":[0,2,4.05],"waypoints":[[0,0],[10,5],[20,0]],"start_velocity":[1,0],"end_velocity":[1,0],"rate_hz":10}"#,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = &json_lines(&out)[0];
+    let segments = v["segments"].as_array().unwrap();
+    assert_eq!(segments.len(), 2);
+    assert_eq!(segments[1]["t0"], 2.0);
+    let coefficients = segments[0]["coefficients"].as_array().unwrap();
+    assert_eq!(coefficients.len(), 2, "one row per axis");
+    assert_eq!(coefficients[0].as_array().unwrap().len(), 6);
+    let samples = v["samples"].as_array().unwrap();
+    assert_eq!(samples.first().unwrap()["t"], 0.0);
+    assert_eq!(
+        samples.last().unwrap()["t"],
+        4.05,
+        "the arrival time is the last sample"
+    );
+    assert_eq!(samples.len(), 42, "0.0, 0.1, ..., 4.0 and the arrival 4.05");
+    let last = samples.last().unwrap();
+    assert!((last["p"][0].as_f64().unwrap() - 20.0).abs() < 1e-9);
+    assert!((last["v"][0].as_f64().unwrap() - 1.0).abs() < 1e-9);
+    assert!(v["max_speed"].as_f64().unwrap() >= 1.0);
+    assert!(v["max_accel"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn trajectory_rejects_bad_input_with_a_reason() {
+    let out = formation(
+        &["trajectory"],
+        r#"{"times":[0,0],"waypoints":[[0,0],[1,1]]}"#,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!String::from_utf8_lossy(&out.stderr).is_empty());
+}
+
+#[test]
+fn plan_json_has_the_promised_fields_and_a_summary() {
+    let out = formation(&["plan", "--json", "--rounds", "3"], "");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines = json_lines(&out);
+    assert_eq!(lines.len(), 4, "three rounds and a summary");
+    for (k, l) in lines[..3].iter().enumerate() {
+        assert_eq!(l["round"], k as u64 + 1);
+        for field in [
+            "transmitters",
+            "max_radial_error_m",
+            "max_angular_error_deg",
+            "rms_position_error_m",
+            "max_position_error_m",
+        ] {
+            assert!(!l[field].is_null(), "round {k} lacks {field}: {l}");
+        }
+        let tx = l["transmitters"].as_array().unwrap();
+        assert_eq!(tx[0], 0, "FY00 always transmits");
+        assert!(tx.len() <= 4, "FY00 and at most K = 3 ring UAVs");
+    }
+    let s = &lines[3]["summary"];
+    assert_eq!(s["rounds"], 3);
+    assert_eq!(s["scheme"], "paper");
+    assert!(
+        s["final"]["rms_position_error_m"].as_f64().unwrap()
+            < s["initial"]["rms_position_error_m"].as_f64().unwrap()
+    );
+}
+
+#[test]
+fn plan_flags_are_validated_as_the_parameters_they_set() {
+    let out = formation(&["plan", "--noise-deg=-1"], "");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("simulation.bearing_noise_deg") && err.contains("-1"),
+        "{err}"
+    );
+    let out = formation(&["plan", "--scheme", "nope"], "");
+    assert_eq!(out.status.code(), Some(2));
+    let out = formation(&["plan", "--config", "/nonexistent.yaml"], "");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.yaml"));
+}
+
+#[test]
+fn every_command_has_help() {
+    for cmd in [
+        vec!["--help"],
+        vec!["fix", "--help"],
+        vec!["trajectory", "--help"],
+        vec!["plan", "--help"],
+    ] {
+        let out = formation(&cmd, "");
+        assert!(out.status.success(), "{cmd:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stdout).contains("Usage"),
+            "{cmd:?}"
+        );
+    }
+}
