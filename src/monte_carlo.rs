@@ -15,8 +15,8 @@
 //!
 //! This module knows nothing about rounds, messages or time.
 
-use crate::fix::{solve, Angle, Bearing, FixError, FixRequest, Observation};
-use crate::geometry::{to_polar, wrap_angle_deg, Polar};
+use crate::fix::{solve, Angle, Bearing, FixRequest, Observation};
+use crate::geometry::{to_polar, wrap_angle_deg, wrap_angle_rad, Polar};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -25,13 +25,28 @@ use serde::Serialize;
 use std::ops::Range;
 use thiserror::Error;
 
+/// Where the samples of the UAV's true position come from.
+#[derive(Debug, Clone)]
+pub enum SampleSource {
+    /// Re-solve the fix problem as measured (transmitters with their believed
+    /// positions and covariances, the bearings or angles, the noise level) with
+    /// fresh noise and fresh transmitter errors: a parametric bootstrap for a UAV
+    /// that fixes itself alone.
+    Resolve(FixRequest),
+    /// A Gaussian about the estimate with this covariance, metres squared: for an
+    /// estimate that already carries its uncertainty (the pooled estimator).
+    Gaussian {
+        /// Covariance of the position estimate, m^2 (positive semi-definite).
+        covariance_m2: Matrix2<f64>,
+    },
+}
+
 /// What the target is chosen for.
 #[derive(Debug, Clone)]
 pub struct TargetProblem {
-    /// The fix problem as measured: transmitters (believed positions and their
-    /// covariances), the bearings or angles, the prior and the noise level.
-    pub request: FixRequest,
-    /// The fix solved from `request`: where the UAV believes it is, metres.
+    /// Where the samples come from.
+    pub source: SampleSource,
+    /// Where the UAV believes it is (its fix or estimate), metres.
     pub fix_m: Vector2<f64>,
     /// The UAV's slot, metres, formation frame (origin at the cluster centre).
     pub slot_m: Vector2<f64>,
@@ -143,8 +158,9 @@ pub struct EndpointTarget {
     pub expected_cost: f64,
     /// Fraction of samples for which both correction constraints hold after the move.
     pub constraint_probability: f64,
-    /// Whether that fraction reaches the required probability; when it cannot, the
-    /// target is the one that maximises it (ties by cost).
+    /// Whether that fraction reaches the required probability. When no target near
+    /// the cost optimum reaches it (the UAV is already within its own uncertainty
+    /// of its slot), the target is the cost optimum and this is false.
     pub constraint_met: bool,
     /// Samples used (solvable ones).
     pub samples: usize,
@@ -152,68 +168,79 @@ pub struct EndpointTarget {
     pub failed_samples: usize,
 }
 
-/// Draws samples `range` of `seed`: each re-solves the fix with the bearings
-/// perturbed by fresh noise and the transmitters moved by their own uncertainty.
+/// Draws samples `range` of `seed` from the problem's sample source.
 pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> SampleSet {
-    let sigma = problem.request.options.bearing_stddev_rad.max(0.0);
-    let chol: Vec<Matrix2<f64>> = problem
-        .request
-        .transmitters
-        .iter()
-        .map(|t| cholesky_psd(&t.covariance_m2))
-        .collect();
     let mut offsets_m = Vec::with_capacity((range.end.saturating_sub(range.start)) as usize);
     let mut failed = 0;
     let mut first_failure = None;
-    let mut request = problem.request.clone();
-    request.prior_m = problem.fix_m;
-    for i in range.clone() {
-        let mut rng = ChaCha12Rng::seed_from_u64(seed);
-        rng.set_stream(i);
-        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
-        // Transmitters first, then the measurements, in a fixed order: the draw of
-        // sample i depends on nothing but (seed, i).
-        for ((t, orig), l) in request
-            .transmitters
-            .iter_mut()
-            .zip(&problem.request.transmitters)
-            .zip(&chol)
-        {
-            let z = Vector2::new(normal(), normal());
-            t.position_m = orig.position_m + l * z;
-        }
-        match (&mut request.observation, &problem.request.observation) {
-            (Observation::Bearings(now), Observation::Bearings(orig)) => {
-                for (b, o) in now.iter_mut().zip(orig) {
-                    *b = Bearing {
-                        bearing_rad: crate::geometry::wrap_angle_rad(
-                            o.bearing_rad + sigma * normal(),
-                        ),
-                        ..*o
-                    };
-                }
+    match &problem.source {
+        SampleSource::Gaussian { covariance_m2 } => {
+            let l = cholesky_psd(covariance_m2);
+            for i in range.clone() {
+                let mut rng = sample_rng(seed, i);
+                let z = Vector2::new(
+                    StandardNormal.sample(&mut rng),
+                    StandardNormal.sample(&mut rng),
+                );
+                offsets_m.push(l * z);
             }
-            (Observation::Angles(now), Observation::Angles(orig)) => {
-                // An angle is a difference of two bearings: its noise is the
-                // difference of their noises (variance 2 sigma^2).
-                for (a, o) in now.iter_mut().zip(orig) {
-                    let noisy = o.angle_rad + sigma * (normal() - normal());
-                    *a = Angle {
-                        angle_rad: noisy.abs().min(std::f64::consts::PI),
-                        ..*o
-                    };
-                }
-            }
-            _ => {}
         }
-        match solve(&request) {
-            // The re-solved fix scatters about the fix as the fix scatters about the
-            // truth, so the truth scatters about the fix the other way round.
-            Ok(fix) => offsets_m.push(problem.fix_m - fix.position_m),
-            Err(e) => {
-                failed += 1;
-                if first_failure.is_none() {
-                    first_failure = Some(describe(&e));
+        SampleSource::Resolve(original) => {
+            let sigma = original.options.bearing_stddev_rad.max(0.0);
+            let chol: Vec<Matrix2<f64>> = original
+                .transmitters
+                .iter()
+                .map(|t| cholesky_psd(&t.covariance_m2))
+                .collect();
+            let mut request = original.clone();
+            request.prior_m = problem.fix_m;
+            for i in range.clone() {
+                let mut rng = sample_rng(seed, i);
+                let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+                // Transmitters first, then the measurements, in a fixed order: the
+                // draw of sample i depends on nothing but (seed, i).
+                for ((t, orig), l) in request
+                    .transmitters
+                    .iter_mut()
+                    .zip(&original.transmitters)
+                    .zip(&chol)
+                {
+                    let z = Vector2::new(normal(), normal());
+                    t.position_m = orig.position_m + l * z;
+                }
+                match (&mut request.observation, &original.observation) {
+                    (Observation::Bearings(now), Observation::Bearings(orig)) => {
+                        for (b, o) in now.iter_mut().zip(orig) {
+                            *b = Bearing {
+                                bearing_rad: wrap_angle_rad(o.bearing_rad + sigma * normal()),
+                                ..*o
+                            };
+                        }
+                    }
+                    (Observation::Angles(now), Observation::Angles(orig)) => {
+                        // An angle is a difference of two bearings: its noise is the
+                        // difference of their noises (variance 2 sigma^2).
+                        for (a, o) in now.iter_mut().zip(orig) {
+                            let noisy = o.angle_rad + sigma * (normal() - normal());
+                            *a = Angle {
+                                angle_rad: noisy.abs().min(std::f64::consts::PI),
+                                ..*o
+                            };
+                        }
+                    }
+                    _ => {}
+                }
+                match solve(&request) {
+                    // The re-solved fix scatters about the fix as the fix scatters
+                    // about the truth, so the truth scatters about the fix the other
+                    // way round.
+                    Ok(fix) => offsets_m.push(problem.fix_m - fix.position_m),
+                    Err(e) => {
+                        failed += 1;
+                        if first_failure.is_none() {
+                            first_failure = Some(e.to_string());
+                        }
+                    }
                 }
             }
         }
@@ -225,6 +252,14 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
         failed,
         first_failure,
     }
+}
+
+/// Sample `i` of `seed`: its own ChaCha stream, so that samples can be drawn in
+/// any split and in any order.
+fn sample_rng(seed: u64, i: u64) -> ChaCha12Rng {
+    let mut rng = ChaCha12Rng::seed_from_u64(seed);
+    rng.set_stream(i);
+    rng
 }
 
 /// Draws `samples` samples of `seed` and chooses the target.
@@ -244,8 +279,7 @@ pub fn endpoint_target(
 /// The search is deterministic: it starts from the linearised optimum (the slot
 /// shifted by the median sample offset, radially and along the circle) and refines
 /// it by a compass search in polar coordinates with halving steps, comparing
-/// candidates first by feasibility, then (if feasible) by cost, else by
-/// probability and then cost.
+/// candidates first by feasibility, then by cost.
 pub fn choose_target(
     problem: &TargetProblem,
     set: &SampleSet,
@@ -371,10 +405,11 @@ impl Score {
             (true, false) => true,
             (false, true) => false,
             (true, true) => self.cost < other.cost,
-            (false, false) => {
-                self.probability > other.probability
-                    || (self.probability == other.probability && self.cost < other.cost)
-            }
+            // Neither holds the constraints with the required probability: the UAV
+            // is within its own uncertainty of its slot, where no move can promise
+            // to halve a deviation nobody knows. Chasing probability there would
+            // push the target off the slot; the cost optimum is the honest answer.
+            (false, false) => self.cost < other.cost,
         }
     }
 }
@@ -440,8 +475,4 @@ fn cholesky_psd(c: &Matrix2<f64>) -> Matrix2<f64> {
     let l10 = if l00 > 0.0 { c[(1, 0)] / l00 } else { 0.0 };
     let l11 = (c[(1, 1)] - l10 * l10).max(0.0).sqrt();
     Matrix2::new(l00, 0.0, l10, l11)
-}
-
-fn describe(e: &FixError) -> String {
-    e.to_string()
 }

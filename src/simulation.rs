@@ -26,7 +26,7 @@ use crate::assignment::{assign, AssignmentProblem, RingUav};
 use crate::config::PlanConfig;
 use crate::fix::{solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{to_polar, wrap_angle_deg, wrap_angle_rad, Cluster, Formation, UavId};
-use crate::monte_carlo::{endpoint_target, TargetProblem};
+use crate::monte_carlo::{endpoint_target, SampleSource, TargetProblem};
 use crate::weights::{deviation_factors, weights};
 use nalgebra::{Matrix2, Vector2};
 use rand::{Rng, SeedableRng};
@@ -341,7 +341,7 @@ impl Simulation {
             .map(|s| s.position_m)
             .unwrap_or_default();
         let problem = TargetProblem {
-            request,
+            source: SampleSource::Resolve(request),
             fix_m: fix.position_m,
             slot_m: slot,
             distance_weight,

@@ -6,7 +6,7 @@ use formation_keeping::fix::{
 };
 use formation_keeping::geometry::{Cluster, Polar};
 use formation_keeping::monte_carlo::{
-    choose_target, draw_samples, endpoint_target, TargetError, TargetProblem,
+    choose_target, draw_samples, endpoint_target, SampleSource, TargetError, TargetProblem,
 };
 use nalgebra::{Matrix2, Vector2};
 
@@ -50,7 +50,7 @@ fn problem(sigma_rad: f64, transmitter_sigma_m: f64) -> TargetProblem {
     };
     let fix = solve(&request).unwrap();
     TargetProblem {
-        request,
+        source: SampleSource::Resolve(request),
         fix_m: fix.position_m,
         slot_m: cluster.slot(2).unwrap().position_m,
         distance_weight: 0.9438,
@@ -58,6 +58,13 @@ fn problem(sigma_rad: f64, transmitter_sigma_m: f64) -> TargetProblem {
         k1: 0.5,
         k2: 1.0,
         constraint_probability: 0.9,
+    }
+}
+
+fn request_of(p: &TargetProblem) -> &FixRequest {
+    match &p.source {
+        SampleSource::Resolve(r) => r,
+        SampleSource::Gaussian { .. } => unreachable!("these problems re-solve"),
     }
 }
 
@@ -116,7 +123,7 @@ fn splitting_the_samples_over_two_calls_changes_nothing() {
 fn samples_scatter_like_the_fix_covariance() {
     // The bootstrap offsets should have the covariance the fix reports.
     let p = problem(0.05f64.to_radians(), 0.0);
-    let fix = solve(&p.request).unwrap();
+    let fix = solve(request_of(&p)).unwrap();
     let set = draw_samples(&p, 5, 0..4000);
     let n = set.offsets_m().len() as f64;
     let mean: Vector2<f64> = set.offsets_m().iter().sum::<Vector2<f64>>() / n;
@@ -137,7 +144,7 @@ fn samples_scatter_like_the_fix_covariance() {
 fn noisy_target_is_near_the_slot_and_reports_cost_and_probability() {
     let p = problem(0.1f64.to_radians(), 0.5);
     let t = endpoint_target(&p, 3, 3000).unwrap();
-    let fix = solve(&p.request).unwrap();
+    let fix = solve(request_of(&p)).unwrap();
     // The target differs from the slot only by the sample scatter's median offset.
     assert!((t.target_m - p.slot_m).norm() < 3.0 * fix.covariance_m2.trace().sqrt() + 0.5);
     assert!((0.0..=1.0).contains(&t.constraint_probability));
@@ -167,4 +174,50 @@ fn out_of_range_parameters_are_named() {
         endpoint_target(&p, 0, 10),
         Err(TargetError::SlotAtCentre { .. })
     ));
+}
+
+#[test]
+fn gaussian_samples_replay_split_and_scatter_with_their_covariance() {
+    let mut p = problem(0.0, 0.0);
+    let covariance = Matrix2::new(0.04, 0.01, 0.01, 0.09);
+    p.source = SampleSource::Gaussian {
+        covariance_m2: covariance,
+    };
+    let whole = draw_samples(&p, 4, 0..5000);
+    let joined = draw_samples(&p, 4, 0..1234)
+        .merge(draw_samples(&p, 4, 1234..5000))
+        .unwrap();
+    assert_eq!(whole, joined);
+    let n = whole.offsets_m().len() as f64;
+    let cov = whole
+        .offsets_m()
+        .iter()
+        .map(|e| e * e.transpose())
+        .sum::<Matrix2<f64>>()
+        / n;
+    assert!((cov - covariance).abs().max() < 0.01, "{cov}");
+    // A zero covariance is a known position: the target is the slot.
+    p.source = SampleSource::Gaussian {
+        covariance_m2: Matrix2::zeros(),
+    };
+    let t = endpoint_target(&p, 4, 10).unwrap();
+    assert!((t.target_m - p.slot_m).norm() < 1e-9);
+}
+
+#[test]
+fn a_uav_within_its_uncertainty_of_its_slot_is_sent_to_the_slot_not_away() {
+    // Already at the slot, 0.3 m uncertain: no move can halve an unknown deviation
+    // with 90 % probability; the target must stay the cost optimum, near the slot.
+    let mut p = problem(0.0, 0.0);
+    p.fix_m = p.slot_m;
+    p.source = SampleSource::Gaussian {
+        covariance_m2: Matrix2::identity() * 0.09,
+    };
+    let t = endpoint_target(&p, 8, 4000).unwrap();
+    assert!(!t.constraint_met);
+    assert!(
+        (t.target_m - p.slot_m).norm() < 0.05,
+        "{:?}",
+        t.target_m - p.slot_m
+    );
 }
