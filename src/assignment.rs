@@ -175,6 +175,12 @@ pub struct AssignmentProblem {
     /// Whether every receiver must be served.
     #[serde(default)]
     pub coverage: Coverage,
+    /// Whether listen sets may not contain mirror pairs (see the module
+    /// documentation). The mirror ambiguity exists for unsigned angles and for
+    /// transmitters whose numbers are not told; a scheme that uses signed
+    /// bearings from numbered transmitters may turn the rule off.
+    #[serde(default = "default_true")]
+    pub exclude_mirror_pairs: bool,
 }
 
 fn default_max_ring_transmitters() -> usize {
@@ -196,6 +202,7 @@ impl AssignmentProblem {
             max_ring_transmitters: CUMCM_MAX_RING_TRANSMITTERS,
             strong_deviation_threshold: DEFAULT_STRONG_DEVIATION_THRESHOLD,
             coverage: Coverage::ServeAll,
+            exclude_mirror_pairs: true,
         }
     }
 
@@ -623,7 +630,12 @@ impl<'p> Solver<'p> {
         let mut best = None;
         let mut chosen = [0usize; 3];
         let need = self.need[j];
-        choose(members, need, j, self.n, 0, &mut chosen, 0, 0.0, &mut best);
+        let rules = Rules {
+            j,
+            n: self.n,
+            exclude_mirror_pairs: self.problem.exclude_mirror_pairs,
+        };
+        choose(members, need, &rules, 0, &mut chosen, 0, 0.0, &mut best);
         best
     }
 
@@ -866,6 +878,16 @@ struct Walk {
     members: Vec<Member>,
 }
 
+/// The admissibility rules of one receiver's listen set.
+struct Rules {
+    /// Receiver ring index.
+    j: usize,
+    /// Ring size.
+    n: usize,
+    /// Whether mirror pairs are excluded.
+    exclude_mirror_pairs: bool,
+}
+
 /// Depth-first search for the cheapest admissible `need`-subset of `members`
 /// (sorted by ascending cost), ties to the smallest ascending id list.
 /// `partial` is the ascending sum of the `depth` members in `chosen`.
@@ -873,8 +895,7 @@ struct Walk {
 fn choose(
     members: &[Member],
     need: usize,
-    j: usize,
-    n: usize,
+    rules: &Rules,
     start: usize,
     chosen: &mut [usize; 3],
     depth: usize,
@@ -920,12 +941,14 @@ fn choose(
             break;
         }
         let ring = members[i].ring;
+        let (j, n) = (rules.j, rules.n);
         if is_behind_centre(ring, j, n) {
             continue;
         }
-        if chosen[..depth]
-            .iter()
-            .any(|&c| is_mirror_in_ring(members[c].ring, ring, j, n))
+        if rules.exclude_mirror_pairs
+            && chosen[..depth]
+                .iter()
+                .any(|&c| is_mirror_in_ring(members[c].ring, ring, j, n))
         {
             continue;
         }
@@ -933,8 +956,7 @@ fn choose(
         choose(
             members,
             need,
-            j,
-            n,
+            rules,
             i + 1,
             chosen,
             depth + 1,

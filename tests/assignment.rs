@@ -87,10 +87,11 @@ fn listen_options(p: &AssignmentProblem, t: u64, j: usize) -> Vec<ListenOption> 
             let ring: Vec<usize> = (0..n).filter(|&a| sub >> a & 1 == 1).collect();
             let listens_to_itself = ring.contains(&j);
             let hides_behind_centre = ring.iter().any(|&a| opposite_by_geometry(a, j, n));
-            let has_mirror = ring.iter().any(|&a| {
-                ring.iter()
-                    .any(|&b| a < b && mirrored_by_geometry(a, b, j, n))
-            });
+            let has_mirror = p.exclude_mirror_pairs
+                && ring.iter().any(|&a| {
+                    ring.iter()
+                        .any(|&b| a < b && mirrored_by_geometry(a, b, j, n))
+                });
             if !listens_to_itself && !has_mirror && !hides_behind_centre {
                 let mut sorted_ids: Vec<UavId> = ring.iter().map(|&a| p.ring[a].id).collect();
                 sorted_ids.sort_unstable();
@@ -458,9 +459,10 @@ fn check_constraints(p: &AssignmentProblem, a: &Assignment) {
             plan.receiver_id
         );
         for &x in &l {
+            assert!(!opposite_by_geometry(x, j, n), "no UAV behind the centre");
             for &y in &l {
                 assert!(
-                    !mirrored_by_geometry(x, y, j, n),
+                    !p.exclude_mirror_pairs || !mirrored_by_geometry(x, y, j, n),
                     "mirror pair {x},{y} for receiver {j} in {a:?}"
                 );
             }
@@ -555,6 +557,8 @@ fn random_problem(
         max_ring_transmitters: k,
         strong_deviation_threshold: threshold,
         coverage,
+        // Mostly the paper's rule; sometimes the signed-bearing variant without it.
+        exclude_mirror_pairs: rng.random_range(0..4) != 0,
     }
 }
 
@@ -1179,6 +1183,7 @@ proptest! {
             max_ring_transmitters: k,
             strong_deviation_threshold: threshold,
             coverage: if serve_most { Coverage::ServeMost } else { Coverage::ServeAll },
+            exclude_mirror_pairs: !serve_most || centre % 2 == 0,
         };
         if let Ok(a) = assign(&p) {
             check_constraints(&p, &a);
