@@ -23,8 +23,14 @@
       k2: 1.0
       constraint_probability: 0.9
       samples: 1000
+    estimator:
+      # Prior on each UAV's initial position about its slot (1-sigma).
+      initial_stddev_m: 10.0
+      # Rounds solved exactly; older ones are folded into the prior.
+      window_rounds: 64
     simulation:
       rounds: 10
       bearing_noise_deg: 0.0
       seed: 0
-      scheme: paper
+      # cooperative (pooled estimation, the default) or paper (the paper run faithfully).
+      scheme: cooperative

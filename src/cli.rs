@@ -204,19 +204,31 @@ fn fix_error_json(e: &FixError) -> Value {
 }
 
 /// `formation fix`: one response line per request line; blank lines are skipped.
-pub fn run_fix(input: impl BufRead, mut output: impl Write) -> Result<usize, CliError> {
+///
+/// Each response is flushed as soon as it is written, so a client can send one
+/// request and wait for its answer. A line that is not UTF-8 gets an
+/// `invalid_input` response like any other malformed line.
+pub fn run_fix(mut input: impl BufRead, mut output: impl Write) -> Result<usize, CliError> {
     let mut count = 0;
-    for line in input.lines() {
-        let line = line?;
-        if line.trim().is_empty() {
-            continue;
+    let mut raw = Vec::new();
+    loop {
+        raw.clear();
+        if input.read_until(b'\n', &mut raw)? == 0 {
+            break;
         }
-        let response = fix_response(&line);
+        let response = match std::str::from_utf8(&raw) {
+            Ok(line) if line.trim().is_empty() => continue,
+            Ok(line) => fix_response(line),
+            Err(e) => json!({
+                "status": FixStatus::InvalidInput.as_str(),
+                "error": format!("the line is not UTF-8: {e}"),
+            }),
+        };
         serde_json::to_writer(&mut output, &response).map_err(io::Error::other)?;
         output.write_all(b"\n")?;
+        output.flush()?;
         count += 1;
     }
-    output.flush()?;
     Ok(count)
 }
 
@@ -290,7 +302,15 @@ pub struct PlanOverrides {
     pub seed: Option<u64>,
     /// `--scheme`.
     pub scheme: Option<String>,
+    /// `--formation`: `cumcm` (Table A1), `cone` (the CUMCM cone, 10 % deviations) or
+    /// `random` (the Table A1 circle with Gaussian deviations, 5 m and 2 deg).
+    pub formation: Option<String>,
+    /// `--clusters`.
+    pub clusters: Option<usize>,
 }
+
+/// The built-in formations `--formation` names.
+pub const FORMATIONS: &[&str] = &["cumcm", "cone", "random"];
 
 /// Reads the plan configuration (the built-in Table A1 without a file) and applies
 /// the flags, validating them as the parameters they stand for.
@@ -299,27 +319,74 @@ pub fn plan_config(
     o: &PlanOverrides,
 ) -> Result<PlanConfig, CliError> {
     use crate::params::{read_params_yaml, ParamMap, ParamValue};
+    if config_text.is_some() && o.formation.is_some() {
+        return Err(CliError::Input(
+            "give --config or --formation, not both".into(),
+        ));
+    }
     let (text, name) =
         config_text.unwrap_or((crate::config::TABLE_A1_YAML, "config/cumcm_table_a1.yaml"));
     let mut map = ParamMap::new();
     read_params_yaml(text, name, "/formation_plan", &mut map).map_err(ConfigError::from)?;
+    let clear_initial =
+        |map: &mut ParamMap| map.retain(|k, _| !k.starts_with("formation.initial_"));
+    match o.formation.as_deref() {
+        None | Some("cumcm") => {}
+        Some("cone") => {
+            clear_initial(&mut map);
+            map.insert("formation.shape".into(), ParamValue::String("cone".into()));
+            map.insert(
+                "formation.initial_relative_deviation".into(),
+                ParamValue::Double(0.1),
+            );
+        }
+        Some("random") => {
+            clear_initial(&mut map);
+            map.insert(
+                "formation.shape".into(),
+                ParamValue::String("circle".into()),
+            );
+            map.insert(
+                "formation.initial_radial_stddev_m".into(),
+                ParamValue::Double(5.0),
+            );
+            map.insert(
+                "formation.initial_angular_stddev_deg".into(),
+                ParamValue::Double(2.0),
+            );
+        }
+        Some(other) => {
+            return Err(CliError::Input(format!(
+                "--formation '{other}' is not one of {}",
+                FORMATIONS.join(", ")
+            )))
+        }
+    }
+    let integer = |name: &str, v: u64| -> Result<ParamValue, CliError> {
+        i64::try_from(v).map(ParamValue::Integer).map_err(|_| {
+            CliError::Input(format!(
+                "{name} = {v} is out of range: allowed [0, {}]",
+                i64::MAX
+            ))
+        })
+    };
     if let Some(r) = o.rounds {
-        map.insert(
-            "simulation.rounds".into(),
-            ParamValue::Integer(r.min(i64::MAX as usize) as i64),
-        );
+        map.insert("simulation.rounds".into(), integer("--rounds", r as u64)?);
     }
     if let Some(n) = o.noise_deg {
         map.insert("simulation.bearing_noise_deg".into(), ParamValue::Double(n));
     }
-    if let Some(s) = o.seed {
-        map.insert(
-            "simulation.seed".into(),
-            ParamValue::Integer(s.min(i64::MAX as u64) as i64),
-        );
+    if let Some(seed) = o.seed {
+        map.insert("simulation.seed".into(), integer("--seed", seed)?);
     }
     if let Some(s) = &o.scheme {
         map.insert("simulation.scheme".into(), ParamValue::String(s.clone()));
+    }
+    if let Some(c) = o.clusters {
+        map.insert(
+            "formation.clusters".into(),
+            integer("--clusters", c as u64)?,
+        );
     }
     Ok(PlanConfig::from_params(&map)?)
 }
@@ -391,4 +458,195 @@ pub fn run_plan(
     }
     output.flush()?;
     Ok(())
+}
+
+/// `formation plan --compare`: the cooperative and the paper scheme on the same
+/// inputs, round by round, side by side.
+pub fn run_compare(
+    config: PlanConfig,
+    json_lines: bool,
+    mut output: impl Write,
+) -> Result<(), CliError> {
+    let mut runs = Vec::new();
+    for scheme in ["cooperative", "paper"] {
+        let mut c = config.clone();
+        c.simulation.scheme = scheme.into();
+        let mut sim = Simulation::new(c)?;
+        let mut rounds = Vec::new();
+        let summary = sim.run(|r| rounds.push(r.errors))?;
+        runs.push((scheme, rounds, summary));
+    }
+    let (cooperative, paper) = (&runs[0], &runs[1]);
+    if json_lines {
+        for (k, (a, b)) in cooperative.1.iter().zip(&paper.1).enumerate() {
+            serde_json::to_writer(
+                &mut output,
+                &json!({"round": k + 1, "cooperative": a, "paper": b}),
+            )
+            .map_err(io::Error::other)?;
+            writeln!(output)?;
+        }
+        serde_json::to_writer(
+            &mut output,
+            &json!({"summary": {"cooperative": cooperative.2, "paper": paper.2}}),
+        )
+        .map_err(io::Error::other)?;
+        writeln!(output)?;
+    } else {
+        writeln!(
+            output,
+            "{:>5}  {:>12} {:>12} {:>12}  |  {:>12} {:>12} {:>12}",
+            "round",
+            "coop rms m",
+            "coop max m",
+            "coop ang deg",
+            "paper rms m",
+            "paper max m",
+            "paper ang deg"
+        )?;
+        let i = cooperative.2.initial;
+        writeln!(
+            output,
+            "{:>5}  {:>12.4e} {:>12.4e} {:>12.4e}  |  {:>12.4e} {:>12.4e} {:>12.4e}",
+            0,
+            i.rms_position_error_m,
+            i.max_position_error_m,
+            i.max_angular_error_deg,
+            i.rms_position_error_m,
+            i.max_position_error_m,
+            i.max_angular_error_deg
+        )?;
+        for (k, (a, b)) in cooperative.1.iter().zip(&paper.1).enumerate() {
+            writeln!(
+                output,
+                "{:>5}  {:>12.4e} {:>12.4e} {:>12.4e}  |  {:>12.4e} {:>12.4e} {:>12.4e}",
+                k + 1,
+                a.rms_position_error_m,
+                a.max_position_error_m,
+                a.max_angular_error_deg,
+                b.rms_position_error_m,
+                b.max_position_error_m,
+                b.max_angular_error_deg
+            )?;
+        }
+    }
+    output.flush()?;
+    Ok(())
+}
+
+/// What `formation plan --seeds N` found over its seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepSummary {
+    /// Seeds run.
+    pub seeds: usize,
+    /// Scheme.
+    pub scheme: String,
+    /// Median of the final formation RMS position error, metres.
+    pub median_final_rms_m: f64,
+    /// Largest final RMS position error, metres, and its seed.
+    pub worst_final_rms_m: f64,
+    /// The seed of the largest final RMS error.
+    pub worst_rms_seed: u64,
+    /// Largest final position error of any UAV in any run, metres.
+    pub worst_final_max_m: f64,
+    /// The seed of that largest position error.
+    pub worst_max_seed: u64,
+    /// Median of the estimate's Cramer-Rao bound (null without noise), metres.
+    pub median_bound_m: Option<f64>,
+    /// Median of achieved estimate RMS error over its bound (null without noise).
+    pub median_efficiency_ratio: Option<f64>,
+}
+
+/// `formation plan --seeds N`: runs seeds `seed .. seed + N` and summarises them.
+pub fn run_seeds(
+    config: PlanConfig,
+    count: usize,
+    json_lines: bool,
+    mut output: impl Write,
+) -> Result<SweepSummary, CliError> {
+    let first = config.simulation.seed;
+    let mut finals = Vec::with_capacity(count);
+    for k in 0..count as u64 {
+        let mut c = config.clone();
+        c.simulation.seed = first.saturating_add(k);
+        let mut sim = Simulation::new(c)?;
+        let summary = sim.run(|_| {})?;
+        if json_lines {
+            serde_json::to_writer(&mut output, &json!({"seed_summary": summary}))
+                .map_err(io::Error::other)?;
+            writeln!(output)?;
+        }
+        finals.push(summary);
+    }
+    let mut rms: Vec<f64> = finals
+        .iter()
+        .map(|s| s.final_errors.rms_position_error_m)
+        .collect();
+    let worst_rms = finals.iter().max_by(|a, b| {
+        a.final_errors
+            .rms_position_error_m
+            .total_cmp(&b.final_errors.rms_position_error_m)
+    });
+    let worst_max = finals.iter().max_by(|a, b| {
+        a.final_errors
+            .max_position_error_m
+            .total_cmp(&b.final_errors.max_position_error_m)
+    });
+    let mut bounds: Vec<f64> = finals
+        .iter()
+        .filter_map(|s| s.estimate_rms_bound_m)
+        .collect();
+    let mut ratios: Vec<f64> = finals
+        .iter()
+        .filter_map(|s| s.estimate_rms_bound_m.map(|b| s.estimate_rms_error_m / b))
+        .collect();
+    let sweep = SweepSummary {
+        seeds: count,
+        scheme: config.simulation.scheme.clone(),
+        median_final_rms_m: median(&mut rms),
+        worst_final_rms_m: worst_rms.map_or(f64::NAN, |s| s.final_errors.rms_position_error_m),
+        worst_rms_seed: worst_rms.map_or(first, |s| s.seed),
+        worst_final_max_m: worst_max.map_or(f64::NAN, |s| s.final_errors.max_position_error_m),
+        worst_max_seed: worst_max.map_or(first, |s| s.seed),
+        median_bound_m: (!bounds.is_empty()).then(|| median(&mut bounds)),
+        median_efficiency_ratio: (!ratios.is_empty()).then(|| median(&mut ratios)),
+    };
+    if json_lines {
+        serde_json::to_writer(&mut output, &json!({ "sweep": sweep })).map_err(io::Error::other)?;
+        writeln!(output)?;
+    } else {
+        writeln!(
+            output,
+            "{} seeds from {first}, scheme {}, {} rounds: final rms median {:.4e} m, worst {:.4e} m (seed {}); worst single UAV {:.4e} m (seed {})",
+            count,
+            sweep.scheme,
+            config.simulation.rounds,
+            sweep.median_final_rms_m,
+            sweep.worst_final_rms_m,
+            sweep.worst_rms_seed,
+            sweep.worst_final_max_m,
+            sweep.worst_max_seed
+        )?;
+        if let (Some(b), Some(r)) = (sweep.median_bound_m, sweep.median_efficiency_ratio) {
+            writeln!(
+                output,
+                "estimate: median Cramer-Rao bound of the schedule flown {b:.4e} m; median achieved / bound {r:.3}"
+            )?;
+        }
+    }
+    output.flush()?;
+    Ok(sweep)
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
 }

@@ -219,6 +219,12 @@ pub enum InitialPositions {
         /// Polar angles, degrees.
         theta_deg: Vec<f64>,
     },
+    /// Every non-anchor UAV displaced from its slot by exactly this fraction of
+    /// its slot's distance from the centre, in a seeded random direction.
+    Relative {
+        /// The fraction (0.1 for the "10 % deviations" of the cone exercise).
+        fraction: f64,
+    },
     /// Gaussian deviations from the slots (anchors stay at their slots).
     Random {
         /// Radial standard deviation, metres.
@@ -267,6 +273,15 @@ pub struct TargetConfig {
     pub samples: usize,
 }
 
+/// Parameters of the pooled estimator (the `cooperative` scheme).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EstimatorParams {
+    /// 1-sigma of each UAV's initial position about its slot, metres.
+    pub initial_stddev_m: f64,
+    /// Rounds solved exactly; older ones are folded into the prior.
+    pub window_rounds: usize,
+}
+
 /// The offline simulation that `formation plan` runs.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SimulationConfig {
@@ -289,12 +304,15 @@ pub struct PlanConfig {
     pub assignment: AssignmentConfig,
     /// Endpoint targets.
     pub target: TargetConfig,
+    /// The pooled estimator.
+    pub estimator: EstimatorParams,
     /// The simulation.
     pub simulation: SimulationConfig,
 }
 
-/// The schemes `formation plan` can run.
-pub const SCHEMES: &[&str] = &["paper"];
+/// The schemes `formation plan` can run: `cooperative` (pooled estimation with
+/// uncertainty-driven rounds, the default) and `paper` (the paper run faithfully).
+pub const SCHEMES: &[&str] = &["cooperative", "paper"];
 
 impl PlanConfig {
     /// Reads and validates a plan configuration from parameters; unknown names are errors.
@@ -316,14 +334,24 @@ impl PlanConfig {
         let radial_stddev_m = r.double("formation.initial_radial_stddev_m", 0.0, 0.0, 1e4)?;
         let angular_stddev_deg =
             r.double("formation.initial_angular_stddev_deg", 0.0, 0.0, 90.0)?;
-        let initial = if !rho_m.is_empty() || !theta_deg.is_empty() {
-            if radial_stddev_m > 0.0 || angular_stddev_deg > 0.0 {
-                return Err(ConfigError::Inconsistent(
-                    "give either formation.initial_rho_m/initial_theta_deg or the random deviations, not both".into(),
-                ));
-            }
+        let fraction = r.double("formation.initial_relative_deviation", 0.0, 0.0, 0.5)?;
+        let kinds = [
+            !rho_m.is_empty() || !theta_deg.is_empty(),
+            radial_stddev_m > 0.0 || angular_stddev_deg > 0.0,
+            fraction > 0.0,
+        ];
+        if kinds.iter().filter(|&&k| k).count() > 1 {
+            return Err(ConfigError::Inconsistent(
+                "give one of formation.initial_rho_m/initial_theta_deg, the random deviations \
+                 (initial_radial_stddev_m, initial_angular_stddev_deg) or initial_relative_deviation"
+                    .into(),
+            ));
+        }
+        let initial = if kinds[0] {
             InitialPositions::Explicit { rho_m, theta_deg }
-        } else if radial_stddev_m > 0.0 || angular_stddev_deg > 0.0 {
+        } else if kinds[2] {
+            InitialPositions::Relative { fraction }
+        } else if kinds[1] {
             InitialPositions::Random {
                 radial_stddev_m,
                 angular_stddev_deg,
@@ -353,17 +381,22 @@ impl PlanConfig {
             constraint_probability: r.double("target.constraint_probability", 0.9, 0.0, 1.0)?,
             samples: r.integer("target.samples", 1000, 1, 10_000_000)? as usize,
         };
+        let estimator = EstimatorParams {
+            initial_stddev_m: r.double("estimator.initial_stddev_m", 10.0, 1e-3, 1e4)?,
+            window_rounds: r.integer("estimator.window_rounds", 64, 1, 100_000)? as usize,
+        };
         let simulation = SimulationConfig {
             rounds: r.integer("simulation.rounds", 10, 0, 1_000_000)? as usize,
             bearing_noise_deg: r.double("simulation.bearing_noise_deg", 0.0, 0.0, 10.0)?,
             seed: r.integer("simulation.seed", 0, 0, i64::MAX)? as u64,
-            scheme: r.choice("simulation.scheme", "paper", SCHEMES)?,
+            scheme: r.choice("simulation.scheme", "cooperative", SCHEMES)?,
         };
         r.finish()?;
         let config = Self {
             formation,
             assignment,
             target,
+            estimator,
             simulation,
         };
         config.formation.build()?;
@@ -458,6 +491,18 @@ impl FormationConfig {
                     })
                     .collect()
             }
+            InitialPositions::Relative { fraction } => Ok(members
+                .iter()
+                .map(|s| {
+                    let direction = rand::Rng::random_range(rng, 0.0..2.0 * std::f64::consts::PI);
+                    if cluster.is_anchor(s.id) {
+                        s.position_m
+                    } else {
+                        let d = fraction * s.position_m.norm();
+                        s.position_m + Vector2::new(d * direction.cos(), d * direction.sin())
+                    }
+                })
+                .collect()),
             InitialPositions::Random {
                 radial_stddev_m,
                 angular_stddev_deg,

@@ -12,6 +12,7 @@
 //! - [`assignment`]: the exact leader assignment (who transmits, who listens);
 //! - [`fix`]: the passive position fix, its covariance and the Cramér-Rao bound;
 //! - [`monte_carlo`]: endpoint targets by Monte Carlo;
+//! - [`cooperative`]: pooled estimation of a cluster over rounds;
 //! - [`trajectory`]: minimum-jerk piecewise quintic trajectories;
 //! - [`simulation`]: the round-by-round simulation behind `formation plan`;
 //! - [`params`], [`config`]: ROS 2 parameters and the typed configuration;
@@ -23,6 +24,7 @@
 pub mod assignment;
 pub mod cli;
 pub mod config;
+pub mod cooperative;
 pub mod fix;
 pub mod geometry;
 pub mod monte_carlo;

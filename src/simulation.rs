@@ -10,6 +10,18 @@
 //! is at `target`. Transmitters do not move in their round; the two anchors (the
 //! centre and the reference) are at their slots by definition.
 //!
+//! The `cooperative` scheme (the default) pools every bearing of a cluster in a
+//! [`ClusterEstimator`]: each round the deviation factor of every UAV comes from
+//! its estimate and covariance (`sqrt(|x - slot|^2 + w trace P)`, see
+//! [`UNCERTAINTY_WEIGHT`]), so that displaced or uncertain UAVs do not transmit
+//! and get corrected; the exact leader assignment picks the round's
+//! transmitters (mirror pairs are no ambiguity for signed bearings from numbered
+//! transmitters, so that rule is off); every receiver hears every transmitter of
+//! the round (listening costs no emission); the pooled estimate is updated with
+//! the round's bearings; each receiver flies to its Monte Carlo target drawn from
+//! its estimate's covariance. Each receiver also fixes itself alone, its
+//! transmitters weighted by their covariances, which the report compares.
+//!
 //! The `paper` scheme runs the paper faithfully: each round the deviation factors
 //! come from the latest positions the formation has (round 1: the initial data set,
 //! as the paper computes its Table 2 from Table A1; later rounds: where each UAV
@@ -24,6 +36,7 @@
 
 use crate::assignment::{assign, AssignmentProblem, RingUav};
 use crate::config::PlanConfig;
+use crate::cooperative::{ClusterEstimator, EstimatorConfig, EstimatorError, ReceiverBearings};
 use crate::fix::{solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{to_polar, wrap_angle_deg, wrap_angle_rad, Cluster, Formation, UavId};
 use crate::monte_carlo::{endpoint_target, SampleSource, TargetProblem};
@@ -34,6 +47,30 @@ use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 use thiserror::Error;
+
+/// Weight of a UAV's uncertainty against its known displacement in the cooperative
+/// deviation factor `sqrt(|x - slot|^2 + w trace P)`.
+///
+/// A transmitter cannot move in its round, so a known displacement is a correction
+/// the formation waits for; its uncertainty costs the receivers little, because
+/// pooling estimates the transmitters' positions too. Counting uncertainty fully
+/// (w = 1) keeps the best-known UAVs transmitting round after round and their own
+/// errors uncorrected; ignoring it (w = 0) loses the preference for well-known
+/// references. Over 30 seeds of Table A1 at 0.1 deg, 20 rounds, the median
+/// formation RMS error was 0.119 m for w = 1, 0.093 m for w = 0.3, 0.080 m for
+/// w = 0.1, 0.083 m for w = 0.03 and 0.082 m for w = 0.
+pub const UNCERTAINTY_WEIGHT: f64 = 0.1;
+
+/// A UAV whose estimate is further from its slot than this many standard
+/// deviations of its own uncertainty (plus [`MOVE_FLOOR_M`]) has a known correction
+/// pending and may not transmit: a transmitter stands still for the round.
+pub const PENDING_CORRECTION_SIGMAS: f64 = 3.0;
+
+/// Displacements below this (metres) are rounding, not a pending correction.
+pub const MOVE_FLOOR_M: f64 = 1e-9;
+
+/// A receiver, whom it heard, and its own fix (or why it has none).
+type OwnFix = (UavId, Vec<UavId>, Result<Vector2<f64>, String>);
 
 /// Errors that stop a simulation (a single failed fix does not: it is reported).
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -50,6 +87,16 @@ pub enum SimulationError {
         cluster_id: u16,
         /// Why.
         message: String,
+    },
+    /// The pooled estimator failed.
+    #[error("round {round}, cluster {cluster_id}: estimator: {source}")]
+    Estimator {
+        /// Round.
+        round: usize,
+        /// Cluster.
+        cluster_id: u16,
+        /// Why.
+        source: EstimatorError,
     },
     /// The scheme is not one this build knows.
     #[error("unknown scheme '{0}'")]
@@ -94,6 +141,11 @@ pub struct RoundReport {
     /// Errors of the true positions after the round's moves.
     #[serde(flatten)]
     pub errors: FormationErrors,
+    /// RMS over every UAV of `|estimate - true position|` after the round, metres.
+    pub estimate_rms_error_m: f64,
+    /// Cramer-Rao bound on that RMS for the schedule flown so far (cooperative
+    /// scheme with noise; null otherwise), metres.
+    pub estimate_rms_bound_m: Option<f64>,
     /// Receivers whose fix or target failed this round (they stayed in place).
     pub failed_receivers: usize,
     /// Per-receiver detail.
@@ -118,6 +170,11 @@ pub struct PlanSummary {
     /// Errors after the last round.
     #[serde(rename = "final")]
     pub final_errors: FormationErrors,
+    /// RMS estimate error after the last round, metres.
+    pub estimate_rms_error_m: f64,
+    /// Its Cramer-Rao bound for the schedule flown (null without noise or for the
+    /// paper scheme), metres.
+    pub estimate_rms_bound_m: Option<f64>,
 }
 
 /// The state of a simulated formation.
@@ -127,7 +184,10 @@ pub struct Simulation {
     /// Per cluster, members centre first then ring order.
     truth_m: Vec<Vec<Vector2<f64>>>,
     belief_m: Vec<Vec<Vector2<f64>>>,
+    /// The pooled estimators (cooperative scheme), one per cluster.
+    estimators: Vec<ClusterEstimator>,
     round: usize,
+    last_bound_m: Option<f64>,
 }
 
 /// Purposes of random draws, so that no two draws share a stream.
@@ -156,12 +216,35 @@ impl Simulation {
             .iter()
             .map(|c| c.members().map(|s| s.position_m).collect())
             .collect();
+        let estimators = if config.simulation.scheme == "cooperative" {
+            let ec = EstimatorConfig {
+                initial_stddev_m: config.estimator.initial_stddev_m,
+                bearing_stddev_rad: config.simulation.bearing_noise_deg.to_radians(),
+                window_rounds: config.estimator.window_rounds,
+                ..EstimatorConfig::default()
+            };
+            formation
+                .clusters
+                .iter()
+                .map(|c| {
+                    ClusterEstimator::new(c, ec).map_err(|source| SimulationError::Estimator {
+                        round: 0,
+                        cluster_id: c.cluster_id,
+                        source,
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?
+        } else {
+            Vec::new()
+        };
         Ok(Self {
             config,
             formation,
             truth_m,
             belief_m,
+            estimators,
             round: 0,
+            last_bound_m: None,
         })
     }
 
@@ -180,8 +263,341 @@ impl Simulation {
         formation_errors(&self.formation, &self.truth_m)
     }
 
-    /// Runs one round of the paper's scheme.
+    /// RMS over every UAV of `|belief - truth|`, metres.
+    pub fn estimate_rms_error_m(&self) -> f64 {
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        for (ci, truth) in self.truth_m.iter().enumerate() {
+            let belief: &[Vector2<f64>] = match self.estimators.get(ci) {
+                Some(e) => e.estimates_m(),
+                None => &self.belief_m[ci],
+            };
+            for (b, t) in belief.iter().zip(truth) {
+                sum += (b - t).norm_squared();
+                count += 1;
+            }
+        }
+        if count > 0 {
+            (sum / count as f64).sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// Runs one round of the configured scheme.
     pub fn step(&mut self) -> Result<RoundReport, SimulationError> {
+        if self.estimators.is_empty() {
+            self.step_paper()
+        } else {
+            self.step_cooperative()
+        }
+    }
+
+    /// One round of the cooperative scheme.
+    fn step_cooperative(&mut self) -> Result<RoundReport, SimulationError> {
+        self.round += 1;
+        let round = self.round;
+        let sigma_rad = self.config.simulation.bearing_noise_deg.to_radians();
+        let mut transmitters = Vec::new();
+        let mut receivers = Vec::new();
+        let mut objective = 0.0;
+        let mut bound_sum = 0.0;
+        let mut bound_count = 0usize;
+        let mut bound_ok = sigma_rad > 0.0;
+        for ci in 0..self.formation.clusters.len() {
+            let cluster = self.formation.clusters[ci].clone();
+            let members: Vec<_> = cluster.members().copied().collect();
+            let estimator = &self.estimators[ci];
+            // Deviation factor: known displacement and (weighted) uncertainty.
+            let expected: Vec<f64> = cluster
+                .ring
+                .iter()
+                .map(|s| {
+                    let (x, p) = estimator
+                        .estimate(s.id)
+                        .unwrap_or((s.position_m, Matrix2::zeros()));
+                    ((x - s.position_m).norm_squared() + UNCERTAINTY_WEIGHT * p.trace()).sqrt()
+                })
+                .collect();
+            let max = expected.iter().copied().fold(0.0_f64, f64::max);
+            let eps: Vec<f64> = expected
+                .iter()
+                .map(|&e| {
+                    if max > crate::weights::DEVIATION_FLOOR {
+                        e / max
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            // A UAV known to be off its slot by more than its own uncertainty says
+            // must move, so it must receive: a transmitter stands still all round.
+            let must_move: Vec<bool> = cluster
+                .ring
+                .iter()
+                .map(|s| {
+                    let (x, p) = estimator
+                        .estimate(s.id)
+                        .unwrap_or((s.position_m, Matrix2::zeros()));
+                    (x - s.position_m).norm()
+                        > PENDING_CORRECTION_SIGMAS * p.trace().sqrt() + MOVE_FLOOR_M
+                })
+                .collect();
+            let reference = cluster.reference().id;
+            let problem_with = |restrict: bool| {
+                let ring = cluster
+                    .ring
+                    .iter()
+                    .zip(&eps)
+                    .zip(&must_move)
+                    .map(|((s, &e), &m)| {
+                        if s.id == reference {
+                            RingUav::anchor(s.id, e)
+                        } else {
+                            RingUav {
+                                can_transmit: !(restrict && m),
+                                ..RingUav::new(s.id, e)
+                            }
+                        }
+                    })
+                    .collect();
+                AssignmentProblem {
+                    max_ring_transmitters: self.config.assignment.max_ring_transmitters,
+                    strong_deviation_threshold: self.config.assignment.strong_deviation_threshold,
+                    exclude_mirror_pairs: false,
+                    ..AssignmentProblem::new(cluster.cluster_id, cluster.centre.id, ring)
+                }
+            };
+            // If too few UAVs may transmit to serve everyone, fall back to letting
+            // displaced UAVs transmit this round; they move in a later one.
+            let assignment = match assign(&problem_with(true)) {
+                Ok(a) => a,
+                Err(_) => {
+                    assign(&problem_with(false)).map_err(|e| self.assignment_error(&cluster, e))?
+                }
+            };
+            objective += assignment.objective;
+            transmitters.extend(assignment.transmitter_ids.iter().copied());
+            // Every receiver hears every transmitter of the round.
+            let mut round_bearings = Vec::with_capacity(assignment.plans.len());
+            for plan in &assignment.plans {
+                let k = members
+                    .iter()
+                    .position(|s| s.id == plan.receiver_id)
+                    .unwrap_or(0);
+                let heard: Vec<UavId> = assignment.transmitter_ids.clone();
+                let bearings = self.measure(ci, &cluster, k, &heard, plan.receiver_id)?;
+                round_bearings.push(ReceiverBearings {
+                    receiver: plan.receiver_id,
+                    bearings: heard
+                        .iter()
+                        .copied()
+                        .zip(bearings.iter().map(|b| b.bearing_rad))
+                        .collect(),
+                });
+            }
+            // Each receiver's own fix, transmitters weighted by what the formation
+            // knows of them (before this round's pooling), for the report.
+            let own_fixes: Vec<OwnFix> = round_bearings
+                .iter()
+                .map(|rb| {
+                    let k = members
+                        .iter()
+                        .position(|s| s.id == rb.receiver)
+                        .unwrap_or(0);
+                    let request = FixRequest {
+                        transmitters: rb
+                            .bearings
+                            .iter()
+                            .map(|&(id, _)| {
+                                let (x, p) = self.estimators[ci]
+                                    .estimate(id)
+                                    .unwrap_or((Vector2::zeros(), Matrix2::zeros()));
+                                Transmitter {
+                                    id,
+                                    position_m: x,
+                                    covariance_m2: p,
+                                }
+                            })
+                            .collect(),
+                        observation: Observation::Bearings(
+                            rb.bearings
+                                .iter()
+                                .map(|&(id, b)| Bearing {
+                                    source: Source::Known(id),
+                                    bearing_rad: b,
+                                })
+                                .collect(),
+                        ),
+                        prior_m: self.estimators[ci].estimates_m()[k],
+                        receiver_id: Some(rb.receiver),
+                        options: FixOptions {
+                            bearing_stddev_rad: sigma_rad,
+                            ..FixOptions::default()
+                        },
+                    };
+                    let fix = solve(&request)
+                        .map(|f| f.position_m)
+                        .map_err(|e| format!("{}: {e}", e.status().as_str()));
+                    (rb.receiver, rb.bearings.iter().map(|b| b.0).collect(), fix)
+                })
+                .collect();
+            let cluster_id = cluster.cluster_id;
+            self.estimators[ci]
+                .add_round(&round_bearings)
+                .map_err(|source| SimulationError::Estimator {
+                    round,
+                    cluster_id,
+                    source,
+                })?;
+            // Move every receiver to its target.
+            for (receiver, heard, own) in own_fixes {
+                let k = members.iter().position(|s| s.id == receiver).unwrap_or(0);
+                let (x, p) = self.estimators[ci].estimate(receiver).map_err(|source| {
+                    SimulationError::Estimator {
+                        round,
+                        cluster_id,
+                        source,
+                    }
+                })?;
+                let truth = self.truth_m[ci][k];
+                let status = match self.target(ci, k, receiver, x, p) {
+                    Ok(target_m) => {
+                        let delta = target_m - x;
+                        self.truth_m[ci][k] += delta;
+                        self.estimators[ci]
+                            .apply_motion(receiver, delta)
+                            .map_err(|source| SimulationError::Estimator {
+                                round,
+                                cluster_id,
+                                source,
+                            })?;
+                        match &own {
+                            Ok(_) => "ok".to_string(),
+                            Err(e) => format!("own fix {e}"),
+                        }
+                    }
+                    Err(e) => e,
+                };
+                receivers.push(ReceiverReport {
+                    uav_id: receiver,
+                    transmitter_ids: heard,
+                    status,
+                    fix_error_m: own.map(|f| (f - truth).norm()).unwrap_or(f64::NAN),
+                });
+            }
+            if bound_ok {
+                match self.estimators[ci].cramer_rao_bounds(&self.truth_m[ci]) {
+                    Some(b) => {
+                        bound_sum += b.iter().map(|c| c.trace()).sum::<f64>();
+                        bound_count += b.len();
+                    }
+                    None => bound_ok = false,
+                }
+            }
+        }
+        let failed_receivers = receivers.iter().filter(|r| r.status != "ok").count();
+        self.last_bound_m = if bound_ok && bound_count > 0 {
+            Some((bound_sum / bound_count as f64).sqrt())
+        } else {
+            None
+        };
+        Ok(RoundReport {
+            round,
+            transmitters,
+            objective,
+            errors: self.errors(),
+            estimate_rms_error_m: self.estimate_rms_error_m(),
+            estimate_rms_bound_m: self.last_bound_m,
+            failed_receivers,
+            receivers,
+        })
+    }
+
+    /// The bearings receiver `k` of cluster `ci` measures to `heard`, from the true
+    /// positions, with a random heading and the configured noise.
+    fn measure(
+        &self,
+        ci: usize,
+        cluster: &Cluster,
+        k: usize,
+        heard: &[UavId],
+        receiver: UavId,
+    ) -> Result<Vec<Bearing>, SimulationError> {
+        let seed = self.config.simulation.seed;
+        let sigma_rad = self.config.simulation.bearing_noise_deg.to_radians();
+        let truth = self.truth_m[ci][k];
+        let heading_rad = {
+            let mut rng = draw_rng(seed, self.round, receiver, Draw::Heading);
+            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)
+        };
+        let mut noise_rng = draw_rng(seed, self.round, receiver, Draw::BearingNoise);
+        heard
+            .iter()
+            .map(|&id| {
+                let j = cluster.members().position(|s| s.id == id).ok_or_else(|| {
+                    self.assignment_error(cluster, format!("FY{id:02} is not in the cluster"))
+                })?;
+                let to = self.truth_m[ci][j] - truth;
+                let noise: f64 = StandardNormal.sample(&mut noise_rng);
+                Ok(Bearing {
+                    source: Source::Known(id),
+                    bearing_rad: wrap_angle_rad(to.y.atan2(to.x) - heading_rad + sigma_rad * noise),
+                })
+            })
+            .collect()
+    }
+
+    /// The Monte Carlo target of member `k` from its pooled estimate.
+    fn target(
+        &self,
+        ci: usize,
+        k: usize,
+        receiver: UavId,
+        x: Vector2<f64>,
+        p: Matrix2<f64>,
+    ) -> Result<Vector2<f64>, String> {
+        let cluster = &self.formation.clusters[ci];
+        let slot = cluster
+            .members()
+            .nth(k)
+            .map(|s| s.position_m)
+            .unwrap_or_default();
+        let ring: Vec<Vector2<f64>> = self.estimators[ci].estimates_m()[1..].to_vec();
+        let w = weights(cluster, &ring).map_err(|e| format!("weights: {e}"))?;
+        let noise_free = self.config.simulation.bearing_noise_deg == 0.0;
+        let problem = TargetProblem {
+            // Noise-free the estimate is exact; its covariance only reflects the
+            // weighting of noise-free bearings.
+            source: SampleSource::Gaussian {
+                covariance_m2: if noise_free { Matrix2::zeros() } else { p },
+            },
+            fix_m: x,
+            slot_m: slot,
+            distance_weight: w.distance_weight,
+            angle_weight: w.angle_weight,
+            k1: self.config.target.k1,
+            k2: self.config.target.k2,
+            constraint_probability: self.config.target.constraint_probability,
+        };
+        let seed = derive_seed(
+            self.config.simulation.seed,
+            self.round,
+            receiver,
+            Draw::MonteCarlo,
+        );
+        let samples = if noise_free {
+            1
+        } else {
+            self.config.target.samples
+        };
+        endpoint_target(&problem, seed, samples)
+            .map(|t| t.target_m)
+            .map_err(|e| format!("target: {e}"))
+    }
+
+    /// One round of the paper's scheme.
+    fn step_paper(&mut self) -> Result<RoundReport, SimulationError> {
         self.round += 1;
         let round = self.round;
         let mut transmitters = Vec::new();
@@ -261,6 +677,8 @@ impl Simulation {
             transmitters,
             objective,
             errors: self.errors(),
+            estimate_rms_error_m: self.estimate_rms_error_m(),
+            estimate_rms_bound_m: None,
             failed_receivers,
             receivers,
         })
@@ -284,6 +702,8 @@ impl Simulation {
             uavs: self.formation.uav_count(),
             initial,
             final_errors: self.errors(),
+            estimate_rms_error_m: self.estimate_rms_error_m(),
+            estimate_rms_bound_m: self.last_bound_m,
         })
     }
 

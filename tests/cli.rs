@@ -175,7 +175,7 @@ fn plan_json_has_the_promised_fields_and_a_summary() {
     }
     let s = &lines[3]["summary"];
     assert_eq!(s["rounds"], 3);
-    assert_eq!(s["scheme"], "paper");
+    assert_eq!(s["scheme"], "cooperative", "the default scheme");
     assert!(
         s["final"]["rms_position_error_m"].as_f64().unwrap()
             < s["initial"]["rms_position_error_m"].as_f64().unwrap()

@@ -49,7 +49,7 @@ fn out_of_range_values_name_parameter_value_and_range() {
     assert!(e.to_string().contains("formation.ring_size"), "{e}");
     let e = PlanConfig::from_yaml(&yaml("    simulation:\n      scheme: magic\n"), "t.yaml")
         .unwrap_err();
-    assert!(e.to_string().contains("one of paper"), "{e}");
+    assert!(e.to_string().contains("one of cooperative, paper"), "{e}");
 }
 
 #[test]

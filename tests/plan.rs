@@ -1,5 +1,5 @@
 //! The round-by-round simulation (`formation plan`) on the paper's Table A1,
-//! run with the paper's scheme.
+//! run with the paper's scheme (the cooperative scheme: tests/convergence.rs).
 
 use formation_keeping::config::PlanConfig;
 use formation_keeping::simulation::Simulation;
@@ -16,6 +16,7 @@ fn run(
     c.simulation.rounds = rounds;
     c.simulation.bearing_noise_deg = noise_deg;
     c.simulation.seed = seed;
+    c.simulation.scheme = "paper".into();
     let mut sim = Simulation::new(c).unwrap();
     let mut reports = Vec::new();
     let summary = sim.run(|r| reports.push(r.clone())).unwrap();

@@ -4,7 +4,7 @@
 
 use clap::{Parser, Subcommand};
 use formation_keeping::cli::{
-    plan_config, run_fix, run_plan, run_trajectory, CliError, PlanOverrides,
+    plan_config, run_compare, run_fix, run_plan, run_seeds, run_trajectory, CliError, PlanOverrides,
 };
 use std::io::{self, BufWriter};
 use std::path::PathBuf;
@@ -51,9 +51,22 @@ enum Command {
         /// Seed of every random draw.
         #[arg(long, value_name = "K")]
         seed: Option<u64>,
-        /// Scheme: paper.
+        /// Scheme: cooperative (pooled estimation, the default) or paper.
         #[arg(long, value_name = "NAME")]
         scheme: Option<String>,
+        /// Built-in formation instead of --config: cumcm (Table A1), cone (the CUMCM
+        /// cone with 10 % deviations) or random (Gaussian deviations, 5 m and 2 deg).
+        #[arg(long, value_name = "NAME")]
+        formation: Option<String>,
+        /// Number of clusters flown at once (each a copy of the formation).
+        #[arg(long, value_name = "N")]
+        clusters: Option<usize>,
+        /// Run the cooperative and the paper scheme on the same inputs, side by side.
+        #[arg(long, conflicts_with = "seeds")]
+        compare: bool,
+        /// Run N seeds from --seed on and summarise them (median, worst case).
+        #[arg(long, value_name = "N")]
+        seeds: Option<usize>,
         /// JSON Lines output: one object per round, then {"summary":...}.
         #[arg(long)]
         json: bool,
@@ -77,20 +90,27 @@ fn main() -> ExitCode {
             noise_deg,
             seed,
             scheme,
+            formation,
+            clusters,
+            compare,
+            seeds,
             json,
-        } => (
-            "plan",
-            plan(
-                config,
-                PlanOverrides {
-                    rounds,
-                    noise_deg,
-                    seed,
-                    scheme,
-                },
-                json,
-            ),
-        ),
+        } => {
+            let mode = match (compare, seeds) {
+                (true, _) => Mode::Compare,
+                (false, Some(n)) => Mode::Seeds(n),
+                (false, None) => Mode::Single,
+            };
+            let overrides = PlanOverrides {
+                rounds,
+                noise_deg,
+                seed,
+                scheme,
+                formation,
+                clusters,
+            };
+            ("plan", plan(config, overrides, mode, json))
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -103,7 +123,18 @@ fn main() -> ExitCode {
     }
 }
 
-fn plan(config: Option<PathBuf>, overrides: PlanOverrides, json: bool) -> Result<(), CliError> {
+enum Mode {
+    Single,
+    Compare,
+    Seeds(usize),
+}
+
+fn plan(
+    config: Option<PathBuf>,
+    overrides: PlanOverrides,
+    mode: Mode,
+    json: bool,
+) -> Result<(), CliError> {
     let text = match &config {
         Some(path) => Some(
             std::fs::read_to_string(path)
@@ -116,5 +147,10 @@ fn plan(config: Option<PathBuf>, overrides: PlanOverrides, json: bool) -> Result
         .map(|p| p.display().to_string())
         .unwrap_or_default();
     let cfg = plan_config(text.as_deref().map(|t| (t, name.as_str())), &overrides)?;
-    run_plan(cfg, json, BufWriter::new(io::stdout().lock()))
+    let out = BufWriter::new(io::stdout().lock());
+    match mode {
+        Mode::Single => run_plan(cfg, json, out),
+        Mode::Compare => run_compare(cfg, json, out),
+        Mode::Seeds(n) => run_seeds(cfg, n, json, out).map(|_| ()),
+    }
 }
