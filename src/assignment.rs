@@ -181,6 +181,13 @@ pub struct AssignmentProblem {
     /// bearings from numbered transmitters may turn the rule off.
     #[serde(default = "default_true")]
     pub exclude_mirror_pairs: bool,
+    /// `(receiver, transmitter)` pairs in which the transmitter stands behind the
+    /// centre as the receiver sees it (the two bearings coincide), so the
+    /// receiver may not use it. `None` takes the evenly spaced ring's rule,
+    /// [`is_behind_centre`]; a caller with other geometry (the cone) passes the
+    /// pairs its slots give.
+    #[serde(default)]
+    pub behind_centre: Option<Vec<(UavId, UavId)>>,
 }
 
 fn default_max_ring_transmitters() -> usize {
@@ -203,6 +210,7 @@ impl AssignmentProblem {
             strong_deviation_threshold: DEFAULT_STRONG_DEVIATION_THRESHOLD,
             coverage: Coverage::ServeAll,
             exclude_mirror_pairs: true,
+            behind_centre: None,
         }
     }
 
@@ -630,10 +638,24 @@ impl<'p> Solver<'p> {
         let mut best = None;
         let mut chosen = [0usize; 3];
         let need = self.need[j];
+        let excluded: Vec<usize> = match &self.problem.behind_centre {
+            None => (0..self.n)
+                .filter(|&a| is_behind_centre(a, j, self.n))
+                .collect(),
+            Some(pairs) => {
+                let receiver = self.problem.ring[j].id;
+                pairs
+                    .iter()
+                    .filter(|(r, _)| *r == receiver)
+                    .filter_map(|(_, t)| self.problem.ring.iter().position(|u| u.id == *t))
+                    .collect()
+            }
+        };
         let rules = Rules {
             j,
             n: self.n,
             exclude_mirror_pairs: self.problem.exclude_mirror_pairs,
+            excluded,
         };
         choose(members, need, &rules, 0, &mut chosen, 0, 0.0, &mut best);
         best
@@ -886,6 +908,8 @@ struct Rules {
     n: usize,
     /// Whether mirror pairs are excluded.
     exclude_mirror_pairs: bool,
+    /// Ring indices this receiver may not listen to (behind the centre).
+    excluded: Vec<usize>,
 }
 
 /// Depth-first search for the cheapest admissible `need`-subset of `members`
@@ -942,7 +966,7 @@ fn choose(
         }
         let ring = members[i].ring;
         let (j, n) = (rules.j, rules.n);
-        if is_behind_centre(ring, j, n) {
+        if rules.excluded.contains(&ring) {
             continue;
         }
         if rules.exclude_mirror_pairs

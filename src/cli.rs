@@ -47,8 +47,9 @@ struct FixRequestJson {
     bearings: Option<Vec<BearingJson>>,
     #[serde(default)]
     angles: Option<Vec<AngleJson>>,
+    /// 1-sigma bearing noise, rad; the solver's default (0.1 deg) when absent.
     #[serde(default)]
-    sigma_rad: f64,
+    sigma_rad: Option<f64>,
     prior: PointJson,
     #[serde(default)]
     receiver_id: Option<u16>,
@@ -74,12 +75,15 @@ struct BearingJson {
     rad: f64,
 }
 
-/// An angle's end: a known number, or a label naming an unknown transmitter.
+/// An angle's end: a known number, a label naming an unknown transmitter (the same
+/// label in several angles is the same transmitter), or null (an unknown
+/// transmitter of its own).
 #[derive(Debug, Deserialize)]
 #[serde(untagged)]
 enum SourceJson {
     Known(u16),
     Label(String),
+    Unnamed(()),
 }
 
 #[derive(Debug, Deserialize)]
@@ -117,50 +121,61 @@ fn fix_request(text: &str) -> Result<FixRequest, String> {
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let too_many = || format!("more than {} unknown transmitters in one request", u16::MAX);
     let observation = match (req.bearings, req.angles) {
         (Some(b), None) => {
             let mut next_label = 0u16;
-            Observation::Bearings(
-                b.iter()
-                    .map(|b| Bearing {
-                        source: match b.id {
-                            Some(id) => Source::Known(id),
-                            None => {
-                                next_label += 1;
-                                Source::Unknown(next_label - 1)
-                            }
-                        },
-                        bearing_rad: b.rad,
-                    })
-                    .collect(),
-            )
+            let mut bearings = Vec::with_capacity(b.len());
+            for b in &b {
+                let source = match b.id {
+                    Some(id) => Source::Known(id),
+                    None => {
+                        let label = next_label;
+                        next_label = next_label.checked_add(1).ok_or_else(too_many)?;
+                        Source::Unknown(label)
+                    }
+                };
+                bearings.push(Bearing {
+                    source,
+                    bearing_rad: b.rad,
+                });
+            }
+            Observation::Bearings(bearings)
         }
         (None, Some(a)) => {
             let mut labels: BTreeMap<String, u16> = BTreeMap::new();
-            let mut source = |s: &SourceJson| match s {
-                SourceJson::Known(id) => Source::Known(*id),
-                SourceJson::Label(l) => {
-                    let next = labels.len() as u16;
-                    Source::Unknown(*labels.entry(l.clone()).or_insert(next))
-                }
+            let mut unnamed = 0usize;
+            let mut source = |s: &SourceJson| -> Result<Source, String> {
+                Ok(match s {
+                    SourceJson::Known(id) => Source::Known(*id),
+                    SourceJson::Label(l) => {
+                        let next = u16::try_from(labels.len() + unnamed).map_err(|_| too_many())?;
+                        Source::Unknown(*labels.entry(l.clone()).or_insert(next))
+                    }
+                    SourceJson::Unnamed(()) => {
+                        let next = u16::try_from(labels.len() + unnamed).map_err(|_| too_many())?;
+                        unnamed += 1;
+                        Source::Unknown(next)
+                    }
+                })
             };
-            Observation::Angles(
-                a.iter()
-                    .map(|a| Angle {
-                        a: source(&a.a),
-                        b: source(&a.b),
-                        angle_rad: a.rad,
-                    })
-                    .collect(),
-            )
+            let mut angles = Vec::with_capacity(a.len());
+            for a in &a {
+                angles.push(Angle {
+                    a: source(&a.a)?,
+                    b: source(&a.b)?,
+                    angle_rad: a.rad,
+                });
+            }
+            Observation::Angles(angles)
         }
         (Some(_), Some(_)) => return Err("give either \"bearings\" or \"angles\", not both".into()),
         (None, None) => return Err("missing \"bearings\" or \"angles\"".into()),
     };
-    let mut options = FixOptions {
-        bearing_stddev_rad: req.sigma_rad,
-        ..FixOptions::default()
-    };
+    let mut options = FixOptions::default();
+    if let Some(sigma) = req.sigma_rad {
+        options.bearing_stddev_rad = sigma;
+    }
     if let Some(n) = req.max_iterations {
         options.max_iterations = n;
     }
@@ -258,6 +273,11 @@ pub fn run_trajectory(mut input: impl io::Read, mut output: impl Write) -> Resul
     let req: TrajectoryJson =
         serde_json::from_str(&text).map_err(|e| CliError::Input(e.to_string()))?;
     let dim = req.waypoints.first().map_or(0, Vec::len);
+    if !(2..=3).contains(&dim) {
+        return Err(CliError::Input(format!(
+            "waypoints have {dim} coordinates; formation trajectory plans in 2 or 3 dimensions"
+        )));
+    }
     let request = TrajectoryRequest {
         times_s: req.times,
         waypoints_m: req.waypoints,
@@ -398,7 +418,6 @@ pub fn run_plan(
     mut output: impl Write,
 ) -> Result<(), CliError> {
     let mut sim = Simulation::new(config)?;
-    let mut write_error: Option<io::Error> = None;
     let write_round = |r: &RoundReport, out: &mut dyn Write| -> io::Result<()> {
         if json_lines {
             serde_json::to_writer(&mut *out, r).map_err(io::Error::other)?;
@@ -434,16 +453,15 @@ pub fn run_plan(
             e.max_position_error_m
         )?;
     }
-    let summary = sim.run(|r| {
-        if write_error.is_none() {
-            if let Err(e) = write_round(r, &mut output) {
-                write_error = Some(e);
-            }
-        }
-    })?;
-    if let Some(e) = write_error {
-        return Err(e.into());
+    // Step by hand so that a closed output stops the run at once, and flush every
+    // round so that a long run shows its progress.
+    let initial = sim.errors();
+    for _ in 0..sim.config().simulation.rounds {
+        let report = sim.step()?;
+        write_round(&report, &mut output)?;
+        output.flush()?;
     }
+    let summary = sim.summary(initial);
     if json_lines {
         serde_json::to_writer(&mut output, &json!({ "summary": summary }))
             .map_err(io::Error::other)?;
@@ -455,6 +473,15 @@ pub fn run_plan(
             "final    scheme {}  rounds {}  max radial {:.3e} m  max angular {:.3e} deg  rms {:.3e} m  max {:.3e} m",
             summary.scheme, summary.rounds, f.max_radial_error_m, f.max_angular_error_deg, f.rms_position_error_m, f.max_position_error_m
         )?;
+        if let Some(bound) = summary.estimate_rms_bound_m {
+            writeln!(
+                output,
+                "estimate rms error {:.3e} m; Cramer-Rao bound of the schedule flown {:.3e} m; achieved / bound {:.3}",
+                summary.estimate_rms_error_m,
+                bound,
+                summary.estimate_rms_error_m / bound
+            )?;
+        }
     }
     output.flush()?;
     Ok(())

@@ -392,6 +392,17 @@ impl PlanConfig {
             scheme: r.choice("simulation.scheme", "cooperative", SCHEMES)?,
         };
         r.finish()?;
+        let ring_uavs = match formation.shape {
+            ShapeKind::Circle => formation.ring_size,
+            ShapeKind::Cone => 14,
+        };
+        if assignment.max_ring_transmitters > ring_uavs {
+            return Err(ConfigError::OutOfRange {
+                name: "assignment.max_ring_transmitters".into(),
+                value: assignment.max_ring_transmitters.to_string(),
+                allowed: format!("[2, {ring_uavs}]: no more transmitters than ring UAVs"),
+            });
+        }
         let config = Self {
             formation,
             assignment,
@@ -474,6 +485,13 @@ impl FormationConfig {
                     .iter()
                     .map(|s| {
                         let k = (s.id - first_id) as usize;
+                        if !cluster.is_anchor(s.id) && rho_m[k] <= 0.0 {
+                            return Err(ConfigError::OutOfRange {
+                                name: format!("formation.initial_rho_m[{k}]"),
+                                value: format!("{}", rho_m[k]),
+                                allowed: "> 0 for a ring UAV (0 is the centre's place)".into(),
+                            });
+                        }
                         let p = Polar::from_deg(rho_m[k], theta_deg[k]).to_cartesian();
                         if cluster.is_anchor(s.id) && (p - s.position_m).norm() > 1e-6 {
                             return Err(ConfigError::OutOfRange {

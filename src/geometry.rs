@@ -345,12 +345,14 @@ impl Cluster {
                 return Err(GeometryError::CoincidentSlots { a: a.id, b: b.id });
             }
         }
-        // Ring order: polar angle in [0, 2 pi) from the reference, then radius, then id.
+        // Ring order: the reference first, then polar angle in [0, 2 pi) from it,
+        // then radius, then id (a slot on the axis nearer the centre than the
+        // reference must not take its place).
         ring.sort_by(|a, b| {
             let key = |s: &Slot| {
                 let t = s.position_m.y.atan2(s.position_m.x);
                 let t = if t < 0.0 { t + 2.0 * PI } else { t };
-                (t, s.position_m.norm(), s.id)
+                (s.id != reference, t, s.position_m.norm(), s.id)
             };
             key(a)
                 .partial_cmp(&key(b))
@@ -397,6 +399,29 @@ impl Cluster {
     pub fn is_anchor(&self, id: UavId) -> bool {
         id == self.centre.id || id == self.reference().id
     }
+}
+
+/// `(receiver, transmitter)` pairs of ring UAVs in which, from the receiver's slot,
+/// the transmitter's slot lies in the same direction as the centre: their bearings
+/// coincide, so the pair adds no information to the receiver's fix.
+pub fn behind_centre_pairs(cluster: &Cluster) -> Vec<(UavId, UavId)> {
+    // Directions within a microradian count as one.
+    const SAME_DIRECTION_RAD: f64 = 1e-6;
+    let mut pairs = Vec::new();
+    for r in &cluster.ring {
+        let to_centre = -r.position_m;
+        for t in &cluster.ring {
+            if t.id == r.id {
+                continue;
+            }
+            let to_t = t.position_m - r.position_m;
+            let angle = to_centre.perp(&to_t).atan2(to_centre.dot(&to_t)).abs();
+            if angle < SAME_DIRECTION_RAD {
+                pairs.push((r.id, t.id));
+            }
+        }
+    }
+    pairs
 }
 
 /// Several clusters flown at once; UAV numbers are unique across all of them.

@@ -15,13 +15,14 @@
 //!
 //! This module knows nothing about rounds, messages or time.
 
-use crate::fix::{solve, Angle, Bearing, FixRequest, Observation};
+use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
 use crate::geometry::{to_polar, wrap_angle_deg, wrap_angle_rad, Polar};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
+use std::f64::consts::PI;
 use std::ops::Range;
 use thiserror::Error;
 
@@ -110,7 +111,7 @@ pub struct SampleSet {
 impl SampleSet {
     /// Samples drawn (solved or not).
     pub fn drawn(&self) -> usize {
-        (self.range.end - self.range.start) as usize
+        self.range.end.saturating_sub(self.range.start) as usize
     }
 
     /// Samples whose re-solve failed (left out of the target).
@@ -123,7 +124,8 @@ impl SampleSet {
         &self.offsets_m
     }
 
-    /// Appends the samples of `next`, which must continue this set's range.
+    /// Appends the samples of `next`, which must continue this set's range and
+    /// come from the same seed (the caller keeps the problem the same).
     pub fn merge(mut self, next: SampleSet) -> Result<SampleSet, TargetError> {
         if next.seed != self.seed {
             return Err(TargetError::Merge(format!(
@@ -218,12 +220,28 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
                         }
                     }
                     (Observation::Angles(now), Observation::Angles(orig)) => {
-                        // An angle is a difference of two bearings: its noise is the
-                        // difference of their noises (variance 2 sigma^2).
+                        // An angle is |wrap(beta_a - beta_b)|: angles that share a
+                        // transmitter share its bearing noise. Draw one noise per
+                        // transmitter (in order of first appearance) and perturb each
+                        // angle by the signed difference, with the sign the fix
+                        // predicts; reflect past pi as |wrap(.)| does.
+                        let mut sources: Vec<(Source, f64)> = Vec::new();
+                        let mut noise_of = |src: Source, normal: &mut dyn FnMut() -> f64| {
+                            if let Some(&(_, e)) = sources.iter().find(|(s, _)| *s == src) {
+                                e
+                            } else {
+                                let e = sigma * normal();
+                                sources.push((src, e));
+                                e
+                            }
+                        };
                         for (a, o) in now.iter_mut().zip(orig) {
-                            let noisy = o.angle_rad + sigma * (normal() - normal());
+                            let ea = noise_of(o.a, &mut normal);
+                            let eb = noise_of(o.b, &mut normal);
+                            let sign = predicted_sign(original, problem.fix_m, o.a, o.b);
+                            let noisy = (o.angle_rad + sign * (ea - eb)).abs();
                             *a = Angle {
-                                angle_rad: noisy.abs().min(std::f64::consts::PI),
+                                angle_rad: if noisy > PI { 2.0 * PI - noisy } else { noisy },
                                 ..*o
                             };
                         }
@@ -251,6 +269,30 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
         offsets_m,
         failed,
         first_failure,
+    }
+}
+
+/// The sign of `wrap(phi_a - phi_b)` seen from `at`, when both transmitters are
+/// numbered and listed; +1 otherwise (the angle's noise is then symmetric anyway).
+fn predicted_sign(request: &FixRequest, at: Vector2<f64>, a: Source, b: Source) -> f64 {
+    let position = |s: Source| match s {
+        Source::Known(id) => request
+            .transmitters
+            .iter()
+            .find(|t| t.id == id)
+            .map(|t| t.position_m),
+        Source::Unknown(_) => None,
+    };
+    match (position(a), position(b)) {
+        (Some(qa), Some(qb)) => {
+            let (da, db) = (qa - at, qb - at);
+            if wrap_angle_rad(da.y.atan2(da.x) - db.y.atan2(db.x)) < 0.0 {
+                -1.0
+            } else {
+                1.0
+            }
+        }
+        _ => 1.0,
     }
 }
 
@@ -442,6 +484,21 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
                 name,
                 value: v,
                 allowed: "finite",
+            });
+        }
+    }
+    if let SampleSource::Gaussian { covariance_m2: c } = &problem.source {
+        let symmetric =
+            (c[(0, 1)] - c[(1, 0)]).abs() <= 1e-9 * (c[(0, 0)].abs() + c[(1, 1)].abs()).max(1e-300);
+        let psd = c[(0, 0)] >= 0.0
+            && c[(1, 1)] >= 0.0
+            && c[(0, 0)] * c[(1, 1)] - c[(0, 1)] * c[(1, 0)]
+                >= -1e-12 * (c[(0, 0)] * c[(1, 1)]).max(1e-300);
+        if !c.iter().all(|v| v.is_finite()) || !symmetric || !psd {
+            return Err(TargetError::OutOfRange {
+                name: "covariance_m2",
+                value: c.iter().copied().fold(f64::NAN, f64::max),
+                allowed: "finite, symmetric, positive semi-definite",
             });
         }
     }

@@ -12,9 +12,14 @@
 //!     uav_id: 3
 //! ```
 //!
-//! Patterns follow rcl: `*` matches one name segment, `**` any number, and a key
-//! without a leading `/` is taken from the root namespace. Sections apply in file
-//! order, so a later match overrides an earlier one. This module only reads and
+//! Patterns follow rcl: `*` matches one name segment, `**` any number, a key
+//! without a leading `/` is taken from the root namespace, and namespace levels
+//! may nest (`fy03: {follower_node: {ros__parameters: ...}}`). Sections apply in
+//! file order, so a later match overrides an earlier one.
+//!
+//! Typing is that of YAML 1.2 with two leniencies, both documented where values
+//! are read: an integer is accepted where a double is wanted, and an empty array
+//! reads as an empty `double[]` (rcl cannot type it at all). This module only reads and
 //! types values; what a parameter means, and its allowed range, is the job of
 //! the typed configuration that consumes it.
 
@@ -141,26 +146,53 @@ pub fn read_params_yaml(
         }
     };
     for (key, section) in top {
-        let pattern = key
+        let name = key
             .as_str()
             .ok_or_else(|| structure(format!("node name {key:?} is not a string")))?;
-        if !node_pattern_matches(pattern, node_fqn) {
-            continue;
+        read_section(name, &section, node_fqn, into, &structure)?;
+    }
+    Ok(())
+}
+
+/// One level of a parameter file below the top: either a node section holding
+/// `ros__parameters`, or a namespace level (`fy03: {follower_node: {...}}`) whose
+/// keys extend the node name, as rcl allows.
+fn read_section(
+    pattern: &str,
+    section: &Value,
+    node_fqn: &str,
+    into: &mut ParamMap,
+    structure: &dyn Fn(String) -> ParamError,
+) -> Result<(), ParamError> {
+    let Value::Mapping(m) = section else {
+        return Err(structure(format!("section '{pattern}' is not a mapping")));
+    };
+    if m.contains_key("ros__parameters") {
+        if m.len() != 1 {
+            return Err(structure(format!(
+                "section '{pattern}' has keys besides 'ros__parameters'"
+            )));
         }
-        let section = match section {
-            Value::Mapping(m) => m,
-            _ => return Err(structure(format!("section '{pattern}' is not a mapping"))),
-        };
-        for (k, v) in section {
-            match k.as_str() {
-                Some("ros__parameters") => flatten("", &v, into)?,
-                _ => {
-                    return Err(structure(format!(
-                        "section '{pattern}' has key {k:?}; only 'ros__parameters' is allowed"
-                    )))
-                }
+        if node_pattern_matches(pattern, node_fqn) {
+            if let Some(v) = m.get("ros__parameters") {
+                flatten("", v, into)?;
             }
         }
+        return Ok(());
+    }
+    for (k, v) in m {
+        let Some(child) = k.as_str() else {
+            return Err(structure(format!(
+                "key {k:?} under '{pattern}' is not a name"
+            )));
+        };
+        read_section(
+            &format!("{}/{child}", pattern.trim_end_matches('/')),
+            v,
+            node_fqn,
+            into,
+            structure,
+        )?;
     }
     Ok(())
 }
@@ -327,10 +359,21 @@ mod tests {
     }
 
     #[test]
-    fn rejects_keys_other_than_ros_parameters() {
-        let text = "/**:\n  parameters:\n    a: 1\n";
+    fn rejects_keys_beside_ros_parameters() {
+        let text = "/**:\n  ros__parameters:\n    a: 1\n  parameters:\n    a: 1\n";
         let err = read_params_yaml(text, "f.yaml", "/n", &mut ParamMap::new()).unwrap_err();
         assert!(err.to_string().contains("ros__parameters"), "{err}");
+    }
+
+    #[test]
+    fn namespace_levels_nest_like_rcl() {
+        let text = "fy03:\n  follower_node:\n    ros__parameters:\n      uav_id: 3\n";
+        let mut map = ParamMap::new();
+        read_params_yaml(text, "t", "/fy03/follower_node", &mut map).unwrap();
+        assert_eq!(map["uav_id"], ParamValue::Integer(3));
+        let mut other = ParamMap::new();
+        read_params_yaml(text, "t", "/fy04/follower_node", &mut other).unwrap();
+        assert!(other.is_empty());
     }
 
     #[test]

@@ -38,7 +38,9 @@ use crate::assignment::{assign, AssignmentProblem, RingUav};
 use crate::config::PlanConfig;
 use crate::cooperative::{ClusterEstimator, EstimatorConfig, EstimatorError, ReceiverBearings};
 use crate::fix::{solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter};
-use crate::geometry::{to_polar, wrap_angle_deg, wrap_angle_rad, Cluster, Formation, UavId};
+use crate::geometry::{
+    behind_centre_pairs, to_polar, wrap_angle_deg, wrap_angle_rad, Cluster, Formation, UavId,
+};
 use crate::monte_carlo::{endpoint_target, SampleSource, TargetProblem};
 use crate::weights::{deviation_factors, weights};
 use nalgebra::{Matrix2, Vector2};
@@ -68,6 +70,22 @@ pub const PENDING_CORRECTION_SIGMAS: f64 = 3.0;
 
 /// Displacements below this (metres) are rounding, not a pending correction.
 pub const MOVE_FLOOR_M: f64 = 1e-9;
+
+/// The index of a member in `members` (centre first, then ring order).
+fn member_index(
+    members: &[crate::geometry::Slot],
+    id: UavId,
+    cluster: &Cluster,
+) -> Result<usize, SimulationError> {
+    members
+        .iter()
+        .position(|s| s.id == id)
+        .ok_or_else(|| SimulationError::Assignment {
+            round: 0,
+            cluster_id: cluster.cluster_id,
+            message: format!("FY{id:02} is not a member"),
+        })
+}
 
 /// A receiver, whom it heard, and its own fix (or why it has none).
 type OwnFix = (UavId, Vec<UavId>, Result<Vector2<f64>, String>);
@@ -307,15 +325,25 @@ impl Simulation {
         for ci in 0..self.formation.clusters.len() {
             let cluster = self.formation.clusters[ci].clone();
             let members: Vec<_> = cluster.members().copied().collect();
-            let estimator = &self.estimators[ci];
+            let cluster_id = cluster.cluster_id;
+            let estimator_error = |source| SimulationError::Estimator {
+                round,
+                cluster_id,
+                source,
+            };
+            // What the formation knows at the start of the round, centre first.
+            let known: Vec<(Vector2<f64>, Matrix2<f64>)> = members
+                .iter()
+                .map(|s| self.estimators[ci].estimate(s.id))
+                .collect::<Result<_, _>>()
+                .map_err(estimator_error)?;
+            let ring_known = &known[1..];
             // Deviation factor: known displacement and (weighted) uncertainty.
             let expected: Vec<f64> = cluster
                 .ring
                 .iter()
-                .map(|s| {
-                    let (x, p) = estimator
-                        .estimate(s.id)
-                        .unwrap_or((s.position_m, Matrix2::zeros()));
+                .zip(ring_known)
+                .map(|(s, (x, p))| {
                     ((x - s.position_m).norm_squared() + UNCERTAINTY_WEIGHT * p.trace()).sqrt()
                 })
                 .collect();
@@ -335,14 +363,17 @@ impl Simulation {
             let must_move: Vec<bool> = cluster
                 .ring
                 .iter()
-                .map(|s| {
-                    let (x, p) = estimator
-                        .estimate(s.id)
-                        .unwrap_or((s.position_m, Matrix2::zeros()));
+                .zip(ring_known)
+                .map(|(s, (x, p))| {
                     (x - s.position_m).norm()
                         > PENDING_CORRECTION_SIGMAS * p.trace().sqrt() + MOVE_FLOOR_M
                 })
                 .collect();
+            // The paper's weights for the targets, from the same snapshot, so that no
+            // receiver's target depends on who moved before it.
+            let ring_estimates: Vec<Vector2<f64>> = ring_known.iter().map(|(x, _)| *x).collect();
+            let w = weights(&cluster, &ring_estimates)
+                .map_err(|e| self.assignment_error(&cluster, e))?;
             let reference = cluster.reference().id;
             let problem_with = |restrict: bool| {
                 let ring = cluster
@@ -365,6 +396,7 @@ impl Simulation {
                     max_ring_transmitters: self.config.assignment.max_ring_transmitters,
                     strong_deviation_threshold: self.config.assignment.strong_deviation_threshold,
                     exclude_mirror_pairs: false,
+                    behind_centre: Some(behind_centre_pairs(&cluster)),
                     ..AssignmentProblem::new(cluster.cluster_id, cluster.centre.id, ring)
                 }
             };
@@ -381,10 +413,7 @@ impl Simulation {
             // Every receiver hears every transmitter of the round.
             let mut round_bearings = Vec::with_capacity(assignment.plans.len());
             for plan in &assignment.plans {
-                let k = members
-                    .iter()
-                    .position(|s| s.id == plan.receiver_id)
-                    .unwrap_or(0);
+                let k = member_index(&members, plan.receiver_id, &cluster)?;
                 let heard: Vec<UavId> = assignment.transmitter_ids.clone();
                 let bearings = self.measure(ci, &cluster, k, &heard, plan.receiver_id)?;
                 round_bearings.push(ReceiverBearings {
@@ -398,28 +427,21 @@ impl Simulation {
             }
             // Each receiver's own fix, transmitters weighted by what the formation
             // knows of them (before this round's pooling), for the report.
-            let own_fixes: Vec<OwnFix> = round_bearings
-                .iter()
-                .map(|rb| {
-                    let k = members
-                        .iter()
-                        .position(|s| s.id == rb.receiver)
-                        .unwrap_or(0);
+            let mut own_fixes: Vec<OwnFix> = Vec::with_capacity(round_bearings.len());
+            for rb in &round_bearings {
+                {
+                    let k = member_index(&members, rb.receiver, &cluster)?;
+                    let mut transmitters = Vec::with_capacity(rb.bearings.len());
+                    for &(id, _) in &rb.bearings {
+                        let (x, p) = known[member_index(&members, id, &cluster)?];
+                        transmitters.push(Transmitter {
+                            id,
+                            position_m: x,
+                            covariance_m2: p,
+                        });
+                    }
                     let request = FixRequest {
-                        transmitters: rb
-                            .bearings
-                            .iter()
-                            .map(|&(id, _)| {
-                                let (x, p) = self.estimators[ci]
-                                    .estimate(id)
-                                    .unwrap_or((Vector2::zeros(), Matrix2::zeros()));
-                                Transmitter {
-                                    id,
-                                    position_m: x,
-                                    covariance_m2: p,
-                                }
-                            })
-                            .collect(),
+                        transmitters,
                         observation: Observation::Bearings(
                             rb.bearings
                                 .iter()
@@ -439,29 +461,20 @@ impl Simulation {
                     let fix = solve(&request)
                         .map(|f| f.position_m)
                         .map_err(|e| format!("{}: {e}", e.status().as_str()));
-                    (rb.receiver, rb.bearings.iter().map(|b| b.0).collect(), fix)
-                })
-                .collect();
-            let cluster_id = cluster.cluster_id;
+                    own_fixes.push((rb.receiver, rb.bearings.iter().map(|b| b.0).collect(), fix));
+                }
+            }
             self.estimators[ci]
                 .add_round(&round_bearings)
-                .map_err(|source| SimulationError::Estimator {
-                    round,
-                    cluster_id,
-                    source,
-                })?;
+                .map_err(estimator_error)?;
             // Move every receiver to its target.
             for (receiver, heard, own) in own_fixes {
-                let k = members.iter().position(|s| s.id == receiver).unwrap_or(0);
-                let (x, p) = self.estimators[ci].estimate(receiver).map_err(|source| {
-                    SimulationError::Estimator {
-                        round,
-                        cluster_id,
-                        source,
-                    }
-                })?;
+                let k = member_index(&members, receiver, &cluster)?;
+                let (x, p) = self.estimators[ci]
+                    .estimate(receiver)
+                    .map_err(estimator_error)?;
                 let truth = self.truth_m[ci][k];
-                let status = match self.target(ci, k, receiver, x, p) {
+                let status = match self.target(members[k].position_m, receiver, x, p, &w) {
                     Ok(target_m) => {
                         let delta = target_m - x;
                         self.truth_m[ci][k] += delta;
@@ -548,23 +561,15 @@ impl Simulation {
             .collect()
     }
 
-    /// The Monte Carlo target of member `k` from its pooled estimate.
+    /// The Monte Carlo target of a receiver from its pooled estimate.
     fn target(
         &self,
-        ci: usize,
-        k: usize,
+        slot: Vector2<f64>,
         receiver: UavId,
         x: Vector2<f64>,
         p: Matrix2<f64>,
+        w: &crate::weights::Weights,
     ) -> Result<Vector2<f64>, String> {
-        let cluster = &self.formation.clusters[ci];
-        let slot = cluster
-            .members()
-            .nth(k)
-            .map(|s| s.position_m)
-            .unwrap_or_default();
-        let ring: Vec<Vector2<f64>> = self.estimators[ci].estimates_m()[1..].to_vec();
-        let w = weights(cluster, &ring).map_err(|e| format!("weights: {e}"))?;
         let noise_free = self.config.simulation.bearing_noise_deg == 0.0;
         let problem = TargetProblem {
             // Noise-free the estimate is exact; its covariance only reflects the
@@ -631,6 +636,7 @@ impl Simulation {
             let problem = AssignmentProblem {
                 max_ring_transmitters: self.config.assignment.max_ring_transmitters,
                 strong_deviation_threshold: self.config.assignment.strong_deviation_threshold,
+                behind_centre: Some(behind_centre_pairs(&cluster)),
                 ..AssignmentProblem::new(cluster.cluster_id, cluster.centre.id, ring)
             };
             let assignment = assign(&problem).map_err(|e| self.assignment_error(&cluster, e))?;
@@ -684,6 +690,26 @@ impl Simulation {
         })
     }
 
+    /// The configuration run.
+    pub fn config(&self) -> &PlanConfig {
+        &self.config
+    }
+
+    /// The summary of the run so far, given the errors before the first round.
+    pub fn summary(&self, initial: FormationErrors) -> PlanSummary {
+        PlanSummary {
+            scheme: self.config.simulation.scheme.clone(),
+            seed: self.config.simulation.seed,
+            bearing_noise_deg: self.config.simulation.bearing_noise_deg,
+            rounds: self.round,
+            uavs: self.formation.uav_count(),
+            initial,
+            final_errors: self.errors(),
+            estimate_rms_error_m: self.estimate_rms_error_m(),
+            estimate_rms_bound_m: self.last_bound_m,
+        }
+    }
+
     /// Runs every configured round, calling `on_round` after each, and summarises.
     pub fn run(
         &mut self,
@@ -694,17 +720,7 @@ impl Simulation {
             let report = self.step()?;
             on_round(&report);
         }
-        Ok(PlanSummary {
-            scheme: self.config.simulation.scheme.clone(),
-            seed: self.config.simulation.seed,
-            bearing_noise_deg: self.config.simulation.bearing_noise_deg,
-            rounds: self.round,
-            uavs: self.formation.uav_count(),
-            initial,
-            final_errors: self.errors(),
-            estimate_rms_error_m: self.estimate_rms_error_m(),
-            estimate_rms_bound_m: self.last_bound_m,
-        })
+        Ok(self.summary(initial))
     }
 
     /// One receiver's measurement, fix and target: `(member index, fix, target,
@@ -759,7 +775,7 @@ impl Simulation {
             .members()
             .nth(k)
             .map(|s| s.position_m)
-            .unwrap_or_default();
+            .ok_or_else(|| format!("FY{receiver:02} has no slot"))?;
         let problem = TargetProblem {
             source: SampleSource::Resolve(request),
             fix_m: fix.position_m,

@@ -559,6 +559,7 @@ fn random_problem(
         coverage,
         // Mostly the paper's rule; sometimes the signed-bearing variant without it.
         exclude_mirror_pairs: rng.random_range(0..4) != 0,
+        behind_centre: None,
     }
 }
 
@@ -1184,6 +1185,7 @@ proptest! {
             strong_deviation_threshold: threshold,
             coverage: if serve_most { Coverage::ServeMost } else { Coverage::ServeAll },
             exclude_mirror_pairs: !serve_most || centre % 2 == 0,
+            behind_centre: None,
         };
         if let Ok(a) = assign(&p) {
             check_constraints(&p, &a);
@@ -1216,4 +1218,28 @@ fn a_receiver_never_listens_to_the_uav_behind_the_centre() {
         }
     }
     assert!(is_behind_centre(3, 0, 6) && !is_behind_centre(2, 0, 6) && !is_behind_centre(4, 0, 9));
+}
+
+#[test]
+fn explicit_behind_centre_pairs_replace_the_even_ring_rule() {
+    // On an odd ring nothing is behind the centre by the index rule; an explicit
+    // pair (from the caller's geometry) is honoured instead.
+    let ring: Vec<RingUav> = (0..7).map(|i| RingUav::new(i as UavId + 1, 0.0)).collect();
+    let base = AssignmentProblem {
+        exclude_mirror_pairs: false,
+        ..AssignmentProblem::new(0, 0, ring)
+    };
+    let free = assign(&base).unwrap();
+    let plan = free.plans.iter().find(|p| p.receiver_id == 5).unwrap();
+    let used = plan.transmitter_ids[1];
+    let restricted = AssignmentProblem {
+        behind_centre: Some(vec![(5, used)]),
+        ..base.clone()
+    };
+    let a = assign(&restricted).unwrap();
+    for p in &a.plans {
+        if p.receiver_id == 5 {
+            assert!(!p.transmitter_ids.contains(&used), "{p:?}");
+        }
+    }
 }

@@ -213,3 +213,104 @@ fn every_command_has_help() {
         );
     }
 }
+
+#[test]
+fn fix_identifies_unnamed_transmitters_and_reports_ambiguity() {
+    // FY04 at (101, 121 deg) hears FY00, FY01 by number and two others unnamed.
+    let slot = |k: u16| polar(100.0, 40.0 * (k as f64 - 1.0));
+    let truth = polar(101.0, 121.0);
+    let ring: Vec<(u16, f64, f64)> = (1..=9).map(|k| (k, slot(k).0, slot(k).1)).collect();
+    let mut tx = vec![(0u16, 0.0, 0.0)];
+    tx.extend(ring.iter().copied().filter(|t| t.0 != 4));
+    let transmitters: Vec<String> = tx
+        .iter()
+        .map(|t| format!(r#"{{"id":{},"x":{},"y":{}}}"#, t.0, t.1, t.2))
+        .collect();
+    let heard = [(0u16, 0.0, 0.0), ring[0], ring[2], ring[6]];
+    let b = bearings(truth, 0.2, &heard);
+    let request = |ids: [&str; 4]| {
+        let bs: Vec<String> = ids
+            .iter()
+            .zip(&b)
+            .map(|(id, r)| format!(r#"{{"id":{id},"rad":{r}}}"#))
+            .collect();
+        format!(
+            r#"{{"transmitters":[{}],"bearings":[{}],"sigma_rad":1e-9,"prior":{{"x":{},"y":{}}},"receiver_id":4}}"#,
+            transmitters.join(","),
+            bs.join(","),
+            slot(4).0,
+            slot(4).1
+        )
+    };
+    let two_unnamed = request(["0", "1", "null", "null"]);
+    let one_unnamed = {
+        let bs: Vec<String> = ["0", "1", "null"]
+            .iter()
+            .zip(&b)
+            .map(|(id, r)| format!(r#"{{"id":{id},"rad":{r}}}"#))
+            .collect();
+        format!(
+            r#"{{"transmitters":[{}],"bearings":[{}],"sigma_rad":1e-9,"prior":{{"x":{},"y":{}}},"receiver_id":4}}"#,
+            transmitters.join(","),
+            bs.join(","),
+            slot(4).0,
+            slot(4).1
+        )
+    };
+    let out = formation(&["fix"], &format!("{two_unnamed}\n{one_unnamed}\n"));
+    let r = json_lines(&out);
+    assert_eq!(r[0]["status"], "ok", "{}", r[0]);
+    assert_eq!(
+        r[0]["ids"],
+        serde_json::json!([0, 1, 3, 7]),
+        "identified FY03 and FY07"
+    );
+    assert!((r[0]["x"].as_f64().unwrap() - truth.0).abs() < 1e-6);
+    // FY00, FY01 and one unnamed transmitter: three bearings, three unknowns, and
+    // every candidate explains them.
+    assert_eq!(r[1]["status"], "ambiguous", "{}", r[1]);
+    assert!(r[1]["assignments"].as_array().unwrap().len() > 1);
+}
+
+#[test]
+fn fix_reports_a_receiver_on_the_danger_circle_as_degenerate() {
+    // Transmitters on the unit circle and the receiver on it too.
+    let tx = [(0u16, 1.0, 0.0), (1, 0.0, 1.0), (2, -1.0, 0.0)];
+    let at = (0.0, -1.0);
+    let b = bearings(at, 0.0, &tx);
+    let line = format!(
+        r#"{{"transmitters":[{{"id":0,"x":1,"y":0}},{{"id":1,"x":0,"y":1}},{{"id":2,"x":-1,"y":0}}],"bearings":[{{"id":0,"rad":{}}},{{"id":1,"rad":{}}},{{"id":2,"rad":{}}}],"sigma_rad":0.001,"prior":{{"x":0.0,"y":-1.0}}}}"#,
+        b[0], b[1], b[2]
+    );
+    let r = json_lines(&formation(&["fix"], &format!("{line}\n")));
+    assert_eq!(r[0]["status"], "degenerate", "{}", r[0]);
+    assert!(
+        r[0]["error"].as_str().unwrap().contains("danger"),
+        "{}",
+        r[0]
+    );
+}
+
+#[test]
+fn fix_accepts_null_ends_in_angles_as_unnamed_transmitters() {
+    let line = r#"{"transmitters":[{"id":0,"x":0,"y":0},{"id":1,"x":100,"y":0},{"id":2,"x":0,"y":100}],"angles":[{"a":0,"b":null,"rad":0.5},{"a":1,"b":"u","rad":0.7}],"prior":{"x":50,"y":50}}"#;
+    let r = json_lines(&formation(&["fix"], &format!("{line}\n")));
+    assert_ne!(
+        r[0]["error"].as_str().unwrap_or(""),
+        "",
+        "answered with a reason: {}",
+        r[0]
+    );
+    assert!(
+        !r[0]["error"].as_str().unwrap().contains("untagged"),
+        "{}",
+        r[0]
+    );
+}
+
+#[test]
+fn trajectory_refuses_other_than_two_or_three_dimensions() {
+    let out = formation(&["trajectory"], r#"{"times":[0,1],"waypoints":[[0],[1]]}"#);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("2 or 3 dimensions"));
+}

@@ -84,3 +84,23 @@ fn random_initial_deviations_replay_with_the_seed() {
     assert_eq!(a[0][0], f.clusters[0].centre.position_m);
     assert_eq!(a[0][1], f.clusters[0].ring[0].position_m);
 }
+
+#[test]
+fn more_transmitters_than_ring_uavs_and_ring_uavs_at_the_centre_are_refused() {
+    let e = PlanConfig::from_yaml(
+        &yaml(
+            "    formation:\n      ring_size: 3\n    assignment:\n      max_ring_transmitters: 4\n",
+        ),
+        "t.yaml",
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("assignment.max_ring_transmitters"),
+        "{e}"
+    );
+    let body = "    formation:\n      initial_rho_m: [0.0, 100.0, 0.0, 100, 100, 100, 100, 100, 100, 100]\n      initial_theta_deg: [0, 0, 40, 80, 120, 160, 200, 240, 280, 320]\n";
+    let c = PlanConfig::from_yaml(&yaml(body), "t.yaml").unwrap();
+    let f = c.formation.build().unwrap();
+    let e = c.formation.initial_positions(&f, 0).unwrap_err();
+    assert!(e.to_string().contains("initial_rho_m[2]"), "{e}");
+}

@@ -96,6 +96,31 @@ fn explicit_slots_are_put_in_the_frame_of_centre_and_reference() {
 }
 
 #[test]
+fn the_reference_stays_first_even_behind_a_nearer_slot_on_its_axis() {
+    let slots = vec![
+        Slot {
+            id: 0,
+            position_m: Vector2::new(0.0, 0.0),
+        },
+        Slot {
+            id: 1,
+            position_m: Vector2::new(10.0, 0.0),
+        },
+        Slot {
+            id: 2,
+            position_m: Vector2::new(5.0, 0.0),
+        },
+        Slot {
+            id: 3,
+            position_m: Vector2::new(0.0, 8.0),
+        },
+    ];
+    let c = Cluster::from_slots(0, slots, 0, 1).unwrap();
+    assert_eq!(c.reference().id, 1);
+    assert!(c.is_anchor(1) && !c.is_anchor(2));
+}
+
+#[test]
 fn several_clusters_get_unique_numbers_and_duplicates_are_refused() {
     let f = Formation::circles(3, 9, 100.0).unwrap();
     assert_eq!(f.uav_count(), 30);
@@ -181,4 +206,22 @@ fn table_a1_is_the_papers_data() {
     assert!(
         (fy02.rho_m - 98.0).abs() < 1e-12 && (fy02.theta_rad.to_degrees() - 40.10).abs() < 1e-9
     );
+}
+
+#[test]
+fn behind_centre_pairs_follow_the_slots() {
+    // Even circle: the diametric opposite; odd circle: nobody.
+    let six = Cluster::circle(0, 0, 6, 100.0).unwrap();
+    let pairs = behind_centre_pairs(&six);
+    assert_eq!(pairs.len(), 6);
+    assert!(pairs.contains(&(1, 4)) && pairs.contains(&(4, 1)));
+    assert!(behind_centre_pairs(&Cluster::circle(0, 0, 9, 100.0).unwrap()).is_empty());
+    // The cone: FY04 and FY06 stand either side of FY05 on one row.
+    let cone = Cluster::cone(0, 1, 50.0).unwrap();
+    let pairs = behind_centre_pairs(&cone);
+    assert!(
+        pairs.contains(&(4, 6)) && pairs.contains(&(6, 4)),
+        "{pairs:?}"
+    );
+    assert!(!pairs.contains(&(4, 14)));
 }

@@ -150,13 +150,40 @@ fn noisy_target_is_near_the_slot_and_reports_cost_and_probability() {
     assert!((0.0..=1.0).contains(&t.constraint_probability));
     assert!(t.expected_cost > 0.0 && t.expected_cost.is_finite());
     assert_eq!(t.samples + t.failed_samples, 3000);
-    // The chosen target is no worse than flying to the slot itself.
-    let at_slot = {
-        let mut q = p.clone();
-        q.constraint_probability = 0.0;
-        endpoint_target(&q, 3, 3000).unwrap()
+    // The chosen target is no worse than flying straight to the slot: evaluate the
+    // same samples with the slot as the target.
+    let set = draw_samples(&p, 3, 0..3000);
+    let slot = formation_keeping::geometry::to_polar(p.slot_m);
+    let cost_at = |target: Vector2<f64>| {
+        set.offsets_m()
+            .iter()
+            .map(|e| {
+                let q = formation_keeping::geometry::to_polar(target + e);
+                let dr = (q.rho_m - slot.rho_m).abs();
+                let dt = formation_keeping::geometry::wrap_angle_deg(
+                    (q.theta_rad - slot.theta_rad).to_degrees(),
+                )
+                .abs();
+                p.distance_weight * dr + p.angle_weight * dt
+            })
+            .sum::<f64>()
+            / set.offsets_m().len() as f64
     };
-    assert!(t.expected_cost <= at_slot.expected_cost + 1e-9 || t.constraint_met);
+    assert!(
+        (cost_at(t.target_m) - t.expected_cost).abs() < 1e-12,
+        "reported cost is the sample mean"
+    );
+    if t.constraint_met {
+        // Feasible targets may cost more than the slot only to meet the constraints.
+        assert!(t.constraint_probability >= p.constraint_probability);
+    } else {
+        assert!(
+            t.expected_cost <= cost_at(p.slot_m) + 1e-12,
+            "{} vs {}",
+            t.expected_cost,
+            cost_at(p.slot_m)
+        );
+    }
 }
 
 #[test]
@@ -219,5 +246,57 @@ fn a_uav_within_its_uncertainty_of_its_slot_is_sent_to_the_slot_not_away() {
         (t.target_m - p.slot_m).norm() < 0.05,
         "{:?}",
         t.target_m - p.slot_m
+    );
+}
+
+#[test]
+fn unsigned_angle_samples_scatter_like_the_fix_covariance() {
+    // Angles that share a transmitter share its noise: resampling them
+    // independently would shrink the scatter to 2/3 of the truth here.
+    let p = problem(0.05f64.to_radians(), 0.0);
+    let SampleSource::Resolve(signed) = &p.source else {
+        unreachable!()
+    };
+    let Observation::Bearings(b) = &signed.observation else {
+        unreachable!()
+    };
+    let angle = |i: usize, j: usize| {
+        let d = b[i].bearing_rad - b[j].bearing_rad;
+        d.sin().atan2(d.cos()).abs()
+    };
+    let id = |i: usize| match b[i].source {
+        Source::Known(id) => Source::Known(id),
+        s => s,
+    };
+    let mut unsigned = signed.clone();
+    unsigned.observation = Observation::Angles(
+        [(0, 1), (0, 2), (1, 2)]
+            .iter()
+            .map(|&(i, j)| formation_keeping::fix::Angle {
+                a: id(i),
+                b: id(j),
+                angle_rad: angle(i, j),
+            })
+            .collect(),
+    );
+    let fix = solve(&unsigned).unwrap();
+    let q = TargetProblem {
+        source: SampleSource::Resolve(unsigned),
+        fix_m: fix.position_m,
+        ..p
+    };
+    let set = draw_samples(&q, 6, 0..4000);
+    let n = set.offsets_m().len() as f64;
+    let mean: Vector2<f64> = set.offsets_m().iter().sum::<Vector2<f64>>() / n;
+    let cov = set
+        .offsets_m()
+        .iter()
+        .map(|e| (e - mean) * (e - mean).transpose())
+        .sum::<Matrix2<f64>>()
+        / n;
+    let ratio = cov.trace() / fix.covariance_m2.trace();
+    assert!(
+        (0.9..1.1).contains(&ratio),
+        "sample trace / reported trace = {ratio}"
     );
 }

@@ -57,6 +57,10 @@ fn a_seed_replays_a_noisy_run_exactly() {
     let (a, _) = run(4, 0.1, 17);
     let (b, _) = run(4, 0.1, 17);
     let (c, _) = run(4, 0.1, 18);
-    assert_eq!(a, b);
-    assert_ne!(a, c);
+    // Compare as JSON: a failed receiver's NaN fix error is null there, so replays
+    // compare equal even then.
+    let json =
+        |r: &Vec<formation_keeping::simulation::RoundReport>| serde_json::to_string(r).unwrap();
+    assert_eq!(json(&a), json(&b));
+    assert_ne!(json(&a), json(&c));
 }

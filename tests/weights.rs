@@ -61,6 +61,13 @@ fn a_perfect_formation_has_zero_factors_and_even_weights() {
     let ring: Vec<Vector2<f64>> = cluster.ring.iter().map(|s| s.position_m).collect();
     let w = weights(&cluster, &ring).unwrap();
     assert!(w.sigma_distance_m < 1e-12 && w.sigma_arc_m < 1e-9);
+    // No spread in either: no evidence for either weight. Rounding of the slots'
+    // sines may leave a sub-nanometre spread, so the weights are near, not at, 1/2
+    // unless both are exactly zero.
+    if w.sigma_distance_m == 0.0 && w.sigma_arc_m == 0.0 {
+        assert_eq!((w.distance_weight, w.angle_weight), (0.5, 0.5));
+    }
+    assert!((w.distance_weight + w.angle_weight - 1.0).abs() < 1e-15);
     let eps = deviation_factors(&cluster, &ring, &w).unwrap();
     assert!(
         eps.iter().all(|&e| e == 0.0),
@@ -76,4 +83,22 @@ fn wrong_lengths_and_non_finite_positions_are_named() {
     ring[3].x = f64::NAN;
     let err = weights(&cluster, &ring).unwrap_err();
     assert!(err.to_string().contains("FY04"), "{err}");
+}
+
+#[test]
+fn no_spread_at_all_gives_even_weights() {
+    // Slots built from exact multiples of 90 degrees have no rounding at all.
+    let cluster = Cluster::circle(0, 0, 4, 100.0).unwrap();
+    let ring: Vec<Vector2<f64>> = cluster.ring.iter().map(|s| s.position_m).collect();
+    let w = weights(&cluster, &ring).unwrap();
+    if w.sigma_distance_m == 0.0 && w.sigma_arc_m == 0.0 {
+        assert_eq!((w.distance_weight, w.angle_weight), (0.5, 0.5));
+    } else {
+        assert!(w.sigma_distance_m < 1e-12 && w.sigma_arc_m < 1e-9, "{w:?}");
+    }
+    // Radial spread only: all the weight on distance.
+    let mut moved = ring.clone();
+    moved[1] *= 1.1;
+    let w = weights(&cluster, &moved).unwrap();
+    assert!(w.distance_weight > 0.5, "{w:?}");
 }
