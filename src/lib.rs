@@ -29,6 +29,8 @@ pub mod fix;
 pub mod geometry;
 pub mod monte_carlo;
 pub mod params;
+pub mod ros;
+pub mod ros_args;
 pub mod simulation;
 pub mod trajectory;
 pub mod weights;

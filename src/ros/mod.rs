@@ -1,0 +1,6 @@
+//! What every node of the package shares: command-line and environment handling,
+//! the DDS context, QoS and topic names. The nodes' own logic lives in
+//! `crate::nodes`; the maths in the pure library modules.
+
+pub mod dds;
+pub mod qos;

@@ -1,0 +1,48 @@
+//! The QoS of every topic, in one place, each with why it matches the other side.
+//!
+//! A ROS 2 subscriber only receives from a publisher whose QoS is compatible
+//! (reliable readers need reliable writers; transient-local readers need
+//! transient-local writers). These profiles are the contract the README's topic
+//! table states; publishers and subscribers of a topic use the same one.
+
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::QosProfile;
+use std::time::Duration;
+
+/// How long a reliable writer may block when its history is full before the
+/// sample is dropped: short, so a slow peer never stalls a control loop.
+const WHEN_FULL: WhenFull = WhenFull::Wait(Duration::from_millis(100));
+
+const fn reliable(durability: Durability, depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WHEN_FULL)
+        .durability(durability)
+        .history(History::KeepLast { depth })
+}
+
+/// `/formation/leaders`: reliable, transient local, keep last 1 — a follower that
+/// starts late (or restarts) gets the current round at once.
+pub const LEADERS: QosProfile = reliable(Durability::TransientLocal, 1);
+
+/// `/fyNN/bearings`: reliable, volatile, keep last 10 — every measurement counts,
+/// but a stale one is of no use to a late joiner.
+pub const BEARINGS: QosProfile = reliable(Durability::Volatile, 10);
+
+/// `/formation/fixes`: reliable, volatile, keep last 100 — a fix per UAV per round
+/// from a whole formation without loss.
+pub const FIXES: QosProfile = reliable(Durability::Volatile, 100);
+
+/// `/fyNN/target`: reliable, transient local, keep last 1 — a trajectory node
+/// (re)starting mid-round still learns where to go.
+pub const TARGET: QosProfile = reliable(Durability::TransientLocal, 1);
+
+/// `/fyNN/setpoint`: best effort, volatile, keep last 5 — a 50 Hz stream where a
+/// late sample is worse than a lost one (as with PX4 offboard setpoints).
+pub const SETPOINT: QosProfile = QosProfile::publisher_default()
+    .reliability_best_effort()
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 5 });
+
+/// `/fyNN/planned_path`: reliable, transient local, keep last 1 — RViz opened
+/// later still draws the current plan.
+pub const PLANNED_PATH: QosProfile = reliable(Durability::TransientLocal, 1);

@@ -1,0 +1,858 @@
+//! Behaviour of ROS 2 command-line argument handling, checked against rcl's.
+
+use formation_keeping::params::ParamValue;
+use formation_keeping::ros_args::*;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+const NODE: &str = "follower_node";
+
+fn argv(s: &[&str]) -> Vec<String> {
+    s.iter().map(|a| (*a).to_owned()).collect()
+}
+
+fn parse(s: &[&str]) -> Result<NodeArgs, ArgsError> {
+    parse_args(&argv(s), NODE)
+}
+
+fn ok(s: &[&str]) -> NodeArgs {
+    match parse(s) {
+        Ok(a) => a,
+        Err(e) => panic!("{s:?} should parse: {e}"),
+    }
+}
+
+fn err(s: &[&str]) -> ArgsError {
+    match parse(s) {
+        Ok(a) => panic!("{s:?} should fail, got {a:?}"),
+        Err(e) => e,
+    }
+}
+
+/// A params file under the temp dir with a name no other test (or run) uses.
+struct TempFile(PathBuf);
+
+impl TempFile {
+    fn new(tag: &str, text: &str) -> Self {
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let n = N.fetch_add(1, Ordering::SeqCst);
+        let path = std::env::temp_dir().join(format!(
+            "formation_keeping_ros_args_{}_{n}_{tag}.yaml",
+            std::process::id()
+        ));
+        std::fs::write(&path, text).expect("write temp params file");
+        Self(path)
+    }
+
+    fn arg(&self) -> String {
+        self.0.display().to_string()
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+fn parse_owned(args: Vec<String>) -> NodeArgs {
+    match parse_args(&args, NODE) {
+        Ok(a) => a,
+        Err(e) => panic!("{args:?} should parse: {e}"),
+    }
+}
+
+// --- sections and application arguments ----------------------------------
+
+#[test]
+fn app_args_are_kept_in_order_around_ros_sections() {
+    let a = ok(&[
+        "--config",
+        "x.toml",
+        "--ros-args",
+        "-p",
+        "a:=1",
+        "--",
+        "--verbose",
+        "--ros-args",
+        "-r",
+        "__ns:=/fy03",
+        "--",
+        "tail",
+    ]);
+    assert_eq!(
+        a.app_args,
+        argv(&["--config", "x.toml", "--verbose", "tail"])
+    );
+    assert_eq!(a.params["a"], ParamValue::Integer(1));
+    assert_eq!(a.namespace, "/fy03");
+}
+
+#[test]
+fn section_runs_to_the_end_without_double_dash() {
+    let a = ok(&["app", "--ros-args", "-p", "a:=1", "-p", "b:=2"]);
+    assert_eq!(a.app_args, argv(&["app"]));
+    assert_eq!(a.params.len(), 2);
+}
+
+#[test]
+fn lone_ros_args_flag_gives_defaults() {
+    let a = ok(&["--ros-args"]);
+    assert!(a.app_args.is_empty());
+    assert_eq!(a.node_name, NODE);
+    assert_eq!(a.namespace, "/");
+    assert_eq!(a.fqn(), "/follower_node");
+    assert!(a.params.is_empty() && a.remaps.is_empty() && a.param_files.is_empty());
+    assert!(a.rosout_logs && a.stdout_logs && a.external_lib_logs);
+    assert_eq!(a.log_level, None);
+    assert_eq!(a.enclave, None);
+}
+
+#[test]
+fn repeated_ros_args_flag_inside_a_section_is_ignored() {
+    let a = ok(&["--ros-args", "--ros-args", "-p", "a:=1"]);
+    assert!(a.app_args.is_empty());
+    assert_eq!(a.params["a"], ParamValue::Integer(1));
+}
+
+#[test]
+fn double_dash_outside_a_section_is_an_app_arg() {
+    let a = ok(&["--", "x", "--ros-args", "--", "--"]);
+    assert_eq!(a.app_args, argv(&["--", "x", "--"]));
+}
+
+#[test]
+fn bare_remap_outside_a_section_is_an_app_arg() {
+    let a = ok(&["__ns:=/fy03"]);
+    assert_eq!(a.namespace, "/");
+    assert_eq!(a.app_args, argv(&["__ns:=/fy03"]));
+}
+
+// --- -p -------------------------------------------------------------------
+
+#[test]
+fn param_overrides_are_typed_like_yaml() {
+    let a = ok(&[
+        "--ros-args",
+        "-p",
+        "i:=3",
+        "-p",
+        "d:=2.5",
+        "--param",
+        "b:=true",
+        "-p",
+        "s:=paper",
+        "-p",
+        "q:='42'",
+        "-p",
+        "ia:=[1, 2]",
+        "-p",
+        "da:=[1.5, 2]",
+        "-p",
+        "sa:=[a, b]",
+        "-p",
+        "ba:=[true, false]",
+        "-p",
+        "n:=-7",
+    ]);
+    assert_eq!(a.params["i"], ParamValue::Integer(3));
+    assert_eq!(a.params["d"], ParamValue::Double(2.5));
+    assert_eq!(a.params["b"], ParamValue::Bool(true));
+    assert_eq!(a.params["s"], ParamValue::String("paper".into()));
+    assert_eq!(a.params["q"], ParamValue::String("42".into()));
+    assert_eq!(a.params["ia"], ParamValue::IntegerArray(vec![1, 2]));
+    assert_eq!(a.params["da"], ParamValue::DoubleArray(vec![1.5, 2.0]));
+    assert_eq!(
+        a.params["sa"],
+        ParamValue::StringArray(vec!["a".into(), "b".into()])
+    );
+    assert_eq!(a.params["ba"], ParamValue::BoolArray(vec![true, false]));
+    assert_eq!(a.params["n"], ParamValue::Integer(-7));
+}
+
+#[test]
+fn param_names_may_be_dotted_and_hold_slashes() {
+    let a = ok(&[
+        "--ros-args",
+        "-p",
+        "formation.radius_m:=100.0",
+        "-p",
+        "qos_overrides./parameter_events.publisher.depth:=1000",
+    ]);
+    assert_eq!(a.params["formation.radius_m"], ParamValue::Double(100.0));
+    assert_eq!(
+        a.params["qos_overrides./parameter_events.publisher.depth"],
+        ParamValue::Integer(1000)
+    );
+}
+
+#[test]
+fn param_value_may_contain_separator_and_colons() {
+    let a = ok(&["--ros-args", "-p", "url:=http://a:80", "-p", "s:=x:=y"]);
+    assert_eq!(a.params["url"], ParamValue::String("http://a:80".into()));
+    assert_eq!(a.params["s"], ParamValue::String("x:=y".into()));
+}
+
+#[test]
+fn later_param_override_wins() {
+    let a = ok(&["--ros-args", "-p", "a:=1", "-p", "a:=2"]);
+    assert_eq!(a.params["a"], ParamValue::Integer(2));
+}
+
+#[test]
+fn malformed_param_rule_is_refused_naming_it() {
+    let e = err(&["--ros-args", "-p", "uav_id=3"]);
+    assert!(matches!(e, ArgsError::BadParamRule { .. }), "{e:?}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("-p uav_id=3") && msg.contains("name:=value"),
+        "{msg}"
+    );
+
+    for bad in [":=3", "a b:=3", "*:=3", "a..b:=3", "1a:=3", "node:x:y:=3"] {
+        let e = err(&["--ros-args", "-p", bad]);
+        assert!(matches!(e, ArgsError::BadParamRule { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+}
+
+#[test]
+fn param_value_that_is_no_parameter_type_is_refused() {
+    for bad in ["a:=", "a:=[1, x]", "a:={b: 1}"] {
+        let e = err(&["--ros-args", "-p", bad]);
+        assert!(matches!(e, ArgsError::BadParamValue { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+}
+
+// --- --params-file --------------------------------------------------------
+
+#[test]
+fn params_file_applies_wildcard_exact_and_star_sections() {
+    let f = TempFile::new(
+        "sections",
+        "/**:\n  ros__parameters:\n    a: 1\n    b: 1\n    c: 1\n\
+         /*/follower_node:\n  ros__parameters:\n    b: 2\n\
+         /fy03/follower_node:\n  ros__parameters:\n    c: 3\n\
+         /fy04/follower_node:\n  ros__parameters:\n    c: 4\n    d: 4\n\
+         /fy03/other_node:\n  ros__parameters:\n    e: 5\n",
+    );
+    let a = parse_owned(argv(&[
+        "--ros-args",
+        "-r",
+        "__ns:=/fy03",
+        "--params-file",
+        &f.arg(),
+    ]));
+    assert_eq!(a.params["a"], ParamValue::Integer(1));
+    assert_eq!(a.params["b"], ParamValue::Integer(2));
+    assert_eq!(a.params["c"], ParamValue::Integer(3));
+    assert!(!a.params.contains_key("d"));
+    assert!(!a.params.contains_key("e"));
+    assert_eq!(a.param_files, vec![f.0.clone()]);
+}
+
+#[test]
+fn later_params_file_overrides_earlier() {
+    let f1 = TempFile::new("first", "/**:\n  ros__parameters:\n    a: 1\n    b: 1\n");
+    let f2 = TempFile::new("second", "/**:\n  ros__parameters:\n    a: 2\n");
+    let a = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &f1.arg(),
+        "--params-file",
+        &f2.arg(),
+    ]));
+    assert_eq!(a.params["a"], ParamValue::Integer(2));
+    assert_eq!(a.params["b"], ParamValue::Integer(1));
+    assert_eq!(a.param_files, vec![f1.0.clone(), f2.0.clone()]);
+}
+
+#[test]
+fn param_override_beats_params_file_given_later() {
+    let f = TempFile::new(
+        "later",
+        "/**:\n  ros__parameters:\n    a: 1\n/follower_node:\n  ros__parameters:\n    b: 1\n",
+    );
+    let a = parse_owned(argv(&[
+        "--ros-args",
+        "-p",
+        "a:=5",
+        "-p",
+        "b:=6",
+        "--params-file",
+        &f.arg(),
+    ]));
+    assert_eq!(a.params["a"], ParamValue::Integer(5));
+    assert_eq!(a.params["b"], ParamValue::Integer(6));
+}
+
+#[test]
+fn remaps_decide_which_params_file_section_applies() {
+    let f = TempFile::new(
+        "fqn",
+        "/fy03/follower_node:\n  ros__parameters:\n    uav_id: 3\n\
+         /fy04/leader:\n  ros__parameters:\n    uav_id: 4\n",
+    );
+    // The file comes first on the command line; the remaps after it still decide.
+    let a = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &f.arg(),
+        "-r",
+        "__ns:=/fy04",
+        "-r",
+        "__node:=leader",
+    ]));
+    assert_eq!(a.fqn(), "/fy04/leader");
+    assert_eq!(a.params["uav_id"], ParamValue::Integer(4));
+
+    let b = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &f.arg(),
+        "-r",
+        "__ns:=/fy03",
+    ]));
+    assert_eq!(b.params["uav_id"], ParamValue::Integer(3));
+
+    let c = parse_owned(argv(&["--ros-args", "--params-file", &f.arg()]));
+    assert!(c.params.is_empty());
+}
+
+#[test]
+fn unreadable_params_file_is_refused_naming_the_path() {
+    let path = std::env::temp_dir().join("formation_keeping_ros_args_no_such_file.yaml");
+    let e = parse_args(
+        &argv(&["--ros-args", "--params-file", &path.display().to_string()]),
+        NODE,
+    )
+    .expect_err("missing file");
+    assert!(matches!(e, ArgsError::ParamsFileUnreadable { .. }), "{e:?}");
+    assert!(e.to_string().contains(&path.display().to_string()), "{e}");
+}
+
+#[test]
+fn malformed_params_file_is_refused_naming_the_path() {
+    for (tag, text) in [
+        ("yaml", "/**: [unclosed\n"),
+        (
+            "structure",
+            "/**:\n  parameters:\n    a: 1\n  ros__parameters:\n    a: 1\n",
+        ),
+        ("value", "/**:\n  ros__parameters:\n    a: [1, x]\n"),
+    ] {
+        let f = TempFile::new(tag, text);
+        let e = parse_args(&argv(&["--ros-args", "--params-file", &f.arg()]), NODE)
+            .expect_err("bad file");
+        assert!(matches!(e, ArgsError::ParamsFile { .. }), "{tag}: {e:?}");
+        assert!(e.to_string().contains(&f.arg()), "{tag}: {e}");
+    }
+}
+
+// --- __node and __ns ------------------------------------------------------
+
+#[test]
+fn ns_and_node_remaps_change_fqn() {
+    let a = ok(&["--ros-args", "-r", "__ns:=/fy03", "--remap", "__node:=uav3"]);
+    assert_eq!(a.node_name, "uav3");
+    assert_eq!(a.namespace, "/fy03");
+    assert_eq!(a.fqn(), "/fy03/uav3");
+
+    let b = ok(&["--ros-args", "-r", "__name:=uav4", "-r", "__ns:=/a/b"]);
+    assert_eq!(b.fqn(), "/a/b/uav4");
+
+    let c = ok(&["--ros-args", "-r", "__ns:=/"]);
+    assert_eq!(c.fqn(), "/follower_node");
+}
+
+#[test]
+fn first_node_and_namespace_remap_wins() {
+    let a = ok(&[
+        "--ros-args",
+        "-r",
+        "__ns:=/foo",
+        "-r",
+        "__ns:=/bar",
+        "-r",
+        "__node:=one",
+        "-r",
+        "__node:=two",
+    ]);
+    assert_eq!(a.fqn(), "/foo/one");
+}
+
+#[test]
+fn node_prefixed_remaps_apply_only_to_the_matching_node() {
+    let a = ok(&[
+        "--ros-args",
+        "-r",
+        "other_node:__ns:=/x",
+        "-r",
+        "other_node:__node:=y",
+        "-r",
+        "follower_node:__ns:=/fy03",
+    ]);
+    assert_eq!(a.fqn(), "/fy03/follower_node");
+}
+
+#[test]
+fn node_prefix_of_node_rule_is_name_in_code_and_of_ns_rule_is_new_name() {
+    // rcl node.c: __node rules match the name in code, __ns rules the remapped one.
+    let a = ok(&[
+        "--ros-args",
+        "-r",
+        "follower_node:__node:=uav3",
+        "-r",
+        "follower_node:__ns:=/old",
+        "-r",
+        "uav3:__ns:=/fy03",
+    ]);
+    assert_eq!(a.fqn(), "/fy03/uav3");
+}
+
+#[test]
+fn bad_namespace_is_refused_naming_the_rule() {
+    for bad in [
+        "__ns:=ns",
+        "__ns:=/fy03/",
+        "__ns:=/a//b",
+        "__ns:=/1abc",
+        "__ns:=/a-b",
+        "__ns:=",
+    ] {
+        let e = err(&["--ros-args", "-r", bad]);
+        assert!(matches!(e, ArgsError::BadRemap { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+    let e = err(&["--ros-args", "-r", "__ns:=fy03"]);
+    assert!(e.to_string().contains("absolute"), "{e}");
+    let e = err(&["--ros-args", "-r", "__ns:=/fy03/"]);
+    assert!(e.to_string().contains("end with '/'"), "{e}");
+}
+
+#[test]
+fn bad_node_name_is_refused() {
+    for bad in [
+        "__node:=1abc",
+        "__node:=a-b",
+        "__node:=a/b",
+        "__node:=",
+        "__node:=a__b",
+    ] {
+        let e = err(&["--ros-args", "-r", bad]);
+        assert!(matches!(e, ArgsError::BadRemap { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+    for bad in ["", "1node", "my-node", "ns/node"] {
+        let e = parse_args(&argv(&["--ros-args"]), bad).expect_err("bad default name");
+        assert!(
+            matches!(e, ArgsError::InvalidNodeName { .. }),
+            "{bad}: {e:?}"
+        );
+    }
+}
+
+// --- node-prefixed parameters ---------------------------------------------
+
+#[test]
+fn node_prefixed_params_apply_only_to_the_matching_node() {
+    let a = ok(&[
+        "--ros-args",
+        "-p",
+        "follower_node:a:=1",
+        "-p",
+        "leader:b:=2",
+        "-p",
+        "c:=3",
+    ]);
+    assert_eq!(a.params["a"], ParamValue::Integer(1));
+    assert!(!a.params.contains_key("b"));
+    assert_eq!(a.params["c"], ParamValue::Integer(3));
+}
+
+#[test]
+fn node_prefixed_params_match_the_remapped_name() {
+    let a = ok(&[
+        "--ros-args",
+        "-r",
+        "__node:=uav3",
+        "-p",
+        "uav3:a:=1",
+        "-p",
+        "follower_node:b:=2",
+    ]);
+    assert_eq!(a.params["a"], ParamValue::Integer(1));
+    assert!(!a.params.contains_key("b"));
+}
+
+#[test]
+fn node_prefixed_param_beats_unprefixed_whatever_the_order() {
+    let a = ok(&["--ros-args", "-p", "follower_node:a:=1", "-p", "a:=2"]);
+    assert_eq!(a.params["a"], ParamValue::Integer(1));
+}
+
+// --- topic remaps and resolution ------------------------------------------
+
+fn in_fy03(extra: &[&str]) -> NodeArgs {
+    let mut v = vec!["--ros-args", "-r", "__ns:=/fy03"];
+    v.extend_from_slice(extra);
+    ok(&v)
+}
+
+fn resolve(a: &NodeArgs, name: &str) -> String {
+    match a.resolve_topic(name) {
+        Ok(n) => n,
+        Err(e) => panic!("{name} should resolve: {e}"),
+    }
+}
+
+#[test]
+fn resolve_topic_expands_relative_private_and_absolute_names() {
+    let a = in_fy03(&[]);
+    assert_eq!(resolve(&a, "bearings"), "/fy03/bearings");
+    assert_eq!(resolve(&a, "a/b"), "/fy03/a/b");
+    assert_eq!(resolve(&a, "~/x"), "/fy03/follower_node/x");
+    assert_eq!(resolve(&a, "~"), "/fy03/follower_node");
+    assert_eq!(resolve(&a, "/abs/t"), "/abs/t");
+    assert_eq!(resolve(&a, "{node}/t"), "/fy03/follower_node/t");
+    assert_eq!(resolve(&a, "{ns}/t"), "/fy03/t");
+    assert_eq!(resolve(&a, "{namespace}/t"), "/fy03/t");
+
+    let root = ok(&["--ros-args"]);
+    assert_eq!(resolve(&root, "bearings"), "/bearings");
+    assert_eq!(resolve(&root, "~/x"), "/follower_node/x");
+    // As in rcl, `{ns}` in the root namespace leaves `//`, which is refused.
+    assert!(root.resolve_topic("{ns}/t").is_err());
+}
+
+#[test]
+fn resolve_topic_rejects_invalid_names() {
+    let a = in_fy03(&[]);
+    for bad in [
+        "", "1a", "a/", "a//b", "~x", "a~", "a b", "{foo}/x", "{ns", "a/1b",
+    ] {
+        let e = a.resolve_topic(bad).expect_err(bad);
+        assert!(matches!(e, ArgsError::InvalidName { .. }), "{bad}: {e:?}");
+    }
+    let e = a
+        .resolve_topic("{foo}/x")
+        .expect_err("unknown substitution");
+    assert!(e.to_string().contains("{foo}"), "{e}");
+}
+
+#[test]
+fn absolute_topic_remap_applies() {
+    let a = in_fy03(&["-r", "/fy03/bearings:=/global/bearings"]);
+    assert_eq!(resolve(&a, "bearings"), "/global/bearings");
+    assert_eq!(resolve(&a, "/fy03/bearings"), "/global/bearings");
+    assert_eq!(resolve(&a, "other"), "/fy03/other");
+}
+
+#[test]
+fn relative_topic_remap_is_expanded_against_the_node() {
+    let a = in_fy03(&["-r", "chatter:=talk"]);
+    assert_eq!(resolve(&a, "chatter"), "/fy03/talk");
+    assert_eq!(resolve(&a, "/fy03/chatter"), "/fy03/talk");
+    assert_eq!(resolve(&a, "/chatter"), "/chatter");
+}
+
+#[test]
+fn private_topic_remap_is_expanded_against_the_node() {
+    let a = in_fy03(&["-r", "~/cmd:=~/command", "-r", "state:=~/state"]);
+    assert_eq!(resolve(&a, "~/cmd"), "/fy03/follower_node/command");
+    assert_eq!(resolve(&a, "state"), "/fy03/follower_node/state");
+}
+
+#[test]
+fn node_prefixed_topic_remap_applies_only_to_the_matching_node() {
+    let a = in_fy03(&[
+        "-r",
+        "leader:chatter:=nope",
+        "-r",
+        "follower_node:chatter:=yes",
+    ]);
+    assert_eq!(resolve(&a, "chatter"), "/fy03/yes");
+
+    let b = in_fy03(&["-r", "__node:=uav3", "-r", "uav3:chatter:=renamed"]);
+    assert_eq!(resolve(&b, "chatter"), "/fy03/renamed");
+}
+
+#[test]
+fn first_matching_topic_remap_wins() {
+    let a = in_fy03(&["-r", "chatter:=first", "-r", "chatter:=second"]);
+    assert_eq!(resolve(&a, "chatter"), "/fy03/first");
+}
+
+#[test]
+fn topic_and_service_scheme_remaps_apply_to_their_kind_only() {
+    let a = in_fy03(&["-r", "rostopic://x:=t", "-r", "rosservice://x:=s"]);
+    assert_eq!(resolve(&a, "x"), "/fy03/t");
+    assert_eq!(a.resolve_service("x").expect("service"), "/fy03/s");
+    let b = in_fy03(&["-r", "x:=both"]);
+    assert_eq!(b.resolve_service("x").expect("service"), "/fy03/both");
+}
+
+#[test]
+fn remaps_are_kept_in_order_as_given() {
+    let a = in_fy03(&["-r", "n:rostopic://~/a:=/b"]);
+    assert_eq!(
+        a.remaps[1],
+        Remap {
+            node: Some("n".into()),
+            kind: RemapKind::Topic,
+            from: "~/a".into(),
+            to: "/b".into(),
+        }
+    );
+    assert_eq!(a.remaps[0].kind, RemapKind::Namespace);
+    assert_eq!(a.remaps[0].to, "/fy03");
+}
+
+#[test]
+fn malformed_remap_is_refused_naming_it() {
+    for bad in [
+        "chatter",
+        "chatter=talk",
+        ":=talk",
+        "chatter:=",
+        "a:=b:c",
+        "*:=b",
+        "a:=\\1",
+        "a b:=c",
+        "a:=b/",
+        "/a//b:=c",
+        "{node}/a:=b",
+        "a:={ns}/b",
+        "bad-node:a:=b",
+        "~:=a",
+        "a:=~",
+        "a__b:=c",
+    ] {
+        let e = err(&["--ros-args", "-r", bad]);
+        assert!(matches!(e, ArgsError::BadRemap { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(bad), "{bad}: {e}");
+    }
+    let e = err(&["--ros-args", "-r", "*:=b"]);
+    assert!(e.to_string().contains("wildcard"), "{e}");
+    let e = err(&["--ros-args", "-r", "{node}/a:=b"]);
+    assert!(e.to_string().contains("substitution"), "{e}");
+}
+
+// --- logging, enclave, flags ----------------------------------------------
+
+#[test]
+fn log_levels_are_read_case_insensitively() {
+    let a = ok(&["--ros-args", "--log-level", "DeBuG"]);
+    assert_eq!(a.log_level, Some(LogLevel::Debug));
+    for (name, level) in [
+        ("info", LogLevel::Info),
+        ("WARN", LogLevel::Warn),
+        ("error", LogLevel::Error),
+        ("Fatal", LogLevel::Fatal),
+    ] {
+        assert_eq!(
+            ok(&["--ros-args", "--log-level", name]).log_level,
+            Some(level)
+        );
+    }
+    let b = ok(&["--ros-args", "--log-level", "info", "--log-level", "error"]);
+    assert_eq!(b.log_level, Some(LogLevel::Error));
+}
+
+#[test]
+fn logger_levels_are_stored_per_logger() {
+    let a = ok(&[
+        "--ros-args",
+        "--log-level",
+        "rcl:=warn",
+        "--log-level",
+        "follower_node.ctl:=debug",
+        "--log-level",
+        "rcl:=error",
+        "--log-level",
+        "info",
+    ]);
+    assert_eq!(a.log_level, Some(LogLevel::Info));
+    assert_eq!(a.logger_levels["rcl"], LogLevel::Error);
+    assert_eq!(a.logger_levels["follower_node.ctl"], LogLevel::Debug);
+    assert_eq!(a.logger_levels.len(), 2);
+}
+
+#[test]
+fn bad_log_level_is_refused_naming_it() {
+    for bad in ["loud", "verbose", "rcl:=loud", ":=info", "unset"] {
+        let e = err(&["--ros-args", "--log-level", bad]);
+        assert!(matches!(e, ArgsError::BadLogLevel { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+}
+
+#[test]
+fn enclave_and_log_options_are_stored_and_flags_toggle() {
+    let a = ok(&[
+        "--ros-args",
+        "--enclave",
+        "/first",
+        "-e",
+        "/fleet/fy03",
+        "--log-config-file",
+        "/etc/log.conf",
+        "--log-file-name",
+        "fy03",
+        "--disable-rosout-logs",
+        "--disable-stdout-logs",
+        "--disable-external-lib-logs",
+    ]);
+    assert_eq!(a.enclave.as_deref(), Some("/fleet/fy03"));
+    assert_eq!(a.log_config_file, Some(PathBuf::from("/etc/log.conf")));
+    assert_eq!(a.log_file_name.as_deref(), Some("fy03"));
+    assert!(!a.rosout_logs && !a.stdout_logs && !a.external_lib_logs);
+
+    let b = ok(&[
+        "--ros-args",
+        "--disable-rosout-logs",
+        "--enable-rosout-logs",
+        "--disable-stdout-logs",
+        "--enable-stdout-logs",
+        "--disable-external-lib-logs",
+        "--enable-external-lib-logs",
+    ]);
+    assert!(b.rosout_logs && b.stdout_logs && b.external_lib_logs);
+}
+
+#[test]
+fn bad_enclave_is_refused_naming_it() {
+    for bad in ["fleet", "/fleet/", "/a//b"] {
+        let e = err(&["--ros-args", "--enclave", bad]);
+        assert!(matches!(e, ArgsError::BadEnclave { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+}
+
+// --- unknown and missing ---------------------------------------------------
+
+#[test]
+fn unknown_ros_arguments_are_refused_naming_each() {
+    let e = err(&["--ros-args", "--frobnicate", "-p", "a:=1", "chatter:=talk"]);
+    assert_eq!(
+        e,
+        ArgsError::UnknownRosArgs {
+            arguments: argv(&["--frobnicate", "chatter:=talk"])
+        }
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains("'--frobnicate'") && msg.contains("'chatter:=talk'"),
+        "{msg}"
+    );
+    // The same words outside a section are application arguments.
+    assert_eq!(ok(&["--frobnicate"]).app_args, argv(&["--frobnicate"]));
+}
+
+#[test]
+fn missing_value_after_a_flag_is_refused_naming_the_flag() {
+    for flag in [
+        "-p",
+        "--param",
+        "--params-file",
+        "-r",
+        "--remap",
+        "--log-level",
+        "--enclave",
+        "-e",
+        "--log-config-file",
+        "--log-file-name",
+    ] {
+        for tail in [&[][..], &["--"][..]] {
+            let mut v = vec!["--ros-args", flag];
+            v.extend_from_slice(tail);
+            let e = err(&v);
+            assert!(
+                matches!(&e, ArgsError::MissingValue { flag: f, .. } if f == flag),
+                "{v:?}: {e:?}"
+            );
+            assert!(e.to_string().contains(flag), "{e}");
+        }
+    }
+}
+
+// --- environment ----------------------------------------------------------
+
+#[test]
+fn domain_id_edge_cases() {
+    assert_eq!(domain_id_from_env(None), Ok(0));
+    assert_eq!(domain_id_from_env(Some("")), Ok(0));
+    assert_eq!(domain_id_from_env(Some("0")), Ok(0));
+    assert_eq!(domain_id_from_env(Some("42")), Ok(42));
+    assert_eq!(domain_id_from_env(Some(" 7 ")), Ok(7));
+    assert_eq!(domain_id_from_env(Some("232")), Ok(232));
+    for bad in [
+        "233",
+        "-1",
+        "abc",
+        "0x10",
+        "5abc",
+        "1.5",
+        " ",
+        "99999999999",
+    ] {
+        let e = domain_id_from_env(Some(bad)).expect_err(bad);
+        assert!(matches!(e, ArgsError::DomainId { .. }), "{bad}: {e:?}");
+        assert!(e.to_string().contains(&format!("'{bad}'")), "{e}");
+    }
+    let e = domain_id_from_env(Some("233")).expect_err("233");
+    assert!(e.to_string().contains("232"), "{e}");
+}
+
+#[test]
+fn discovery_range_is_read_case_insensitively() {
+    let range = |v: Option<&str>| discovery_from_env(v, None).map(|d| d.range);
+    assert_eq!(range(None), Ok(DiscoveryRange::SystemDefault));
+    assert_eq!(range(Some("")), Ok(DiscoveryRange::SystemDefault));
+    assert_eq!(range(Some("OFF")), Ok(DiscoveryRange::Off));
+    assert_eq!(range(Some("localhost")), Ok(DiscoveryRange::Localhost));
+    assert_eq!(range(Some("Subnet")), Ok(DiscoveryRange::Subnet));
+    assert_eq!(
+        range(Some("system_default")),
+        Ok(DiscoveryRange::SystemDefault)
+    );
+    for bad in ["LAN", "local host", "1"] {
+        let e = range(Some(bad)).expect_err(bad);
+        assert!(
+            matches!(e, ArgsError::DiscoveryRange { .. }),
+            "{bad}: {e:?}"
+        );
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+}
+
+#[test]
+fn static_peers_are_split_trimmed_and_empties_dropped() {
+    let d = discovery_from_env(
+        Some("LOCALHOST"),
+        Some(" 192.168.1.10 ;;uav4.local; ;10.0.0.1;"),
+    )
+    .expect("valid");
+    assert_eq!(d.range, DiscoveryRange::Localhost);
+    assert_eq!(
+        d.static_peers,
+        vec![
+            "192.168.1.10".to_owned(),
+            "uav4.local".into(),
+            "10.0.0.1".into()
+        ]
+    );
+    assert!(discovery_from_env(None, None)
+        .expect("unset")
+        .static_peers
+        .is_empty());
+    assert!(discovery_from_env(None, Some(""))
+        .expect("empty")
+        .static_peers
+        .is_empty());
+
+    let long = "h".repeat(MAX_STATIC_PEER_LEN + 1);
+    let e = discovery_from_env(None, Some(&format!("a;{long}"))).expect_err("too long");
+    assert!(matches!(e, ArgsError::StaticPeer { .. }), "{e:?}");
+}
