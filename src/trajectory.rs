@@ -424,7 +424,41 @@ pub struct Trajectory {
 /// Any malformed input (see [`TrajectoryError`]), and in the absurd cases of
 /// extreme duration ratios or magnitudes, the numerical guards.
 pub fn plan(request: &TrajectoryRequest) -> Result<Trajectory, TrajectoryError> {
+    plan_from_state(request, &[])
+}
+
+/// Like [`plan`], but starting with acceleration `start_acceleration_mps2` (one
+/// value per axis; empty means zero) instead of zero: a new plan that takes over
+/// from a running one at its current velocity and acceleration, so that neither
+/// jumps. The end acceleration stays zero.
+pub fn plan_from_state(
+    request: &TrajectoryRequest,
+    start_acceleration_mps2: &[f64],
+) -> Result<Trajectory, TrajectoryError> {
     let dimension = validate(request)?;
+    let start_acceleration: Vec<f64> = if start_acceleration_mps2.is_empty() {
+        vec![0.0; dimension]
+    } else {
+        if start_acceleration_mps2.len() != dimension {
+            return Err(TrajectoryError::VelocityDimensionMismatch {
+                which: BoundaryVelocity::Start,
+                expected: dimension,
+                got: start_acceleration_mps2.len(),
+            });
+        }
+        if let Some((axis, &value)) = start_acceleration_mps2
+            .iter()
+            .enumerate()
+            .find(|(_, a)| !a.is_finite())
+        {
+            return Err(TrajectoryError::NonFiniteVelocity {
+                which: BoundaryVelocity::Start,
+                axis,
+                value,
+            });
+        }
+        start_acceleration_mps2.to_vec()
+    };
     let times = &request.times_s;
     let waypoints = &request.waypoints_m;
     let segment_count = times.len() - 1;
@@ -453,7 +487,7 @@ pub fn plan(request: &TrajectoryRequest) -> Result<Trajectory, TrajectoryError> 
         eta.push(ratio);
     }
 
-    let knots = solve_knot_derivatives(request, dimension, &eta, total)?;
+    let knots = solve_knot_derivatives(request, &start_acceleration, dimension, &eta, total)?;
 
     let mut segments = Vec::with_capacity(segment_count);
     let mut flat = Vec::with_capacity(segment_count * dimension);
@@ -616,6 +650,7 @@ type M2 = [[f64; 2]; 2];
 /// backward sweep.
 fn solve_knot_derivatives(
     request: &TrajectoryRequest,
+    start_acceleration_mps2: &[f64],
     dimension: usize,
     eta: &[f64],
     total: f64,
@@ -629,6 +664,7 @@ fn solve_knot_derivatives(
     let mut acceleration_mps2 = vec![0.0; knot_count * dimension];
     velocity_mps[..dimension].copy_from_slice(&request.start_velocity_mps);
     velocity_mps[segment_count * dimension..].copy_from_slice(&request.end_velocity_mps);
+    acceleration_mps2[..dimension].copy_from_slice(start_acceleration_mps2);
 
     if interior > 0 {
         // Scale of interior knot j (1..segment_count) stored at j - 1.
@@ -681,8 +717,16 @@ fn solve_knot_derivatives(
                 } else {
                     0.0
                 };
+                // h^2 a in normalised time for a given start acceleration.
+                let a0 = if k == 0 {
+                    e * e * start_acceleration_mps2[axis] * total * total
+                } else {
+                    0.0
+                };
                 let weight = (e * e * e.sqrt()).recip();
-                let w = |row: usize| Q0[row][3] * dp + Q0[row][1] * d0 + Q0[row][4] * d1;
+                let w = |row: usize| {
+                    Q0[row][3] * dp + Q0[row][1] * d0 + Q0[row][4] * d1 + Q0[row][2] * a0
+                };
                 if k >= 1 {
                     let g = gains(k, e);
                     for a in 0..2 {

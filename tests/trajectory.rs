@@ -1377,3 +1377,68 @@ proptest! {
 }
 
 // ---------------------------------------------------------------- performance
+
+#[test]
+fn a_plan_taken_over_mid_flight_keeps_position_velocity_and_acceleration() {
+    let first = plan(&TrajectoryRequest {
+        times_s: vec![0.0, 3.0, 6.0],
+        waypoints_m: vec![vec![0.0, 0.0], vec![10.0, 4.0], vec![20.0, 0.0]],
+        start_velocity_mps: vec![0.0, 0.0],
+        end_velocity_mps: vec![0.0, 0.0],
+    })
+    .unwrap();
+    let now = first.state_at(2.2);
+    for segments in [1usize, 3] {
+        let mut times = vec![now.t_s];
+        let mut waypoints = vec![now.position_m.clone()];
+        for k in 1..=segments {
+            times.push(now.t_s + 4.0 * k as f64 / segments as f64);
+            waypoints.push(vec![25.0 + k as f64, -3.0 * k as f64]);
+        }
+        let request = TrajectoryRequest {
+            times_s: times,
+            waypoints_m: waypoints.clone(),
+            start_velocity_mps: now.velocity_mps.clone(),
+            end_velocity_mps: vec![0.0, 0.0],
+        };
+        let second = plan_from_state(&request, &now.acceleration_mps2).unwrap();
+        let start = second.state_at(now.t_s);
+        for axis in 0..2 {
+            assert!((start.position_m[axis] - now.position_m[axis]).abs() < 1e-9);
+            assert!((start.velocity_mps[axis] - now.velocity_mps[axis]).abs() < 1e-9);
+            assert!(
+                (start.acceleration_mps2[axis] - now.acceleration_mps2[axis]).abs() < 1e-9,
+                "{segments} segments: acceleration {} vs {}",
+                start.acceleration_mps2[axis],
+                now.acceleration_mps2[axis]
+            );
+        }
+        let end = second.state_at(second.arrival_time_s());
+        assert_eq!(end.position_m, *waypoints.last().unwrap());
+        // Interior waypoints are still passed through with continuous derivatives.
+        for (k, waypoint) in waypoints.iter().enumerate().take(segments).skip(1) {
+            let t = second.segments()[k].t0_s;
+            let before = second.state_at(t - 1e-9);
+            let after = second.state_at(t);
+            for (axis, &w) in waypoint.iter().enumerate() {
+                assert!((after.position_m[axis] - w).abs() < 1e-9);
+                assert!(
+                    (before.acceleration_mps2[axis] - after.acceleration_mps2[axis]).abs() < 1e-6
+                );
+            }
+        }
+    }
+    // The default entry point is the same with zero start acceleration.
+    let request = TrajectoryRequest {
+        times_s: vec![0.0, 2.0],
+        waypoints_m: vec![vec![0.0, 0.0], vec![1.0, 1.0]],
+        start_velocity_mps: vec![0.0, 0.0],
+        end_velocity_mps: vec![0.0, 0.0],
+    };
+    assert_eq!(
+        plan(&request).unwrap().segments(),
+        plan_from_state(&request, &[0.0, 0.0]).unwrap().segments()
+    );
+    assert!(plan_from_state(&request, &[f64::NAN, 0.0]).is_err());
+    assert!(plan_from_state(&request, &[0.0]).is_err());
+}

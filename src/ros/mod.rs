@@ -3,4 +3,5 @@
 //! `crate::nodes`; the maths in the pure library modules.
 
 pub mod dds;
+pub mod node;
 pub mod qos;

@@ -1,0 +1,223 @@
+//! Starting a node the way a ROS 2 user expects: arguments and parameter files
+//! read before anything starts, the DDS context configured from the environment,
+//! parameters visible to `ros2 param`, logs on stderr and `/rosout`, and a clean
+//! stop on Ctrl-C or SIGTERM.
+
+use crate::params::{ParamMap, ParamValue};
+use crate::ros::dds::{create_context, ContextNotes, DdsError};
+use crate::ros_args::{
+    discovery_from_env, domain_id_from_env, parse_args, ArgsError, Discovery, LogLevel, NodeArgs,
+};
+use ros2_client::rosout::RosoutRaw;
+use ros2_client::{
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, QosProfile,
+};
+use thiserror::Error;
+
+/// Why a node could not start; printed before exiting with status 2.
+#[derive(Debug, Error)]
+pub enum StartError {
+    /// The command line or environment is wrong.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// DDS refused.
+    #[error(transparent)]
+    Dds(#[from] DdsError),
+    /// A parameter failed validation.
+    #[error("{0}")]
+    Config(String),
+    /// ros2-client refused to create a node, topic or endpoint.
+    #[error("{what}: {message}")]
+    Ros {
+        /// What was being created.
+        what: String,
+        /// Why not.
+        message: String,
+    },
+}
+
+/// Everything read from the command line and the environment.
+#[derive(Debug, Clone)]
+pub struct NodeSetup {
+    /// Parsed `--ros-args`.
+    pub args: NodeArgs,
+    /// `ROS_DOMAIN_ID`.
+    pub domain_id: u16,
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_STATIC_PEERS`.
+    pub discovery: Discovery,
+}
+
+impl NodeSetup {
+    /// Reads `argv` (without the program name) and the process environment.
+    pub fn from_env(argv: &[String], default_node_name: &str) -> Result<Self, StartError> {
+        let args = parse_args(argv, default_node_name)?;
+        let domain_id = domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())?;
+        let discovery = discovery_from_env(
+            std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
+                .ok()
+                .as_deref(),
+            std::env::var("ROS_STATIC_PEERS").ok().as_deref(),
+        )?;
+        Ok(Self {
+            args,
+            domain_id,
+            discovery,
+        })
+    }
+}
+
+/// A running node: the ros2-client node plus what it was started with.
+pub struct RosNode {
+    /// The ros2-client node (create endpoints on it; spin its spinner).
+    pub node: Node,
+    /// Kept alive for the node's lifetime.
+    _context: Context,
+    args: NodeArgs,
+    log_level: LogLevel,
+}
+
+impl RosNode {
+    /// Creates the context and the node, declaring `parameters` (the validated,
+    /// defaulted values) so that `ros2 param list/get` shows them.
+    pub fn start(setup: &NodeSetup, parameters: &ParamMap) -> Result<Self, StartError> {
+        let (context, ContextNotes { warnings, .. }) =
+            create_context(setup.domain_id, &setup.discovery)?;
+        let mut options = NodeOptions::new()
+            .enable_rosout(setup.args.rosout_logs)
+            .start_parameter_services(true);
+        for (name, value) in parameters {
+            options = options.declare_parameter(name, to_ros(value));
+        }
+        let name = NodeName::new(&setup.args.namespace, &setup.args.node_name).map_err(|e| {
+            StartError::Ros {
+                what: format!("node name {}", setup.args.fqn()),
+                message: format!("{e:?}"),
+            }
+        })?;
+        let node = context
+            .new_node(name, options)
+            .map_err(|e| StartError::Ros {
+                what: format!("node {}", setup.args.fqn()),
+                message: format!("{e:?}"),
+            })?;
+        let me = Self {
+            node,
+            _context: context,
+            args: setup.args.clone(),
+            log_level: setup.args.log_level.unwrap_or(LogLevel::Info),
+        };
+        for w in warnings {
+            me.log(LogLevel::Warn, &w);
+        }
+        Ok(me)
+    }
+
+    /// The node's fully qualified name.
+    pub fn fqn(&self) -> String {
+        self.args.fqn()
+    }
+
+    /// Logs to stderr and `/rosout`, if `level` is at or above the node's level.
+    pub fn log(&self, level: LogLevel, message: &str) {
+        if rank(level) < rank(self.log_level) {
+            return;
+        }
+        if self.args.stdout_logs {
+            eprintln!(
+                "[{}] [{}]: {message}",
+                level.as_str().to_uppercase(),
+                self.fqn()
+            );
+        }
+        let ros_level = match level {
+            LogLevel::Debug => ros2_client::ros2::LogLevel::Debug,
+            LogLevel::Info => ros2_client::ros2::LogLevel::Info,
+            LogLevel::Warn => ros2_client::ros2::LogLevel::Warn,
+            LogLevel::Error => ros2_client::ros2::LogLevel::Error,
+            LogLevel::Fatal => ros2_client::ros2::LogLevel::Fatal,
+        };
+        self.node.rosout_raw(
+            ros2_client::builtin_interfaces::Time::now(),
+            ros_level,
+            self.node.base_name(),
+            message,
+            file!(),
+            "formation_keeping",
+            line!(),
+        );
+    }
+
+    /// A topic by its name in the code (relative names are expanded against the
+    /// node's namespace, then remapped as the command line says).
+    pub fn topic(
+        &mut self,
+        name: &str,
+        package: &str,
+        type_name: &str,
+        qos: &QosProfile,
+    ) -> Result<ros2_client::dds::rustdds::Topic, StartError> {
+        let resolved = self.args.resolve_topic(name)?;
+        let (ns, base) = match resolved.rfind('/') {
+            Some(0) => ("/", &resolved[1..]),
+            Some(i) => (&resolved[..i], &resolved[i + 1..]),
+            None => ("/", resolved.as_str()),
+        };
+        let ros_name = Name::new(ns, base).map_err(|e| StartError::Ros {
+            what: format!("topic {resolved}"),
+            message: format!("{e:?}"),
+        })?;
+        self.node
+            .create_topic(&ros_name, MessageTypeName::new(package, type_name), qos)
+            .map_err(|e| StartError::Ros {
+                what: format!("topic {resolved}"),
+                message: format!("{e:?}"),
+            })
+    }
+}
+
+fn rank(level: LogLevel) -> u8 {
+    match level {
+        LogLevel::Debug => 0,
+        LogLevel::Info => 1,
+        LogLevel::Warn => 2,
+        LogLevel::Error => 3,
+        LogLevel::Fatal => 4,
+    }
+}
+
+/// A parameter in ros2-client's type.
+pub fn to_ros(value: &ParamValue) -> ParameterValue {
+    match value {
+        ParamValue::Bool(v) => ParameterValue::Boolean(*v),
+        ParamValue::Integer(v) => ParameterValue::Integer(*v),
+        ParamValue::Double(v) => ParameterValue::Double(*v),
+        ParamValue::String(v) => ParameterValue::String(v.clone()),
+        ParamValue::BoolArray(v) => ParameterValue::BooleanArray(v.clone()),
+        ParamValue::IntegerArray(v) => ParameterValue::IntegerArray(v.clone()),
+        ParamValue::DoubleArray(v) => ParameterValue::DoubleArray(v.clone()),
+        ParamValue::StringArray(v) => ParameterValue::StringArray(v.clone()),
+    }
+}
+
+/// Resolves when the process is asked to stop: Ctrl-C (SIGINT) or SIGTERM.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
