@@ -16,6 +16,8 @@
 //! - [`trajectory`]: minimum-jerk piecewise quintic trajectories;
 //! - [`simulation`]: the round-by-round simulation behind `formation plan`;
 //! - [`params`], [`config`]: ROS 2 parameters and the typed configuration;
+//! - [`wire`]: serde mirrors of `msg/` (checked against the `.msg` files);
+//! - [`ros`], [`ros_args`], [`nodes`]: what the ROS 2 nodes share, and their logic;
 //! - [`cli`]: the `formation` tool's commands.
 //!
 //! None of the maths modules imports the middleware, tokio or a clock:
@@ -28,11 +30,13 @@ pub mod cooperative;
 pub mod fix;
 pub mod geometry;
 pub mod monte_carlo;
+pub mod nodes;
 pub mod params;
 pub mod ros;
 pub mod ros_args;
 pub mod simulation;
 pub mod trajectory;
 pub mod weights;
+pub mod wire;
 
 pub use geometry::UavId;

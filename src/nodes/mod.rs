@@ -1,0 +1,4 @@
+//! The nodes' logic, apart from DDS: each node's executable takes messages, calls
+//! into these, and publishes what they return.
+
+pub mod tracker;

@@ -1,0 +1,191 @@
+//! The trajectory node's logic, without DDS: turns endpoint targets into a
+//! running minimum-jerk plan and samples setpoints from it.
+//!
+//! A new target while a plan runs starts the new plan from the current state:
+//! position from the target's `start` (the UAV's latest accepted fix, in the frame
+//! its navigation believes), velocity and acceleration from the running plan at
+//! the moment of the switch, so neither jumps. Time is an argument (seconds on the
+//! ROS clock), never read here.
+
+use crate::trajectory::{plan_from_state, Trajectory, TrajectoryRequest};
+use crate::wire::{
+    EndpointTarget, Header, Path, Point, Pose, PoseStamped, Time, TrajectorySetpoint, Vector3,
+};
+use crate::UavId;
+use thiserror::Error;
+
+/// Why a target was refused; the node logs it and keeps flying the running plan.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TrackerError {
+    /// The target is for another UAV.
+    #[error("target for FY{got:02} received by FY{expected:02}'s trajectory node")]
+    WrongUav {
+        /// This node's UAV.
+        expected: UavId,
+        /// The target's.
+        got: UavId,
+    },
+    /// A target of an older round than the plan being flown.
+    #[error("target of round {got} is older than the running plan's round {running}")]
+    StaleRound {
+        /// Running plan's round.
+        running: u32,
+        /// The target's.
+        got: u32,
+    },
+    /// The arrival time is not after now.
+    #[error("arrival time {arrival_s:.3} s is not after now ({now_s:.3} s)")]
+    ArrivalInThePast {
+        /// Arrival, seconds.
+        arrival_s: f64,
+        /// Now, seconds.
+        now_s: f64,
+    },
+    /// A coordinate is not finite.
+    #[error("{field} is not finite: ({x}, {y})")]
+    NonFinite {
+        /// Which point.
+        field: &'static str,
+        /// x.
+        x: f64,
+        /// y.
+        y: f64,
+    },
+    /// The planner refused.
+    #[error("planning failed: {0}")]
+    Plan(String),
+}
+
+/// The plan being flown.
+#[derive(Debug, Clone)]
+struct Running {
+    trajectory: Trajectory,
+    round: u32,
+}
+
+/// Turns targets into plans and plans into setpoints, for one UAV.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    uav_id: UavId,
+    frame_id: String,
+    running: Option<Running>,
+    /// Where the UAV is held when no plan has been received yet.
+    hold_m: Option<[f64; 2]>,
+}
+
+impl Tracker {
+    /// A tracker for `uav_id` whose setpoints carry `frame_id`.
+    pub fn new(uav_id: UavId, frame_id: &str) -> Self {
+        Self {
+            uav_id,
+            frame_id: frame_id.to_owned(),
+            running: None,
+            hold_m: None,
+        }
+    }
+
+    /// The round of the plan being flown.
+    pub fn round(&self) -> Option<u32> {
+        self.running.as_ref().map(|r| r.round)
+    }
+
+    /// Takes a new target at time `now_s` (seconds on the ROS clock).
+    pub fn on_target(&mut self, target: &EndpointTarget, now_s: f64) -> Result<(), TrackerError> {
+        if target.uav_id != self.uav_id {
+            return Err(TrackerError::WrongUav {
+                expected: self.uav_id,
+                got: target.uav_id,
+            });
+        }
+        if let Some(r) = &self.running {
+            if target.round < r.round {
+                return Err(TrackerError::StaleRound {
+                    running: r.round,
+                    got: target.round,
+                });
+            }
+        }
+        for (field, p) in [("start", target.start), ("target", target.target)] {
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                return Err(TrackerError::NonFinite {
+                    field,
+                    x: p.x,
+                    y: p.y,
+                });
+            }
+        }
+        let arrival_s = target.arrival_time.as_secs_f64();
+        if !arrival_s.is_finite() || arrival_s <= now_s {
+            return Err(TrackerError::ArrivalInThePast { arrival_s, now_s });
+        }
+        let (velocity, acceleration) = match &self.running {
+            Some(r) => {
+                let s = r.trajectory.state_at(now_s);
+                (s.velocity_mps, s.acceleration_mps2)
+            }
+            None => (vec![0.0, 0.0], vec![0.0, 0.0]),
+        };
+        let request = TrajectoryRequest {
+            times_s: vec![now_s, arrival_s],
+            waypoints_m: vec![
+                vec![target.start.x, target.start.y],
+                vec![target.target.x, target.target.y],
+            ],
+            start_velocity_mps: velocity,
+            end_velocity_mps: vec![0.0, 0.0],
+        };
+        let trajectory = plan_from_state(&request, &acceleration)
+            .map_err(|e| TrackerError::Plan(e.to_string()))?;
+        self.running = Some(Running {
+            trajectory,
+            round: target.round,
+        });
+        self.hold_m = Some([target.target.x, target.target.y]);
+        Ok(())
+    }
+
+    /// The setpoint at `now_s`, or `None` before the first target.
+    pub fn setpoint(&self, now_s: f64, stamp: Time) -> Option<TrajectorySetpoint> {
+        let r = self.running.as_ref()?;
+        let s = r.trajectory.state_at(now_s);
+        let v2 = |v: &[f64]| Vector3::new(v[0], v[1], 0.0);
+        Some(TrajectorySetpoint {
+            header: Header {
+                stamp,
+                frame_id: self.frame_id.clone(),
+            },
+            uav_id: self.uav_id,
+            round: r.round,
+            position: Point::new(s.position_m[0], s.position_m[1], 0.0),
+            velocity: v2(&s.velocity_mps),
+            acceleration: v2(&s.acceleration_mps2),
+            jerk: v2(&s.jerk_mps3),
+        })
+    }
+
+    /// The running plan as a `nav_msgs/Path` sampled at `rate_hz`.
+    pub fn path(&self, rate_hz: f64, stamp: Time) -> Option<Path> {
+        let r = self.running.as_ref()?;
+        let samples = r.trajectory.sample(rate_hz).ok()?;
+        let header = Header {
+            stamp,
+            frame_id: self.frame_id.clone(),
+        };
+        Some(Path {
+            header: header.clone(),
+            poses: samples
+                .iter()
+                .map(|s| PoseStamped {
+                    header: Header {
+                        stamp: Time::from_secs_f64(s.t_s).unwrap_or(stamp),
+                        frame_id: self.frame_id.clone(),
+                    },
+                    pose: Pose {
+                        position: Point::new(s.position_m[0], s.position_m[1], 0.0),
+                        ..Pose::default()
+                    },
+                })
+                .collect(),
+        })
+    }
+}
