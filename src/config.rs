@@ -176,7 +176,19 @@ impl<'a> ParamReader<'a> {
 
     /// Errors on any parameter in the map that was never read.
     pub fn finish(self) -> Result<(), ConfigError> {
-        if let Some(name) = self.map.keys().find(|k| !self.used.contains(*k)) {
+        self.finish_sharing(&[])
+    }
+
+    /// Errors on any parameter that was never read and that no other node of the
+    /// package reads either (`shared` lists those names): a `/**` section in a
+    /// parameter file feeds every node, so one node must not refuse another's
+    /// parameters, but a typo is still caught.
+    pub fn finish_sharing(self, shared: &[&str]) -> Result<(), ConfigError> {
+        if let Some(name) = self
+            .map
+            .keys()
+            .find(|k| !self.used.contains(*k) && !shared.contains(&k.as_str()))
+        {
             return Err(ConfigError::Unknown {
                 name: name.clone(),
                 known: self.used.iter().cloned().collect::<Vec<_>>().join(", "),
@@ -309,6 +321,41 @@ pub struct PlanConfig {
     /// The simulation.
     pub simulation: SimulationConfig,
 }
+
+/// Every parameter name a node of this package reads, so that one node accepts
+/// (and ignores) another's parameters from a shared `/**` section.
+pub const PACKAGE_PARAMETERS: &[&str] = &[
+    "formation.shape",
+    "formation.clusters",
+    "formation.ring_size",
+    "formation.radius_m",
+    "formation.spacing_m",
+    "formation.initial_rho_m",
+    "formation.initial_theta_deg",
+    "formation.initial_radial_stddev_m",
+    "formation.initial_angular_stddev_deg",
+    "formation.initial_relative_deviation",
+    "assignment.max_ring_transmitters",
+    "assignment.strong_deviation_threshold",
+    "target.k1",
+    "target.k2",
+    "target.constraint_probability",
+    "target.samples",
+    "estimator.initial_stddev_m",
+    "estimator.window_rounds",
+    "simulation.rounds",
+    "simulation.bearing_noise_deg",
+    "simulation.seed",
+    "simulation.scheme",
+    "uav_id",
+    "setpoint_rate_hz",
+    "frame_id",
+    "round_period_s",
+    "trajectory_duration_s",
+    "bearing_noise_deg",
+    "seed",
+    "use_sim_time",
+];
 
 /// The schemes `formation plan` can run: `cooperative` (pooled estimation with
 /// uncertainty-driven rounds, the default) and `paper` (the paper run faithfully).

@@ -2,3 +2,4 @@
 //! into these, and publishes what they return.
 
 pub mod tracker;
+pub mod trajectory_node;

@@ -1,0 +1,185 @@
+//! `trajectory_node`: plans the minimum-jerk quintic from the UAV's current state
+//! to its endpoint target, arriving at the predefined time, and streams sampled
+//! setpoints at `setpoint_rate_hz`.
+//!
+//! Subscribes `target` (`EndpointTarget`, reliable, transient local); publishes
+//! `setpoint` (`TrajectorySetpoint`, best effort) and `planned_path`
+//! (`nav_msgs/Path`, transient local). Names are relative: run it in the UAV's
+//! namespace (`-r __ns:=/fy03`).
+
+use crate::config::{ConfigError, ParamReader, PACKAGE_PARAMETERS};
+use crate::nodes::tracker::Tracker;
+use crate::params::{ParamMap, ParamValue};
+use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
+use crate::ros::qos;
+use crate::ros_args::LogLevel;
+use crate::wire::{EndpointTarget, Path, Time, TrajectorySetpoint, WireType};
+use crate::UavId;
+use futures::StreamExt;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// The node's validated parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrajectoryParams {
+    /// The UAV this node flies (required).
+    pub uav_id: UavId,
+    /// Setpoint stream rate, Hz.
+    pub setpoint_rate_hz: f64,
+    /// Frame of the setpoints.
+    pub frame_id: String,
+}
+
+impl TrajectoryParams {
+    /// Reads and validates the parameters; names the offending one on error.
+    pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
+        let mut r = ParamReader::new(map);
+        let uav_id = r.integer("uav_id", -1, -1, UavId::MAX as i64 - 1)?;
+        let setpoint_rate_hz = r.double("setpoint_rate_hz", 50.0, 0.1, 1000.0)?;
+        let frame_id = r.choice("frame_id", "formation", &["formation"])?;
+        r.finish_sharing(PACKAGE_PARAMETERS)?;
+        if uav_id < 0 {
+            return Err(ConfigError::OutOfRange {
+                name: "uav_id".into(),
+                value: "(not set)".into(),
+                allowed: format!(
+                    "[0, {}]: the UAV this node flies must be given",
+                    UavId::MAX - 1
+                ),
+            });
+        }
+        Ok(Self {
+            uav_id: uav_id as UavId,
+            setpoint_rate_hz,
+            frame_id,
+        })
+    }
+
+    /// The parameters as the node declares them (visible to `ros2 param`).
+    pub fn declared(&self) -> ParamMap {
+        let mut m = ParamMap::new();
+        m.insert("uav_id".into(), ParamValue::Integer(self.uav_id as i64));
+        m.insert(
+            "setpoint_rate_hz".into(),
+            ParamValue::Double(self.setpoint_rate_hz),
+        );
+        m.insert("frame_id".into(), ParamValue::String(self.frame_id.clone()));
+        m
+    }
+}
+
+/// Seconds since the Unix epoch on this machine's clock (the ROS clock without
+/// simulated time).
+pub fn now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+fn stamp(t_s: f64) -> Time {
+    Time::from_secs_f64(t_s).unwrap_or_default()
+}
+
+/// Runs the node until Ctrl-C or SIGTERM.
+pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
+    let params = TrajectoryParams::from_params(&setup.args.params)
+        .map_err(|e| StartError::Config(e.to_string()))?;
+    let mut ros = RosNode::start(&setup, &params.declared())?;
+    let target_topic = ros.topic(
+        "target",
+        EndpointTarget::PACKAGE,
+        EndpointTarget::NAME,
+        &qos::TARGET,
+    )?;
+    let setpoint_topic = ros.topic(
+        "setpoint",
+        TrajectorySetpoint::PACKAGE,
+        TrajectorySetpoint::NAME,
+        &qos::SETPOINT,
+    )?;
+    let path_topic = ros.topic(
+        "planned_path",
+        Path::PACKAGE,
+        Path::NAME,
+        &qos::PLANNED_PATH,
+    )?;
+    let create = |what: &str, e: String| StartError::Ros {
+        what: what.to_owned(),
+        message: e,
+    };
+    let targets = ros
+        .node
+        .create_subscription::<EndpointTarget>(&target_topic, None)
+        .map_err(|e| create("target subscription", format!("{e:?}")))?;
+    let setpoints = ros
+        .node
+        .create_publisher::<TrajectorySetpoint>(&setpoint_topic, None)
+        .map_err(|e| create("setpoint publisher", format!("{e:?}")))?;
+    let paths = ros
+        .node
+        .create_publisher::<Path>(&path_topic, None)
+        .map_err(|e| create("planned_path publisher", format!("{e:?}")))?;
+    let spinner = ros
+        .node
+        .spinner()
+        .map_err(|e| create("spinner", format!("{e:?}")))?;
+    tokio::spawn(spinner.spin());
+    ros.log(
+        LogLevel::Info,
+        &format!(
+            "flying FY{:02}: setpoints at {} Hz in frame '{}'",
+            params.uav_id, params.setpoint_rate_hz, params.frame_id
+        ),
+    );
+
+    let mut tracker = Tracker::new(params.uav_id, &params.frame_id);
+    let mut target_stream = Box::pin(targets.async_stream());
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / params.setpoint_rate_hz));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut refused = 0u64;
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            received = target_stream.next() => match received {
+                Some(Ok((target, _info))) => {
+                    let now = now_s();
+                    let outcome = target
+                        .validate()
+                        .map_err(|e| e.to_string())
+                        .and_then(|()| tracker.on_target(&target, now).map_err(|e| e.to_string()));
+                    match outcome {
+                        Ok(()) => {
+                            ros.log(LogLevel::Debug, &format!("round {}: planned to ({:.3}, {:.3})", target.round, target.target.x, target.target.y));
+                            if let Some(path) = tracker.path(10.0, stamp(now)) {
+                                if let Err(e) = paths.publish(path) {
+                                    ros.log(LogLevel::Warn, &format!("planned_path not published: {e:?}"));
+                                }
+                            }
+                        }
+                        Err(reason) => {
+                            refused += 1;
+                            ros.log(LogLevel::Warn, &format!("target refused ({refused} so far): {reason}"));
+                        }
+                    }
+                }
+                Some(Err(e)) => {
+                    refused += 1;
+                    ros.log(LogLevel::Warn, &format!("undecodable target ({refused} so far): {e:?}"));
+                }
+                None => break,
+            },
+            _ = tick.tick() => {
+                let now = now_s();
+                if let Some(sp) = tracker.setpoint(now, stamp(now)) {
+                    // Best effort: a setpoint that cannot go out now is superseded
+                    // by the next one anyway.
+                    let _ = setpoints.publish(sp);
+                }
+            }
+        }
+    }
+    ros.log(LogLevel::Info, "shutting down");
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! Test idea: the `trajectory_node` executable, started as a ROS user starts it
+//! (`--ros-args -r __ns:=/fy03 -p uav_id:=3`), receives an endpoint target from
+//! another DDS participant and streams setpoints that start where the target's
+//! start is and arrive at the target at the predefined time; SIGTERM stops it
+//! cleanly. Runs in a private network namespace on loopback.
+
+mod netns;
+
+use formation_keeping::ros::{dds, qos};
+use formation_keeping::ros_args::discovery_from_env;
+use formation_keeping::wire::{EndpointTarget, Point, Time, TrajectorySetpoint, WireType};
+use futures::StreamExt;
+use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
+use std::process::{Command, Stdio};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+fn now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+#[test]
+fn a_missing_uav_id_is_refused_before_anything_starts() {
+    let out = Command::new(env!("CARGO_BIN_EXE_trajectory_node"))
+        .args(["--ros-args", "-p", "setpoint_rate_hz:=20.0"])
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("uav_id"), "{err}");
+    let out = Command::new(env!("CARGO_BIN_EXE_trajectory_node"))
+        .args([
+            "--ros-args",
+            "-p",
+            "uav_id:=3",
+            "-p",
+            "setpoint_rate_hz:=0.0",
+        ])
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("setpoint_rate_hz"));
+}
+
+#[test]
+fn setpoints_fly_the_target_and_arrive_on_time() {
+    if !netns::enter("setpoints_fly_the_target_and_arrive_on_time") {
+        return;
+    }
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trajectory_node"))
+        .args([
+            "--ros-args",
+            "-r",
+            "__ns:=/fy03",
+            "-p",
+            "uav_id:=3",
+            "-p",
+            "setpoint_rate_hz:=50.0",
+        ])
+        .env("ROS_DOMAIN_ID", "23")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let samples = runtime.block_on(async {
+        let discovery = discovery_from_env(Some("LOCALHOST"), None).unwrap();
+        let (ctx, _) = dds::create_context(23, &discovery).unwrap();
+        let mut node = ctx
+            .new_node(NodeName::new("/", "tester").unwrap(), NodeOptions::new())
+            .unwrap();
+        let target_topic = node
+            .create_topic(
+                &Name::new("/fy03", "target").unwrap(),
+                MessageTypeName::new(EndpointTarget::PACKAGE, EndpointTarget::NAME),
+                &qos::TARGET,
+            )
+            .unwrap();
+        let setpoint_topic = node
+            .create_topic(
+                &Name::new("/fy03", "setpoint").unwrap(),
+                MessageTypeName::new(TrajectorySetpoint::PACKAGE, TrajectorySetpoint::NAME),
+                &qos::SETPOINT,
+            )
+            .unwrap();
+        let publisher = node
+            .create_publisher::<EndpointTarget>(&target_topic, None)
+            .unwrap();
+        let subscription = node
+            .create_subscription::<TrajectorySetpoint>(&setpoint_topic, None)
+            .unwrap();
+        tokio::spawn(node.spinner().unwrap().spin());
+        // Discovery takes a moment; the target is transient local, so it waits.
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let arrival = now_s() + 2.0;
+        publisher
+            .publish(EndpointTarget {
+                uav_id: 3,
+                round: 1,
+                start: Point::new(1.0, 2.0, 0.0),
+                target: Point::new(4.0, -2.0, 0.0),
+                arrival_time: Time::from_secs_f64(arrival).unwrap(),
+                samples: 1,
+                ..EndpointTarget::default()
+            })
+            .unwrap();
+        let mut stream = Box::pin(subscription.async_stream());
+        let mut samples = Vec::new();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(6);
+        while tokio::time::Instant::now() < deadline {
+            match tokio::time::timeout(Duration::from_millis(500), stream.next()).await {
+                Ok(Some(Ok((sp, _)))) => {
+                    samples.push((now_s(), sp));
+                    if now_s() > arrival + 0.5 {
+                        break;
+                    }
+                }
+                _ => continue,
+            }
+        }
+        (arrival, samples)
+    });
+    let (arrival, samples) = samples;
+    assert!(
+        samples.len() > 50,
+        "setpoints at 50 Hz for 2 s: got {}",
+        samples.len()
+    );
+    let first = &samples[0].1;
+    assert_eq!((first.uav_id, first.round), (3, 1));
+    assert!(
+        (first.position.x - 1.0).abs() < 0.2 && (first.position.y - 2.0).abs() < 0.2,
+        "{first:?}"
+    );
+    let last = &samples.last().unwrap().1;
+    assert!(samples.last().unwrap().0 > arrival);
+    assert!(
+        (last.position.x - 4.0).abs() < 1e-9 && (last.position.y + 2.0).abs() < 1e-9,
+        "{last:?}"
+    );
+    assert!(last.velocity.x.abs() < 1e-9 && last.velocity.y.abs() < 1e-9);
+    // SIGTERM stops the node cleanly.
+    let pid = child.id().to_string();
+    Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "the node did not stop on SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "exit {status:?}: {err}");
+    assert!(err.contains("shutting down"), "{err}");
+}
