@@ -438,7 +438,8 @@ impl PlanConfig {
             seed: r.integer("simulation.seed", 0, 0, i64::MAX)? as u64,
             scheme: r.choice("simulation.scheme", "cooperative", SCHEMES)?,
         };
-        r.finish()?;
+        // Node parameters (uav_id, rates, ...) may share the file: they are known.
+        r.finish_sharing(PACKAGE_PARAMETERS)?;
         let ring_uavs = match formation.shape {
             ShapeKind::Circle => formation.ring_size,
             ShapeKind::Cone => 14,

@@ -1,5 +1,7 @@
 //! The nodes' logic, apart from DDS: each node's executable takes messages, calls
 //! into these, and publishes what they return.
 
+pub mod follower;
+pub mod follower_node;
 pub mod tracker;
 pub mod trajectory_node;

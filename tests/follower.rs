@@ -1,0 +1,195 @@
+//! The follower's logic: bearings of a round become a fix with its status, and
+//! a good fix becomes an endpoint target; bad or early messages are answered
+//! with a reason, never a panic.
+
+use formation_keeping::geometry::{table_a1_positions_m, Cluster};
+use formation_keeping::nodes::follower::{Follower, FollowerError, FollowerSettings};
+use formation_keeping::wire::{
+    Bearing, BearingMeasurement, LeaderAssignment, ListenPlan, Point, PositionFix,
+};
+
+fn settings() -> FollowerSettings {
+    FollowerSettings {
+        uav_id: 3,
+        trajectory_duration_s: 5.0,
+        k1: 0.5,
+        k2: 1.0,
+        constraint_probability: 0.9,
+        samples: 200,
+        seed: 1,
+        frame_id: "formation".into(),
+    }
+}
+
+fn assignment(round: u32) -> LeaderAssignment {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let ids = vec![0u16, 1, 2, 5];
+    LeaderAssignment {
+        round,
+        transmitter_positions: ids
+            .iter()
+            .map(|&i| Point::from(c.slot(i).unwrap().position_m))
+            .collect(),
+        plans: vec![ListenPlan {
+            receiver_id: 3,
+            transmitter_ids: ids.clone(),
+        }],
+        transmitter_ids: ids,
+        distance_weight: 0.9438,
+        angle_weight: 0.0562,
+        ..LeaderAssignment::default()
+    }
+}
+
+/// FY03 at its Table A1 position, heading 0.3 rad, hearing FY00, FY01, FY02, FY05
+/// at their slots.
+fn bearings(round: u32, noise_rad: f64) -> BearingMeasurement {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let me = table_a1_positions_m()[3];
+    BearingMeasurement {
+        receiver_id: 3,
+        round,
+        bearing_stddev: noise_rad,
+        bearings: [0u16, 1, 2, 5]
+            .iter()
+            .map(|&id| {
+                let d = c.slot(id).unwrap().position_m - me;
+                let b = d.y.atan2(d.x) - 0.3;
+                Bearing {
+                    transmitter_id: id,
+                    bearing: b.sin().atan2(b.cos()),
+                }
+            })
+            .collect(),
+        ..BearingMeasurement::default()
+    }
+}
+
+#[test]
+fn noise_free_bearings_give_the_true_fix_and_the_slot_as_target() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut f = Follower::new(settings(), &c).unwrap();
+    assert!(f.on_assignment(assignment(1), 100.0).unwrap().is_none());
+    let out = f.on_bearings(bearings(1, 0.0), 100.0).unwrap();
+    let truth = table_a1_positions_m()[3];
+    assert_eq!(
+        out.fix.status,
+        PositionFix::STATUS_OK,
+        "{}",
+        out.fix.message
+    );
+    assert!(
+        (out.fix.position.x - truth.x).abs() < 1e-9 && (out.fix.position.y - truth.y).abs() < 1e-9
+    );
+    assert!((out.fix.heading - 0.3).abs() < 1e-9);
+    let target = out.target.expect("a good fix gives a target");
+    let slot = c.slot(3).unwrap().position_m;
+    assert!((target.target.x - slot.x).abs() < 1e-9 && (target.target.y - slot.y).abs() < 1e-9);
+    assert!(
+        (target.arrival_time.as_secs_f64() - 105.0).abs() < 1e-6,
+        "arrives at the predefined time"
+    );
+    assert!(
+        (f.believed_m() - slot).norm() < 1e-9,
+        "it believes it will be at its target"
+    );
+}
+
+#[test]
+fn bearings_before_their_assignment_are_answered_when_it_arrives() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut f = Follower::new(settings(), &c).unwrap();
+    assert_eq!(
+        f.on_bearings(bearings(4, 0.0), 0.0),
+        Err(FollowerError::NoAssignment(4))
+    );
+    let out = f
+        .on_assignment(assignment(4), 0.0)
+        .unwrap()
+        .expect("the kept bearings are answered");
+    assert_eq!((out.fix.round, out.fix.status), (4, PositionFix::STATUS_OK));
+}
+
+#[test]
+fn bad_messages_are_refused_with_a_reason() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut f = Follower::new(settings(), &c).unwrap();
+    f.on_assignment(assignment(2), 0.0).unwrap();
+    let mut nan = bearings(2, 0.0);
+    nan.bearings[1].bearing = f64::NAN;
+    assert!(
+        matches!(f.on_bearings(nan, 0.0), Err(FollowerError::Invalid(m)) if m.contains("bearing"))
+    );
+    let mut other = bearings(2, 0.0);
+    other.receiver_id = 4;
+    assert!(matches!(
+        f.on_bearings(other, 0.0),
+        Err(FollowerError::WrongReceiver { .. })
+    ));
+    f.on_bearings(bearings(2, 0.0), 0.0).unwrap();
+    assert!(
+        matches!(
+            f.on_bearings(bearings(2, 0.0), 0.0),
+            Err(FollowerError::StaleRound { .. })
+        ),
+        "a round is answered once"
+    );
+    assert!(matches!(
+        f.on_assignment(assignment(1), 0.0),
+        Err(FollowerError::StaleRound { .. })
+    ));
+    let mut broken = assignment(3);
+    broken.transmitter_positions.pop();
+    assert!(matches!(
+        f.on_assignment(broken, 0.0),
+        Err(FollowerError::Invalid(_))
+    ));
+    assert!(
+        Follower::new(
+            FollowerSettings {
+                uav_id: 0,
+                ..settings()
+            },
+            &c
+        )
+        .is_err(),
+        "the centre needs no follower"
+    );
+    assert!(Follower::new(
+        FollowerSettings {
+            uav_id: 42,
+            ..settings()
+        },
+        &c
+    )
+    .is_err());
+}
+
+#[test]
+fn too_few_bearings_are_published_as_an_insufficient_fix() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut f = Follower::new(settings(), &c).unwrap();
+    f.on_assignment(assignment(1), 0.0).unwrap();
+    let mut two = bearings(1, 0.0);
+    two.bearings.truncate(2);
+    let out = f.on_bearings(two, 0.0).unwrap();
+    assert_eq!(out.fix.status, PositionFix::STATUS_INSUFFICIENT);
+    assert!(!out.fix.message.is_empty());
+    assert!(out.target.is_none());
+}
+
+#[test]
+fn noisy_bearings_give_a_covariance_and_a_target_near_the_slot() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut f = Follower::new(settings(), &c).unwrap();
+    f.on_assignment(assignment(1), 0.0).unwrap();
+    let out = f
+        .on_bearings(bearings(1, 0.1f64.to_radians()), 0.0)
+        .unwrap();
+    assert_eq!(out.fix.status, PositionFix::STATUS_OK);
+    assert!(out.fix.covariance[0] > 0.0 && out.fix.covariance[3] > 0.0);
+    let t = out.target.unwrap();
+    let slot = c.slot(3).unwrap().position_m;
+    assert!(((t.target.x - slot.x).powi(2) + (t.target.y - slot.y).powi(2)).sqrt() < 2.0);
+    assert_eq!(t.samples, 200);
+}
