@@ -28,7 +28,10 @@
 //! This module knows nothing about true positions, noise generation, messages or
 //! time: it sees what the UAVs publish.
 
-use crate::geometry::{wrap_angle_rad, Cluster, UavId};
+use crate::assignment::{assign, Assignment, AssignmentError, AssignmentProblem, RingUav};
+use crate::config::AssignmentConfig;
+use crate::geometry::{behind_centre_pairs, wrap_angle_rad, Cluster, UavId};
+use crate::weights::{weights, Weights, WeightsError};
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -577,4 +580,139 @@ impl ClusterEstimator {
     pub fn is_anchor(&self, id: UavId) -> bool {
         self.index(id).map(|k| self.is_anchor[k]).unwrap_or(false)
     }
+}
+
+/// Weight of a UAV's uncertainty against its known displacement in the cooperative
+/// deviation factor `sqrt(|x - slot|^2 + w trace P)`.
+///
+/// A transmitter cannot move in its round, so a known displacement is a correction
+/// the formation waits for; its uncertainty costs the receivers little, because
+/// pooling estimates the transmitters' positions too. Counting uncertainty fully
+/// (w = 1) keeps the best-known UAVs transmitting round after round and their own
+/// errors uncorrected; ignoring it (w = 0) loses the preference for well-known
+/// references. Over 30 seeds of Table A1 at 0.1 deg, 20 rounds, the median
+/// formation RMS error was 0.119 m for w = 1, 0.093 m for w = 0.3, 0.080 m for
+/// w = 0.1, 0.083 m for w = 0.03 and 0.082 m for w = 0.
+pub const UNCERTAINTY_WEIGHT: f64 = 0.1;
+
+/// A UAV whose estimate is further from its slot than this many standard
+/// deviations of its own uncertainty (plus [`MOVE_FLOOR_M`]) has a known correction
+/// pending and may not transmit: a transmitter stands still for the round.
+pub const PENDING_CORRECTION_SIGMAS: f64 = 3.0;
+
+/// Displacements below this (metres) are rounding, not a pending correction.
+pub const MOVE_FLOOR_M: f64 = 1e-9;
+
+/// Why a round could not be planned.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlanRoundError {
+    /// One estimate per member is needed.
+    #[error("expected {expected} member estimates, got {got}")]
+    WrongLength {
+        /// Members.
+        expected: usize,
+        /// Given.
+        got: usize,
+    },
+    /// The weights could not be computed.
+    #[error(transparent)]
+    Weights(#[from] WeightsError),
+    /// No assignment serves the receivers.
+    #[error(transparent)]
+    Assignment(#[from] AssignmentError),
+}
+
+/// A cooperative round's plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoundPlan {
+    /// Who transmits and who listens.
+    pub assignment: Assignment,
+    /// The paper's weights from the same snapshot (for the targets).
+    pub weights: Weights,
+}
+
+/// Plans a cooperative round from what the formation knows: `known` is each
+/// member's estimate and covariance, centre first then ring order.
+///
+/// Deviation factors are `sqrt(|x - slot|^2 + w trace P)` normalised (see
+/// [`UNCERTAINTY_WEIGHT`]); a UAV with a known pending correction may not transmit
+/// (unless too few others can, then it may, and moves in a later round); mirror
+/// pairs are no ambiguity for signed bearings from numbered transmitters, so
+/// that rule is off; the UAV behind the centre comes from the slots' geometry.
+pub fn plan_round(
+    cluster: &Cluster,
+    known: &[(Vector2<f64>, Matrix2<f64>)],
+    config: &AssignmentConfig,
+) -> Result<RoundPlan, PlanRoundError> {
+    if known.len() != cluster.ring.len() + 1 {
+        return Err(PlanRoundError::WrongLength {
+            expected: cluster.ring.len() + 1,
+            got: known.len(),
+        });
+    }
+    let ring_known = &known[1..];
+    let expected: Vec<f64> = cluster
+        .ring
+        .iter()
+        .zip(ring_known)
+        .map(|(s, (x, p))| {
+            ((x - s.position_m).norm_squared() + UNCERTAINTY_WEIGHT * p.trace()).sqrt()
+        })
+        .collect();
+    let max = expected.iter().copied().fold(0.0_f64, f64::max);
+    let eps: Vec<f64> = expected
+        .iter()
+        .map(|&e| {
+            if max > crate::weights::DEVIATION_FLOOR {
+                e / max
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let must_move: Vec<bool> = cluster
+        .ring
+        .iter()
+        .zip(ring_known)
+        .map(|(s, (x, p))| {
+            (x - s.position_m).norm() > PENDING_CORRECTION_SIGMAS * p.trace().sqrt() + MOVE_FLOOR_M
+        })
+        .collect();
+    let ring_estimates: Vec<Vector2<f64>> = ring_known.iter().map(|(x, _)| *x).collect();
+    let w = weights(cluster, &ring_estimates)?;
+    let reference = cluster.reference().id;
+    let behind = behind_centre_pairs(cluster);
+    let problem_with = |restrict: bool| {
+        let ring = cluster
+            .ring
+            .iter()
+            .zip(&eps)
+            .zip(&must_move)
+            .map(|((s, &e), &m)| {
+                if s.id == reference {
+                    RingUav::anchor(s.id, e)
+                } else {
+                    RingUav {
+                        can_transmit: !(restrict && m),
+                        ..RingUav::new(s.id, e)
+                    }
+                }
+            })
+            .collect();
+        AssignmentProblem {
+            max_ring_transmitters: config.max_ring_transmitters,
+            strong_deviation_threshold: config.strong_deviation_threshold,
+            exclude_mirror_pairs: false,
+            behind_centre: Some(behind.clone()),
+            ..AssignmentProblem::new(cluster.cluster_id, cluster.centre.id, ring)
+        }
+    };
+    let assignment = match assign(&problem_with(true)) {
+        Ok(a) => a,
+        Err(_) => assign(&problem_with(false))?,
+    };
+    Ok(RoundPlan {
+        assignment,
+        weights: w,
+    })
 }

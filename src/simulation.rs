@@ -13,7 +13,7 @@
 //! The `cooperative` scheme (the default) pools every bearing of a cluster in a
 //! [`ClusterEstimator`]: each round the deviation factor of every UAV comes from
 //! its estimate and covariance (`sqrt(|x - slot|^2 + w trace P)`, see
-//! [`UNCERTAINTY_WEIGHT`]), so that displaced or uncertain UAVs do not transmit
+//! [`crate::cooperative::plan_round`]), so that displaced or uncertain UAVs do not transmit
 //! and get corrected; the exact leader assignment picks the round's
 //! transmitters (mirror pairs are no ambiguity for signed bearings from numbered
 //! transmitters, so that rule is off); every receiver hears every transmitter of
@@ -36,7 +36,9 @@
 
 use crate::assignment::{assign, AssignmentProblem, RingUav};
 use crate::config::PlanConfig;
-use crate::cooperative::{ClusterEstimator, EstimatorConfig, EstimatorError, ReceiverBearings};
+use crate::cooperative::{
+    plan_round, ClusterEstimator, EstimatorConfig, EstimatorError, ReceiverBearings, RoundPlan,
+};
 use crate::fix::{solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{
     behind_centre_pairs, to_polar, wrap_angle_deg, wrap_angle_rad, Cluster, Formation, UavId,
@@ -49,27 +51,6 @@ use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 use thiserror::Error;
-
-/// Weight of a UAV's uncertainty against its known displacement in the cooperative
-/// deviation factor `sqrt(|x - slot|^2 + w trace P)`.
-///
-/// A transmitter cannot move in its round, so a known displacement is a correction
-/// the formation waits for; its uncertainty costs the receivers little, because
-/// pooling estimates the transmitters' positions too. Counting uncertainty fully
-/// (w = 1) keeps the best-known UAVs transmitting round after round and their own
-/// errors uncorrected; ignoring it (w = 0) loses the preference for well-known
-/// references. Over 30 seeds of Table A1 at 0.1 deg, 20 rounds, the median
-/// formation RMS error was 0.119 m for w = 1, 0.093 m for w = 0.3, 0.080 m for
-/// w = 0.1, 0.083 m for w = 0.03 and 0.082 m for w = 0.
-pub const UNCERTAINTY_WEIGHT: f64 = 0.1;
-
-/// A UAV whose estimate is further from its slot than this many standard
-/// deviations of its own uncertainty (plus [`MOVE_FLOOR_M`]) has a known correction
-/// pending and may not transmit: a transmitter stands still for the round.
-pub const PENDING_CORRECTION_SIGMAS: f64 = 3.0;
-
-/// Displacements below this (metres) are rounding, not a pending correction.
-pub const MOVE_FLOOR_M: f64 = 1e-9;
 
 /// The index of a member in `members` (centre first, then ring order).
 fn member_index(
@@ -337,77 +318,11 @@ impl Simulation {
                 .map(|s| self.estimators[ci].estimate(s.id))
                 .collect::<Result<_, _>>()
                 .map_err(estimator_error)?;
-            let ring_known = &known[1..];
-            // Deviation factor: known displacement and (weighted) uncertainty.
-            let expected: Vec<f64> = cluster
-                .ring
-                .iter()
-                .zip(ring_known)
-                .map(|(s, (x, p))| {
-                    ((x - s.position_m).norm_squared() + UNCERTAINTY_WEIGHT * p.trace()).sqrt()
-                })
-                .collect();
-            let max = expected.iter().copied().fold(0.0_f64, f64::max);
-            let eps: Vec<f64> = expected
-                .iter()
-                .map(|&e| {
-                    if max > crate::weights::DEVIATION_FLOOR {
-                        e / max
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            // A UAV known to be off its slot by more than its own uncertainty says
-            // must move, so it must receive: a transmitter stands still all round.
-            let must_move: Vec<bool> = cluster
-                .ring
-                .iter()
-                .zip(ring_known)
-                .map(|(s, (x, p))| {
-                    (x - s.position_m).norm()
-                        > PENDING_CORRECTION_SIGMAS * p.trace().sqrt() + MOVE_FLOOR_M
-                })
-                .collect();
-            // The paper's weights for the targets, from the same snapshot, so that no
-            // receiver's target depends on who moved before it.
-            let ring_estimates: Vec<Vector2<f64>> = ring_known.iter().map(|(x, _)| *x).collect();
-            let w = weights(&cluster, &ring_estimates)
+            let RoundPlan {
+                assignment,
+                weights: w,
+            } = plan_round(&cluster, &known, &self.config.assignment)
                 .map_err(|e| self.assignment_error(&cluster, e))?;
-            let reference = cluster.reference().id;
-            let problem_with = |restrict: bool| {
-                let ring = cluster
-                    .ring
-                    .iter()
-                    .zip(&eps)
-                    .zip(&must_move)
-                    .map(|((s, &e), &m)| {
-                        if s.id == reference {
-                            RingUav::anchor(s.id, e)
-                        } else {
-                            RingUav {
-                                can_transmit: !(restrict && m),
-                                ..RingUav::new(s.id, e)
-                            }
-                        }
-                    })
-                    .collect();
-                AssignmentProblem {
-                    max_ring_transmitters: self.config.assignment.max_ring_transmitters,
-                    strong_deviation_threshold: self.config.assignment.strong_deviation_threshold,
-                    exclude_mirror_pairs: false,
-                    behind_centre: Some(behind_centre_pairs(&cluster)),
-                    ..AssignmentProblem::new(cluster.cluster_id, cluster.centre.id, ring)
-                }
-            };
-            // If too few UAVs may transmit to serve everyone, fall back to letting
-            // displaced UAVs transmit this round; they move in a later one.
-            let assignment = match assign(&problem_with(true)) {
-                Ok(a) => a,
-                Err(_) => {
-                    assign(&problem_with(false)).map_err(|e| self.assignment_error(&cluster, e))?
-                }
-            };
             objective += assignment.objective;
             transmitters.extend(assignment.transmitter_ids.iter().copied());
             // Every receiver hears every transmitter of the round.

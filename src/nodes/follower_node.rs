@@ -113,6 +113,14 @@ pub fn follower_from_params(
 
 /// Runs the node until Ctrl-C or SIGTERM.
 pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
+    run_until(setup, shutdown_signal()).await
+}
+
+/// Runs the node until `stop` resolves (the demo runs many nodes in one process).
+pub async fn run_until(
+    setup: NodeSetup,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<(), StartError> {
     let (params, plan, mut follower) = follower_from_params(&setup.args.params)?;
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
     let create = |what: &str, e: String| StartError::Ros {
@@ -171,12 +179,11 @@ pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
 
     let mut leader_stream = Box::pin(leaders.async_stream());
     let mut bearing_stream = Box::pin(bearings.async_stream());
-    let shutdown = shutdown_signal();
-    tokio::pin!(shutdown);
+    tokio::pin!(stop);
     let mut refused = 0u64;
     loop {
         let outcome = tokio::select! {
-            _ = &mut shutdown => break,
+            _ = &mut stop => break,
             received = leader_stream.next() => match received {
                 Some(Ok((a, _))) => follower.on_assignment(a, now_s()).map_err(Refusal::Logic),
                 Some(Err(e)) => Err(Refusal::Decode(format!("{e:?}"))),

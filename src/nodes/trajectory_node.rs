@@ -82,6 +82,14 @@ fn stamp(t_s: f64) -> Time {
 
 /// Runs the node until Ctrl-C or SIGTERM.
 pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
+    run_until(setup, shutdown_signal()).await
+}
+
+/// Runs the node until `stop` resolves (the demo runs many nodes in one process).
+pub async fn run_until(
+    setup: NodeSetup,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<(), StartError> {
     let params = TrajectoryParams::from_params(&setup.args.params)
         .map_err(|e| StartError::Config(e.to_string()))?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
@@ -136,12 +144,11 @@ pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
     let mut target_stream = Box::pin(targets.async_stream());
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / params.setpoint_rate_hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let shutdown = shutdown_signal();
-    tokio::pin!(shutdown);
+    tokio::pin!(stop);
     let mut refused = 0u64;
     loop {
         tokio::select! {
-            _ = &mut shutdown => break,
+            _ = &mut stop => break,
             received = target_stream.next() => match received {
                 Some(Ok((target, _info))) => {
                     let now = now_s();
