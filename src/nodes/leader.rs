@@ -1,0 +1,270 @@
+//! The leader-assignment node's logic, without DDS: it pools every bearing the
+//! receivers publish (per cluster, in a [`ClusterEstimator`]), learns each UAV's
+//! commanded displacement from the targets they publish, and plans each round
+//! with [`plan_round`].
+//!
+//! Bearings of round `r` are added to the estimator when round `r + 1` is
+//! planned; a target of round `r` (the move flown after those bearings) is
+//! applied after them, so the estimator always sees measurements and motion in
+//! the order they happened. Time is an argument.
+
+use crate::config::PlanConfig;
+use crate::cooperative::{plan_round, ClusterEstimator, EstimatorConfig, ReceiverBearings};
+use crate::geometry::{Cluster, UavId};
+use crate::wire::{
+    BearingMeasurement, EndpointTarget, Header, LeaderAssignment, ListenPlan, Point, Time,
+};
+use nalgebra::{Matrix2, Vector2};
+use std::collections::{BTreeMap, BTreeSet};
+use thiserror::Error;
+
+/// Why a message was not used; counted and logged, never fatal.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum LeaderError {
+    /// The message breaks the wire contract.
+    #[error("invalid message: {0}")]
+    Invalid(String),
+    /// A UAV that is in none of this leader's clusters.
+    #[error("FY{0:02} is not in any cluster of this leader")]
+    UnknownUav(UavId),
+    /// Bearings of a round other than the current one.
+    #[error("bearings of round {got} while round {current} is open")]
+    WrongRound {
+        /// Current round.
+        current: u32,
+        /// The message's.
+        got: u32,
+    },
+    /// The same receiver's bearings twice in one round.
+    #[error("FY{uav:02} already sent bearings for round {round}")]
+    Duplicate {
+        /// The receiver.
+        uav: UavId,
+        /// The round.
+        round: u32,
+    },
+    /// The estimator or the assignment failed for a cluster.
+    #[error("cluster {cluster_id}: {message}")]
+    Cluster {
+        /// The cluster.
+        cluster_id: u16,
+        /// Why.
+        message: String,
+    },
+}
+
+struct ClusterState {
+    cluster: Cluster,
+    estimator: ClusterEstimator,
+    bearings: Vec<ReceiverBearings>,
+}
+
+/// The leader of one or more clusters.
+pub struct Leader {
+    config: PlanConfig,
+    frame_id: String,
+    clusters: Vec<ClusterState>,
+    round: u32,
+    applied: BTreeSet<(UavId, u32)>,
+    /// Displacements of the open round, applied after its bearings.
+    pending_moves: BTreeMap<UavId, Vector2<f64>>,
+}
+
+impl Leader {
+    /// A leader for every cluster of the configured formation; `bearing_stddev_rad`
+    /// weights the pooled bearings.
+    pub fn new(
+        config: PlanConfig,
+        bearing_stddev_rad: f64,
+        frame_id: &str,
+    ) -> Result<Self, String> {
+        let formation = config.formation.build().map_err(|e| e.to_string())?;
+        let ec = EstimatorConfig {
+            initial_stddev_m: config.estimator.initial_stddev_m,
+            bearing_stddev_rad,
+            window_rounds: config.estimator.window_rounds,
+            ..EstimatorConfig::default()
+        };
+        let clusters = formation
+            .clusters
+            .iter()
+            .map(|c| {
+                Ok(ClusterState {
+                    cluster: c.clone(),
+                    estimator: ClusterEstimator::new(c, ec).map_err(|e| e.to_string())?,
+                    bearings: Vec::new(),
+                })
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        Ok(Self {
+            config,
+            frame_id: frame_id.to_owned(),
+            clusters,
+            round: 0,
+            applied: BTreeSet::new(),
+            pending_moves: BTreeMap::new(),
+        })
+    }
+
+    /// The last round planned (0 before the first).
+    pub fn round(&self) -> u32 {
+        self.round
+    }
+
+    /// Every member of every cluster (for subscribing to their topics).
+    pub fn uav_ids(&self) -> Vec<UavId> {
+        self.clusters
+            .iter()
+            .flat_map(|c| c.cluster.members().map(|s| s.id).collect::<Vec<_>>())
+            .collect()
+    }
+
+    fn cluster_index(&self, uav: UavId) -> Result<usize, LeaderError> {
+        self.clusters
+            .iter()
+            .position(|c| c.cluster.slot(uav).is_some())
+            .ok_or(LeaderError::UnknownUav(uav))
+    }
+
+    /// Takes one receiver's bearings of the open round.
+    pub fn on_bearings(&mut self, m: &BearingMeasurement) -> Result<(), LeaderError> {
+        m.validate()
+            .map_err(|e| LeaderError::Invalid(e.to_string()))?;
+        if m.round != self.round {
+            return Err(LeaderError::WrongRound {
+                current: self.round,
+                got: m.round,
+            });
+        }
+        let ci = self.cluster_index(m.receiver_id)?;
+        let state = &mut self.clusters[ci];
+        if state.bearings.iter().any(|b| b.receiver == m.receiver_id) {
+            return Err(LeaderError::Duplicate {
+                uav: m.receiver_id,
+                round: m.round,
+            });
+        }
+        for b in &m.bearings {
+            if state.cluster.slot(b.transmitter_id).is_none() {
+                return Err(LeaderError::UnknownUav(b.transmitter_id));
+            }
+        }
+        state.bearings.push(ReceiverBearings {
+            receiver: m.receiver_id,
+            bearings: m
+                .bearings
+                .iter()
+                .map(|b| (b.transmitter_id, b.bearing))
+                .collect(),
+        });
+        Ok(())
+    }
+
+    /// Takes a UAV's target: the displacement it flies, once per UAV and round.
+    pub fn on_target(&mut self, t: &EndpointTarget) -> Result<(), LeaderError> {
+        t.validate()
+            .map_err(|e| LeaderError::Invalid(e.to_string()))?;
+        let ci = self.cluster_index(t.uav_id)?;
+        if !self.applied.insert((t.uav_id, t.round)) {
+            return Ok(());
+        }
+        let delta = Vector2::new(t.target.x - t.start.x, t.target.y - t.start.y);
+        if t.round == self.round {
+            // Its bearings are not in the estimator yet: apply after them.
+            *self
+                .pending_moves
+                .entry(t.uav_id)
+                .or_insert_with(Vector2::zeros) += delta;
+            Ok(())
+        } else {
+            self.clusters[ci]
+                .estimator
+                .apply_motion(t.uav_id, delta)
+                .map_err(|e| LeaderError::Cluster {
+                    cluster_id: self.clusters[ci].cluster.cluster_id,
+                    message: e.to_string(),
+                })
+        }
+    }
+
+    /// Closes the open round (pooling its bearings, then its moves) and plans the
+    /// next; returns one assignment per cluster, stamped `now_s`.
+    pub fn next_round(&mut self, now_s: f64) -> Result<Vec<LeaderAssignment>, LeaderError> {
+        for state in &mut self.clusters {
+            let bearings = std::mem::take(&mut state.bearings);
+            if !bearings.is_empty() {
+                state
+                    .estimator
+                    .add_round(&bearings)
+                    .map_err(|e| LeaderError::Cluster {
+                        cluster_id: state.cluster.cluster_id,
+                        message: e.to_string(),
+                    })?;
+            }
+        }
+        for (uav, delta) in std::mem::take(&mut self.pending_moves) {
+            let ci = self.cluster_index(uav)?;
+            let state = &mut self.clusters[ci];
+            state
+                .estimator
+                .apply_motion(uav, delta)
+                .map_err(|e| LeaderError::Cluster {
+                    cluster_id: state.cluster.cluster_id,
+                    message: e.to_string(),
+                })?;
+        }
+        self.round += 1;
+        let stamp = Time::from_secs_f64(now_s).unwrap_or_default();
+        let mut out = Vec::with_capacity(self.clusters.len());
+        for state in &self.clusters {
+            let cluster_error = |message: String| LeaderError::Cluster {
+                cluster_id: state.cluster.cluster_id,
+                message,
+            };
+            let known: Vec<(Vector2<f64>, Matrix2<f64>)> = state
+                .cluster
+                .members()
+                .map(|s| state.estimator.estimate(s.id))
+                .collect::<Result<_, _>>()
+                .map_err(|e| cluster_error(e.to_string()))?;
+            let plan = plan_round(&state.cluster, &known, &self.config.assignment)
+                .map_err(|e| cluster_error(e.to_string()))?;
+            let a = &plan.assignment;
+            let positions = a
+                .transmitter_ids
+                .iter()
+                .map(|&id| {
+                    state
+                        .estimator
+                        .estimate(id)
+                        .map(|(x, _)| Point::from(x))
+                        .map_err(|e| cluster_error(e.to_string()))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            out.push(LeaderAssignment {
+                header: Header {
+                    stamp,
+                    frame_id: self.frame_id.clone(),
+                },
+                round: self.round,
+                cluster_id: state.cluster.cluster_id,
+                transmitter_ids: a.transmitter_ids.clone(),
+                transmitter_positions: positions,
+                // Every receiver hears every transmitter of the round: listening
+                // costs no emission, and the pooled estimate uses all of it.
+                plans: a
+                    .plans
+                    .iter()
+                    .map(|p| ListenPlan {
+                        receiver_id: p.receiver_id,
+                        transmitter_ids: a.transmitter_ids.clone(),
+                    })
+                    .collect(),
+                distance_weight: plan.weights.distance_weight,
+                angle_weight: plan.weights.angle_weight,
+                objective: a.objective,
+            });
+        }
+        Ok(out)
+    }
+}
