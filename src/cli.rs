@@ -677,3 +677,202 @@ fn median(values: &mut [f64]) -> f64 {
         0.5 * (values[n / 2 - 1] + values[n / 2])
     }
 }
+
+// ---------------------------------------------------------------- demo
+
+/// Options of `formation demo`.
+#[derive(Debug, Clone)]
+pub struct DemoOptions {
+    /// Rounds at most.
+    pub rounds: u32,
+    /// Seconds between rounds.
+    pub round_period_s: f64,
+    /// Seconds each UAV takes to fly to its target.
+    pub trajectory_duration_s: f64,
+    /// Bearing noise, degrees.
+    pub noise_deg: f64,
+    /// Seed.
+    pub seed: u64,
+    /// Converged when every UAV is this close to its slot, metres.
+    pub tolerance_m: f64,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        Self {
+            rounds: 10,
+            round_period_s: 1.5,
+            trajectory_duration_s: 0.8,
+            noise_deg: 0.0,
+            seed: 0,
+            tolerance_m: 1e-6,
+        }
+    }
+}
+
+/// `formation demo`: the whole system over real DDS on loopback, in this
+/// process: the fake formation, the leader, and a follower and a trajectory node
+/// per ring UAV, each its own DDS participant restricted to 127.0.0.1. Prints a
+/// line per round and a summary; returns whether the formation converged.
+pub fn run_demo(
+    config_text: Option<(&str, &str)>,
+    o: &DemoOptions,
+    mut output: impl Write,
+) -> Result<bool, CliError> {
+    use crate::nodes::{fake_formation_node, follower_node, leader_node, trajectory_node};
+    use crate::params::{read_params_yaml, ParamMap, ParamValue};
+    use crate::ros::node::NodeSetup;
+    use crate::ros_args::{parse_args, Discovery, DiscoveryRange};
+    let (text, name) =
+        config_text.unwrap_or((crate::config::TABLE_A1_YAML, "config/cumcm_table_a1.yaml"));
+    let mut shared = ParamMap::new();
+    read_params_yaml(text, name, "/formation_demo", &mut shared).map_err(ConfigError::from)?;
+    shared.insert(
+        "simulation.bearing_noise_deg".into(),
+        ParamValue::Double(o.noise_deg),
+    );
+    shared.insert("bearing_noise_deg".into(), ParamValue::Double(o.noise_deg));
+    shared.insert(
+        "simulation.seed".into(),
+        ParamValue::Integer(o.seed.min(i64::MAX as u64) as i64),
+    );
+    shared.insert(
+        "round_period_s".into(),
+        ParamValue::Double(o.round_period_s),
+    );
+    shared.insert(
+        "trajectory_duration_s".into(),
+        ParamValue::Double(o.trajectory_duration_s),
+    );
+    let config = PlanConfig::from_params(&shared)?;
+    let formation = config.formation.build()?;
+    // Self-contained: whatever the environment says, nothing leaves this machine.
+    let discovery = Discovery {
+        range: DiscoveryRange::Localhost,
+        static_peers: Vec::new(),
+    };
+    let domain_id =
+        crate::ros_args::domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())
+            .map_err(|e| CliError::Input(e.to_string()))?;
+    let setup = |node: &str,
+                 namespace: &str,
+                 extra: &[(&str, ParamValue)]|
+     -> Result<NodeSetup, CliError> {
+        let argv: Vec<String> = [
+            "--ros-args",
+            "-r",
+            &format!("__ns:={namespace}"),
+            "--disable-stdout-logs",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let mut args = parse_args(&argv, node).map_err(|e| CliError::Input(e.to_string()))?;
+        let mut params = shared.clone();
+        for (k, v) in extra {
+            params.insert((*k).to_owned(), v.clone());
+        }
+        args.params = params;
+        Ok(NodeSetup {
+            args,
+            domain_id,
+            discovery: discovery.clone(),
+        })
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let converged = runtime.block_on(async {
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let stop = |rx: tokio::sync::watch::Receiver<bool>| async move {
+            let mut rx = rx;
+            let _ = rx.wait_for(|v| *v).await;
+        };
+        let (report_tx, mut report_rx) = tokio::sync::mpsc::unbounded_channel();
+        let mut tasks = Vec::new();
+        tasks.push(tokio::spawn(fake_formation_node::run_until(
+            setup("fake_formation_node", "/", &[])?,
+            stop(stop_rx.clone()),
+            Some(report_tx),
+        )));
+        tasks.push(tokio::spawn(leader_node::run_until(
+            setup("leader_assignment_node", "/", &[])?,
+            stop(stop_rx.clone()),
+        )));
+        for cluster in &formation.clusters {
+            for slot in &cluster.ring {
+                let ns = format!("/fy{:02}", slot.id);
+                let id = ParamValue::Integer(slot.id as i64);
+                tasks.push(tokio::spawn(follower_node::run_until(
+                    setup("follower_node", &ns, &[("uav_id", id.clone())])?,
+                    stop(stop_rx.clone()),
+                )));
+                tasks.push(tokio::spawn(trajectory_node::run_until(
+                    setup("trajectory_node", &ns, &[("uav_id", id)])?,
+                    stop(stop_rx.clone()),
+                )));
+            }
+        }
+        writeln!(
+            output,
+            "demo: {} UAVs in {} cluster(s), {} nodes over DDS on 127.0.0.1 (domain {domain_id}), a round every {} s",
+            formation.uav_count(),
+            formation.clusters.len(),
+            tasks.len(),
+            o.round_period_s
+        )?;
+        let started = std::time::Instant::now();
+        let mut converged = false;
+        let mut last = None;
+        let wait = std::time::Duration::from_secs_f64(o.round_period_s * 4.0 + 5.0);
+        while let Ok(Some(r)) = tokio::time::timeout(wait, report_rx.recv()).await {
+            let e = r.errors;
+            let tx: Vec<String> = r.transmitters.iter().map(|id| format!("FY{id:02}")).collect();
+            writeln!(
+                output,
+                "round {:>3}  transmitters {:<22}  before it: max radial {:.3e} m  max angular {:.3e} deg  rms {:.3e} m  max {:.3e} m  ({:.1} s)",
+                r.round,
+                tx.join(" "),
+                e.max_radial_error_m,
+                e.max_angular_error_deg,
+                e.rms_position_error_m,
+                e.max_position_error_m,
+                started.elapsed().as_secs_f64()
+            )?;
+            output.flush()?;
+            last = Some(e);
+            if e.max_position_error_m <= o.tolerance_m {
+                converged = true;
+                break;
+            }
+            if r.round >= o.rounds {
+                break;
+            }
+        }
+        let _ = stop_tx.send(true);
+        for t in tasks {
+            match tokio::time::timeout(std::time::Duration::from_secs(5), t).await {
+                Ok(Ok(Ok(()))) => {}
+                Ok(Ok(Err(e))) => writeln!(output, "a node failed: {e}")?,
+                Ok(Err(e)) => writeln!(output, "a node panicked: {e}")?,
+                Err(_) => writeln!(output, "a node did not stop within 5 s")?,
+            }
+        }
+        match last {
+            Some(e) => writeln!(
+                output,
+                "summary: {} after {:.1} s; max position error {:.3e} m, rms {:.3e} m (tolerance {:.1e} m)",
+                if converged { "converged" } else { "NOT converged" },
+                started.elapsed().as_secs_f64(),
+                e.max_position_error_m,
+                e.rms_position_error_m,
+                o.tolerance_m
+            )?,
+            None => writeln!(output, "summary: no round was reported (are the nodes talking?)")?,
+        }
+        output.flush()?;
+        Ok::<bool, CliError>(converged)
+    })?;
+    Ok(converged)
+}

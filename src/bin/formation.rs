@@ -4,7 +4,8 @@
 
 use clap::{Parser, Subcommand};
 use formation_keeping::cli::{
-    plan_config, run_compare, run_fix, run_plan, run_seeds, run_trajectory, CliError, PlanOverrides,
+    plan_config, run_compare, run_demo, run_fix, run_plan, run_seeds, run_trajectory, CliError,
+    DemoOptions, PlanOverrides,
 };
 use std::io::{self, BufWriter};
 use std::path::PathBuf;
@@ -37,6 +38,29 @@ enum Command {
     /// Request: {"times":[...],"waypoints":[[x,y],...],"start_velocity":[vx,vy],
     /// "end_velocity":[vx,vy],"rate_hz":50} (2 or 3 dimensions; velocities default to zero).
     Trajectory,
+    /// The whole system over DDS on loopback: leader, a follower and a trajectory
+    /// node per UAV, and the fake formation, on the built-in CUMCM data set.
+    /// Exits 0 when the formation converged.
+    Demo {
+        /// ROS 2 parameter YAML file describing the formation (see config/).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Rounds at most.
+        #[arg(long, value_name = "N", default_value_t = 10)]
+        rounds: u32,
+        /// Seconds between rounds.
+        #[arg(long, value_name = "S", default_value_t = 1.5)]
+        round_period_s: f64,
+        /// Bearing noise, 1-sigma, degrees.
+        #[arg(long = "noise-deg", value_name = "S", default_value_t = 0.0)]
+        noise_deg: f64,
+        /// Seed of every random draw.
+        #[arg(long, value_name = "K", default_value_t = 0)]
+        seed: u64,
+        /// Converged when every UAV is within this of its slot, metres.
+        #[arg(long, value_name = "M", default_value_t = 1e-6)]
+        tolerance_m: f64,
+    },
     /// Round-by-round simulation of the formation (default data: CUMCM 1(3), Table A1).
     Plan {
         /// ROS 2 parameter YAML file describing the formation (see config/).
@@ -84,6 +108,27 @@ fn main() -> ExitCode {
             "trajectory",
             run_trajectory(io::stdin().lock(), BufWriter::new(io::stdout().lock())),
         ),
+        Command::Demo {
+            config,
+            rounds,
+            round_period_s,
+            noise_deg,
+            seed,
+            tolerance_m,
+        } => (
+            "demo",
+            demo(
+                config,
+                DemoOptions {
+                    rounds,
+                    round_period_s,
+                    noise_deg,
+                    seed,
+                    tolerance_m,
+                    ..DemoOptions::default()
+                },
+            ),
+        ),
         Command::Plan {
             config,
             rounds,
@@ -112,6 +157,10 @@ fn main() -> ExitCode {
             ("plan", plan(config, overrides, mode, json))
         }
     };
+    let result = match result {
+        Err(CliError::Input(m)) if m == "__demo_not_converged" => return ExitCode::from(1),
+        other => other,
+    };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         // A closed pipe (`formation plan | head`) is the reader's choice, not a failure.
@@ -120,6 +169,30 @@ fn main() -> ExitCode {
             eprintln!("formation {name}: {e}");
             ExitCode::from(2)
         }
+    }
+}
+
+fn demo(config: Option<PathBuf>, options: DemoOptions) -> Result<(), CliError> {
+    let text = match &config {
+        Some(path) => Some(
+            std::fs::read_to_string(path)
+                .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?,
+        ),
+        None => None,
+    };
+    let name = config
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    let converged = run_demo(
+        text.as_deref().map(|t| (t, name.as_str())),
+        &options,
+        io::stdout().lock(),
+    )?;
+    if converged {
+        Ok(())
+    } else {
+        Err(CliError::Input("__demo_not_converged".into()))
     }
 }
 

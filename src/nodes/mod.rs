@@ -2,8 +2,10 @@
 //! into these, and publishes what they return.
 
 pub mod fake;
+pub mod fake_formation_node;
 pub mod follower;
 pub mod follower_node;
 pub mod leader;
+pub mod leader_node;
 pub mod tracker;
 pub mod trajectory_node;

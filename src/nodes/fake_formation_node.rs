@@ -1,0 +1,175 @@
+//! `fake_formation_node`: the fake formation publisher. Simulates the UAVs' true
+//! positions (the configured formation, Table A1 by default), publishes every
+//! receiver's bearings when a round's assignment arrives, and moves each UAV as
+//! its flight controller would when it tracks its setpoints (see
+//! [`crate::nodes::fake`]). Logs the formation error every round.
+//!
+//! Subscribes `/formation/leaders`, `/formation/fixes` and every `/fyNN/setpoint`;
+//! publishes every `/fyNN/bearings`.
+
+use crate::config::{ConfigError, PlanConfig};
+use crate::nodes::fake::FakeFormation;
+use crate::nodes::leader_node::uav_topic;
+use crate::nodes::trajectory_node::now_s;
+use crate::params::ParamMap;
+use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
+use crate::ros::qos;
+use crate::ros_args::LogLevel;
+use crate::simulation::FormationErrors;
+use crate::wire::{
+    BearingMeasurement, LeaderAssignment, PositionFix, TrajectorySetpoint, WireType,
+};
+use crate::UavId;
+use futures::stream::{select_all, BoxStream};
+use futures::StreamExt;
+use std::collections::BTreeMap;
+
+/// What the fake formation reports after each round's bearings went out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoundErrors {
+    /// The round whose bearings were just published.
+    pub round: u32,
+    /// Its transmitters.
+    pub transmitters: Vec<UavId>,
+    /// Errors of the true positions when the round started.
+    pub errors: FormationErrors,
+}
+
+enum Input {
+    Leaders(Result<LeaderAssignment, String>),
+    Fix(Result<PositionFix, String>),
+    Setpoint(Result<TrajectorySetpoint, String>),
+}
+
+/// Runs the node until Ctrl-C or SIGTERM.
+pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
+    run_until(setup, shutdown_signal(), None).await
+}
+
+/// Runs the node until `stop` resolves; sends each round's errors to `report`.
+pub async fn run_until(
+    setup: NodeSetup,
+    stop: impl std::future::Future<Output = ()>,
+    report: Option<tokio::sync::mpsc::UnboundedSender<RoundErrors>>,
+) -> Result<(), StartError> {
+    let config = PlanConfig::from_params(&setup.args.params)
+        .map_err(|e: ConfigError| StartError::Config(e.to_string()))?;
+    let mut fake = FakeFormation::new(&config, "formation").map_err(StartError::Config)?;
+    let mut ros = RosNode::start(&setup, &ParamMap::new())?;
+    let create = |what: &str, e: String| StartError::Ros {
+        what: what.to_owned(),
+        message: e,
+    };
+    let leaders_topic = ros.topic(
+        "/formation/leaders",
+        LeaderAssignment::PACKAGE,
+        LeaderAssignment::NAME,
+        &qos::LEADERS,
+    )?;
+    let fixes_topic = ros.topic(
+        "/formation/fixes",
+        PositionFix::PACKAGE,
+        PositionFix::NAME,
+        &qos::FIXES,
+    )?;
+    let leaders = ros
+        .node
+        .create_subscription::<LeaderAssignment>(&leaders_topic, None)
+        .map_err(|e| create("leaders subscription", format!("{e:?}")))?;
+    let fixes = ros
+        .node
+        .create_subscription::<PositionFix>(&fixes_topic, None)
+        .map_err(|e| create("fixes subscription", format!("{e:?}")))?;
+    let mut bearing_pubs = BTreeMap::new();
+    let mut setpoint_subs = Vec::new();
+    for uav in fake.uav_ids() {
+        let b = ros.topic(
+            &uav_topic(uav, "bearings"),
+            BearingMeasurement::PACKAGE,
+            BearingMeasurement::NAME,
+            &qos::BEARINGS,
+        )?;
+        let s = ros.topic(
+            &uav_topic(uav, "setpoint"),
+            TrajectorySetpoint::PACKAGE,
+            TrajectorySetpoint::NAME,
+            &qos::SETPOINT,
+        )?;
+        bearing_pubs.insert(
+            uav,
+            ros.node
+                .create_publisher::<BearingMeasurement>(&b, None)
+                .map_err(|e| create("bearings publisher", format!("{e:?}")))?,
+        );
+        setpoint_subs.push(
+            ros.node
+                .create_subscription::<TrajectorySetpoint>(&s, None)
+                .map_err(|e| create("setpoint subscription", format!("{e:?}")))?,
+        );
+    }
+    let spinner = ros
+        .node
+        .spinner()
+        .map_err(|e| create("spinner", format!("{e:?}")))?;
+    tokio::spawn(spinner.spin());
+    let mut streams: Vec<BoxStream<'_, Input>> = vec![
+        leaders
+            .async_stream()
+            .map(|r| Input::Leaders(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+            .boxed(),
+        fixes
+            .async_stream()
+            .map(|r| Input::Fix(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+            .boxed(),
+    ];
+    for s in &setpoint_subs {
+        streams.push(
+            s.async_stream()
+                .map(|r| Input::Setpoint(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+                .boxed(),
+        );
+    }
+    let mut inputs = select_all(streams);
+    ros.log(
+        LogLevel::Info,
+        &format!("simulating {} UAVs", fake.uav_ids().len()),
+    );
+    let mut last_round = BTreeMap::new();
+    tokio::pin!(stop);
+    loop {
+        tokio::select! {
+            _ = &mut stop => break,
+            Some(input) = inputs.next() => match input {
+                Input::Leaders(Ok(a)) => {
+                    // Each cluster's round once: transient local redelivers the latest.
+                    if last_round.get(&a.cluster_id).is_some_and(|&r| r >= a.round) {
+                        continue;
+                    }
+                    last_round.insert(a.cluster_id, a.round);
+                    let errors = fake.errors();
+                    ros.log(LogLevel::Info, &format!(
+                        "round {}: max position error {:.3e} m, rms {:.3e} m",
+                        a.round, errors.max_position_error_m, errors.rms_position_error_m
+                    ));
+                    if let Some(tx) = &report {
+                        let _ = tx.send(RoundErrors { round: a.round, transmitters: a.transmitter_ids.clone(), errors });
+                    }
+                    for m in fake.measure(&a, now_s()) {
+                        if let Some(p) = bearing_pubs.get(&m.receiver_id) {
+                            if let Err(e) = p.publish(m) {
+                                ros.log(LogLevel::Warn, &format!("bearings not published: {e:?}"));
+                            }
+                        }
+                    }
+                }
+                Input::Fix(Ok(f)) => fake.on_fix(&f),
+                Input::Setpoint(Ok(s)) => fake.on_setpoint(&s),
+                Input::Leaders(Err(e)) | Input::Fix(Err(e)) | Input::Setpoint(Err(e)) => {
+                    ros.log(LogLevel::Warn, &format!("undecodable message: {e}"));
+                }
+            }
+        }
+    }
+    ros.log(LogLevel::Info, "shutting down");
+    Ok(())
+}

@@ -1,0 +1,183 @@
+//! `leader_assignment_node`: runs the rounds of the configured formation. Every
+//! `round_period_s` it closes the open round (pooling the bearings every receiver
+//! published and the displacements of their targets) and publishes the next
+//! round's assignment on `/formation/leaders` (reliable, transient local).
+//!
+//! Subscribes every member's `/fyNN/bearings` and `/fyNN/target`.
+
+use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
+use crate::nodes::leader::Leader;
+use crate::nodes::trajectory_node::now_s;
+use crate::params::{ParamMap, ParamValue};
+use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
+use crate::ros::qos;
+use crate::ros_args::LogLevel;
+use crate::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment, WireType};
+use futures::stream::{select_all, BoxStream};
+use futures::StreamExt;
+use std::time::Duration;
+
+/// The node's own parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaderParams {
+    /// Seconds between rounds.
+    pub round_period_s: f64,
+    /// 1-sigma bearing noise the pooled estimator assumes, degrees.
+    pub bearing_noise_deg: f64,
+}
+
+impl LeaderParams {
+    /// Reads and validates the parameters.
+    pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
+        let mut r = ParamReader::new(map);
+        let round_period_s = r.double("round_period_s", 2.0, 0.05, 3600.0)?;
+        let bearing_noise_deg = r.double("bearing_noise_deg", 0.0, 0.0, 10.0)?;
+        r.finish_sharing(PACKAGE_PARAMETERS)?;
+        Ok(Self {
+            round_period_s,
+            bearing_noise_deg,
+        })
+    }
+}
+
+/// Topic name of a UAV's own topics: `/fyNN/<name>`.
+pub fn uav_topic(uav: u16, name: &str) -> String {
+    format!("/fy{uav:02}/{name}")
+}
+
+enum Input {
+    Bearings(Result<BearingMeasurement, String>),
+    Target(Result<EndpointTarget, String>),
+}
+
+/// Runs the node until Ctrl-C or SIGTERM.
+pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
+    run_until(setup, shutdown_signal()).await
+}
+
+/// Runs the node until `stop` resolves.
+pub async fn run_until(
+    setup: NodeSetup,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<(), StartError> {
+    let config = |e: ConfigError| StartError::Config(e.to_string());
+    let params = LeaderParams::from_params(&setup.args.params).map_err(config)?;
+    let plan = PlanConfig::from_params(&setup.args.params).map_err(config)?;
+    let mut leader = Leader::new(plan, params.bearing_noise_deg.to_radians(), "formation")
+        .map_err(StartError::Config)?;
+    let mut declared = ParamMap::new();
+    declared.insert(
+        "round_period_s".into(),
+        ParamValue::Double(params.round_period_s),
+    );
+    declared.insert(
+        "bearing_noise_deg".into(),
+        ParamValue::Double(params.bearing_noise_deg),
+    );
+    let mut ros = RosNode::start(&setup, &declared)?;
+    let create = |what: &str, e: String| StartError::Ros {
+        what: what.to_owned(),
+        message: e,
+    };
+    let leaders_topic = ros.topic(
+        "/formation/leaders",
+        LeaderAssignment::PACKAGE,
+        LeaderAssignment::NAME,
+        &qos::LEADERS,
+    )?;
+    let leaders = ros
+        .node
+        .create_publisher::<LeaderAssignment>(&leaders_topic, None)
+        .map_err(|e| create("leaders publisher", format!("{e:?}")))?;
+    let mut bearing_subs = Vec::new();
+    let mut target_subs = Vec::new();
+    for uav in leader.uav_ids() {
+        let b = ros.topic(
+            &uav_topic(uav, "bearings"),
+            BearingMeasurement::PACKAGE,
+            BearingMeasurement::NAME,
+            &qos::BEARINGS,
+        )?;
+        let t = ros.topic(
+            &uav_topic(uav, "target"),
+            EndpointTarget::PACKAGE,
+            EndpointTarget::NAME,
+            &qos::TARGET,
+        )?;
+        bearing_subs.push(
+            ros.node
+                .create_subscription::<BearingMeasurement>(&b, None)
+                .map_err(|e| create("bearings subscription", format!("{e:?}")))?,
+        );
+        target_subs.push(
+            ros.node
+                .create_subscription::<EndpointTarget>(&t, None)
+                .map_err(|e| create("target subscription", format!("{e:?}")))?,
+        );
+    }
+    let spinner = ros
+        .node
+        .spinner()
+        .map_err(|e| create("spinner", format!("{e:?}")))?;
+    tokio::spawn(spinner.spin());
+    let mut streams: Vec<BoxStream<'_, Input>> = Vec::new();
+    for s in &bearing_subs {
+        streams.push(
+            s.async_stream()
+                .map(|r| Input::Bearings(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+                .boxed(),
+        );
+    }
+    for s in &target_subs {
+        streams.push(
+            s.async_stream()
+                .map(|r| Input::Target(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+                .boxed(),
+        );
+    }
+    let mut inputs = select_all(streams);
+    ros.log(
+        LogLevel::Info,
+        &format!(
+            "leading {} UAVs, a round every {} s",
+            leader.uav_ids().len(),
+            params.round_period_s
+        ),
+    );
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(params.round_period_s));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // The first tick fires at once; let discovery settle first.
+    tick.tick().await;
+    tokio::pin!(stop);
+    let mut refused = 0u64;
+    loop {
+        tokio::select! {
+            _ = &mut stop => break,
+            _ = tick.tick() => match leader.next_round(now_s()) {
+                Ok(assignments) => {
+                    for a in assignments {
+                        let tx: Vec<String> = a.transmitter_ids.iter().map(|id| format!("FY{id:02}")).collect();
+                        ros.log(LogLevel::Info, &format!("round {} cluster {}: transmitters {}", a.round, a.cluster_id, tx.join(" ")));
+                        if let Err(e) = leaders.publish(a) {
+                            ros.log(LogLevel::Warn, &format!("assignment not published: {e:?}"));
+                        }
+                    }
+                }
+                Err(e) => ros.log(LogLevel::Error, &format!("round {} not planned: {e}", leader.round() + 1)),
+            },
+            Some(input) = inputs.next() => {
+                let outcome = match input {
+                    Input::Bearings(Ok(m)) => leader.on_bearings(&m).map_err(|e| e.to_string()),
+                    Input::Target(Ok(t)) => leader.on_target(&t).map_err(|e| e.to_string()),
+                    Input::Bearings(Err(e)) | Input::Target(Err(e)) => Err(format!("undecodable: {e}")),
+                };
+                if let Err(reason) = outcome {
+                    refused += 1;
+                    ros.log(LogLevel::Warn, &format!("message refused ({refused} so far): {reason}"));
+                }
+            }
+        }
+    }
+    ros.log(LogLevel::Info, "shutting down");
+    Ok(())
+}
