@@ -60,6 +60,10 @@ enum Command {
         /// Converged when every UAV is within this of its slot, metres.
         #[arg(long, value_name = "M", default_value_t = 1e-6)]
         tolerance_m: f64,
+        /// Run on this machine's loopback (127.0.0.1 only) instead of inside a
+        /// private network namespace; `ros2 topic echo` on this machine then sees it.
+        #[arg(long)]
+        no_netns: bool,
     },
     /// Round-by-round simulation of the formation (default data: CUMCM 1(3), Table A1).
     Plan {
@@ -115,20 +119,28 @@ fn main() -> ExitCode {
             noise_deg,
             seed,
             tolerance_m,
-        } => (
-            "demo",
-            demo(
-                config,
-                DemoOptions {
-                    rounds,
-                    round_period_s,
-                    noise_deg,
-                    seed,
-                    tolerance_m,
-                    ..DemoOptions::default()
-                },
-            ),
-        ),
+            no_netns,
+        } => {
+            if !no_netns {
+                if let Some(code) = demo_in_private_netns() {
+                    return code;
+                }
+            }
+            (
+                "demo",
+                demo(
+                    config,
+                    DemoOptions {
+                        rounds,
+                        round_period_s,
+                        noise_deg,
+                        seed,
+                        tolerance_m,
+                        ..DemoOptions::default()
+                    },
+                ),
+            )
+        }
         Command::Plan {
             config,
             rounds,
@@ -170,6 +182,41 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// Marks the re-executed demo that already runs in its private namespace.
+const DEMO_NETNS_ENV: &str = "FORMATION_DEMO_IN_PRIVATE_NETNS";
+
+/// Re-runs this `formation demo` inside a private network namespace with only a
+/// loopback interface (`unshare -n`, as root), so that not a packet of the
+/// simulation can leave the machine. Returns its exit code, or `None` when already
+/// inside or when no namespace can be made (the demo then runs on 127.0.0.1).
+fn demo_in_private_netns() -> Option<ExitCode> {
+    if std::env::var_os(DEMO_NETNS_ENV).is_some() {
+        return None;
+    }
+    let exe = std::env::current_exe().ok()?;
+    // Can this process make a network namespace (root, unshare present)?
+    let probe = std::process::Command::new("unshare")
+        .args(["-n", "--", "true"])
+        .stderr(std::process::Stdio::null())
+        .status();
+    if !probe.is_ok_and(|s| s.success()) {
+        eprintln!("formation demo: no private network namespace here; running on 127.0.0.1 only");
+        return None;
+    }
+    let script = "ip link set lo up && ip link set lo multicast on && \
+                  ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
+    let status = std::process::Command::new("unshare")
+        .args(["-n", "--", "sh", "-c", script])
+        .arg(&exe)
+        .args(std::env::args_os().skip(1))
+        .env(DEMO_NETNS_ENV, "1")
+        .status()
+        .ok()?;
+    Some(ExitCode::from(
+        status.code().unwrap_or(1).clamp(0, 255) as u8
+    ))
 }
 
 fn demo(config: Option<PathBuf>, options: DemoOptions) -> Result<(), CliError> {
