@@ -65,6 +65,27 @@ enum Command {
         #[arg(long)]
         no_netns: bool,
     },
+    /// List the DDS topics discovered, with their ROS types (like `ros2 topic list -t`).
+    Topics {
+        /// Seconds to listen for discovery.
+        #[arg(long, value_name = "S", default_value_t = 2.0)]
+        wait_s: f64,
+    },
+    /// Print a topic's messages as YAML (like `ros2 topic echo`); our topics'
+    /// types and QoS are known from their names.
+    Echo {
+        /// Topic, e.g. /formation/fixes or /fy03/setpoint.
+        topic: String,
+        /// ROS type (pkg/msg/Name) when the name does not tell.
+        #[arg(long = "type", value_name = "TYPE")]
+        type_name: Option<String>,
+        /// Stop after this many messages (0: no limit).
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        count: usize,
+        /// Stop after this many seconds without a message.
+        #[arg(long, value_name = "S", default_value_t = 10.0)]
+        timeout_s: f64,
+    },
     /// Round-by-round simulation of the formation (default data: CUMCM 1(3), Table A1).
     Plan {
         /// ROS 2 parameter YAML file describing the formation (see config/).
@@ -111,6 +132,34 @@ fn main() -> ExitCode {
         Command::Trajectory => (
             "trajectory",
             run_trajectory(io::stdin().lock(), BufWriter::new(io::stdout().lock())),
+        ),
+        Command::Topics { wait_s } => (
+            "topics",
+            on_runtime(|| async move {
+                formation_keeping::nodes::echo::topics(seconds(wait_s)?, io::stdout().lock())
+                    .await
+                    .map_err(|e| CliError::Input(e.to_string()))
+            }),
+        ),
+        Command::Echo {
+            topic,
+            type_name,
+            count,
+            timeout_s,
+        } => (
+            "echo",
+            on_runtime(|| async move {
+                formation_keeping::nodes::echo::echo(
+                    &topic,
+                    type_name.as_deref(),
+                    count,
+                    seconds(timeout_s)?,
+                    io::stdout().lock(),
+                )
+                .await
+                .map(|_| ())
+                .map_err(|e| CliError::Input(e.to_string()))
+            }),
         ),
         Command::Demo {
             config,
@@ -182,6 +231,28 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+fn seconds(s: f64) -> Result<std::time::Duration, CliError> {
+    if (0.0..=86_400.0).contains(&s) {
+        Ok(std::time::Duration::from_secs_f64(s))
+    } else {
+        Err(CliError::Input(format!(
+            "{s} s is out of range: allowed [0, 86400]"
+        )))
+    }
+}
+
+fn on_runtime<F, Fut>(f: F) -> Result<(), CliError>
+where
+    F: FnOnce() -> Fut,
+    Fut: std::future::Future<Output = Result<(), CliError>>,
+{
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(f())
 }
 
 /// Marks the re-executed demo that already runs in its private namespace.

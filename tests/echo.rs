@@ -1,0 +1,113 @@
+//! Test idea: `formation topics` lists what another participant publishes, with
+//! its ROS type, and `formation echo` prints its messages as YAML — the tools a
+//! machine without ROS uses instead of `ros2 topic list -t` and `ros2 topic echo`.
+//! Runs in a private network namespace.
+
+mod netns;
+
+use formation_keeping::nodes::echo::{ros_type_of_dds, topic_type};
+use formation_keeping::ros::{dds, qos};
+use formation_keeping::ros_args::discovery_from_env;
+use formation_keeping::wire::{LeaderAssignment, ListenPlan, Point, WireType};
+use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
+use std::process::Command;
+use std::time::Duration;
+
+#[test]
+fn our_topic_names_tell_their_types() {
+    assert_eq!(
+        topic_type("/formation/leaders").unwrap().0,
+        "formation_keeping/msg/LeaderAssignment"
+    );
+    assert_eq!(
+        topic_type("/fy07/setpoint").unwrap().0,
+        "formation_keeping/msg/TrajectorySetpoint"
+    );
+    assert_eq!(
+        topic_type("/fy07/planned_path").unwrap().0,
+        "nav_msgs/msg/Path"
+    );
+    assert!(topic_type("/chatter").is_none());
+    assert_eq!(
+        ros_type_of_dds("formation_keeping::msg::dds_::PositionFix_"),
+        "formation_keeping/msg/PositionFix"
+    );
+}
+
+#[test]
+fn topics_and_echo_show_a_published_assignment() {
+    if !netns::enter("topics_and_echo_show_a_published_assignment") {
+        return;
+    }
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let (topics, echo) = runtime.block_on(async {
+        let (ctx, _) =
+            dds::create_context(26, &discovery_from_env(Some("LOCALHOST"), None).unwrap()).unwrap();
+        let mut node = ctx
+            .new_node(NodeName::new("/", "publisher").unwrap(), NodeOptions::new())
+            .unwrap();
+        let topic = node
+            .create_topic(
+                &Name::new("/formation", "leaders").unwrap(),
+                MessageTypeName::new(LeaderAssignment::PACKAGE, LeaderAssignment::NAME),
+                &qos::LEADERS,
+            )
+            .unwrap();
+        let publisher = node
+            .create_publisher::<LeaderAssignment>(&topic, None)
+            .unwrap();
+        tokio::spawn(node.spinner().unwrap().spin());
+        publisher
+            .publish(LeaderAssignment {
+                round: 42,
+                transmitter_ids: vec![0, 1],
+                transmitter_positions: vec![Point::new(0.0, 0.0, 0.0), Point::new(100.0, 0.0, 0.0)],
+                plans: vec![ListenPlan {
+                    receiver_id: 3,
+                    transmitter_ids: vec![0, 1],
+                }],
+                ..LeaderAssignment::default()
+            })
+            .unwrap();
+        let run = |args: Vec<&'static str>| {
+            tokio::task::spawn_blocking(move || {
+                Command::new(env!("CARGO_BIN_EXE_formation"))
+                    .args(args)
+                    .env("ROS_DOMAIN_ID", "26")
+                    .output()
+                    .unwrap()
+            })
+        };
+        let topics = run(vec!["topics", "--wait-s", "2"]);
+        let echo = run(vec![
+            "echo",
+            "/formation/leaders",
+            "--count",
+            "1",
+            "--timeout-s",
+            "10",
+        ]);
+        let (topics, echo) = (topics.await.unwrap(), echo.await.unwrap());
+        tokio::time::sleep(Duration::from_millis(10)).await;
+        (topics, echo)
+    });
+    let listed = String::from_utf8_lossy(&topics.stdout);
+    assert!(
+        topics.status.success(),
+        "{}",
+        String::from_utf8_lossy(&topics.stderr)
+    );
+    assert!(
+        listed.contains("/formation/leaders [formation_keeping/msg/LeaderAssignment]"),
+        "{listed}"
+    );
+    let printed = String::from_utf8_lossy(&echo.stdout);
+    assert!(
+        echo.status.success(),
+        "{}",
+        String::from_utf8_lossy(&echo.stderr)
+    );
+    assert!(printed.contains("round: 42"), "{printed}");
+    assert!(printed.contains("receiver_id: 3"), "{printed}");
+    assert!(printed.trim_end().ends_with("---"), "{printed}");
+}
