@@ -1,0 +1,495 @@
+//! Test idea: our wire contract holds against an independent DDS implementation.
+//! RustDDS matches topics by name only, so two of our own nodes would talk even
+//! with a wrong DDS type name, topic name, QoS or field layout; Eclipse Cyclone
+//! DDS (the default RMW of ROS 2), driven from Python by a peer written only from
+//! `msg/*.msg` and the ROS 2 conventions (`tests/peer/cyclone_peer.py`), does not.
+//!
+//! 1. The peer alone drives a real `follower_node` through a round and decodes
+//!    its fix and target.
+//! 2. The peer decodes one sample of every message type we publish, and every
+//!    field value round-trips.
+//!
+//! Both run in a private network namespace on loopback. The peer's venv comes
+//! from `tests/peer/setup.sh` (run here, before entering the namespace, when
+//! `.venv/bin/python` cannot import cyclonedds yet; CI runs it up front).
+
+mod netns;
+
+use formation_keeping::ros::{dds, qos};
+use formation_keeping::ros_args::discovery_from_env;
+use formation_keeping::wire::{
+    Bearing, BearingMeasurement, EndpointTarget, Header, LeaderAssignment, ListenPlan, Path, Point,
+    Pose, PoseStamped, PositionFix, Quaternion, Time, TrajectorySetpoint, Vector3, WireType,
+};
+use ros2_client::dds::rustdds::Topic;
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use serde_json::Value;
+use std::f64::consts::PI;
+use std::path::{Path as FsPath, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// Cyclone on the loopback interface only (the namespace has nothing else anyway).
+const CYCLONE_LOOPBACK: &str = "<CycloneDDS><Domain><General><Interfaces>\
+    <NetworkInterface name=\"lo\"/></Interfaces></General></Domain></CycloneDDS>";
+/// How long the peer waits for everything it expects.
+const PEER_TIMEOUT_S: &str = "15";
+
+fn repo() -> &'static FsPath {
+    FsPath::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The venv's python with cyclonedds, set up once per test process.
+fn peer_python() -> &'static FsPath {
+    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
+    PYTHON.get_or_init(|| {
+        let python = repo().join(".venv/bin/python");
+        let ready = Command::new(&python)
+            .args(["-c", "import cyclonedds"])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !ready {
+            let out = Command::new("bash")
+                .arg(repo().join("tests/peer/setup.sh"))
+                .output()
+                .expect("bash runs tests/peer/setup.sh");
+            assert!(
+                out.status.success(),
+                "tests/peer/setup.sh failed (it needs PyPI; CI runs it before the tests):\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        python
+    })
+}
+
+/// The peer with `args`, on `domain`, stdout and stderr captured.
+fn peer(domain: u16, args: &[&str]) -> Child {
+    Command::new(peer_python())
+        .arg(repo().join("tests/peer/cyclone_peer.py"))
+        .args(args)
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("CYCLONEDDS_URI", CYCLONE_LOOPBACK)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the peer's python starts")
+}
+
+/// The samples the peer printed, as (topic, type, sample), after checking it succeeded.
+fn echoed(out: &Output) -> Vec<(String, String, Value)> {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("--- peer stderr\n{stderr}--- peer stdout\n{stdout}---");
+    assert!(out.status.success(), "the Cyclone peer failed: {stderr}");
+    stdout
+        .lines()
+        .map(|line| {
+            let v: Value = serde_json::from_str(line).expect("the peer prints JSON lines");
+            (
+                v["topic"].as_str().unwrap().to_owned(),
+                v["type"].as_str().unwrap().to_owned(),
+                v["sample"].clone(),
+            )
+        })
+        .collect()
+}
+
+/// The one sample the peer echoed from `topic`.
+fn sample_on<'a>(samples: &'a [(String, String, Value)], topic: &str) -> &'a Value {
+    let mut on = samples.iter().filter(|(t, _, _)| t == topic);
+    let (_, _, sample) = on
+        .next()
+        .unwrap_or_else(|| panic!("the peer echoed nothing on {topic}"));
+    assert!(on.next().is_none(), "one sample on {topic}");
+    sample
+}
+
+/// `v` with every number replaced by null: the field names and nesting only.
+fn shape(v: &Value) -> Value {
+    match v {
+        Value::Number(_) => Value::Null,
+        Value::Array(a) => Value::Array(a.iter().map(shape).collect()),
+        Value::Object(o) => Value::Object(o.iter().map(|(k, v)| (k.clone(), shape(v))).collect()),
+        other => other.clone(),
+    }
+}
+
+/// Decodes the peer's JSON of `topic` as a `T`, checking the field names match ours.
+fn decoded<T: DeserializeOwned + Serialize + WireType>(
+    samples: &[(String, String, Value)],
+    topic: &str,
+) -> T {
+    let (_, type_name, sample) = samples
+        .iter()
+        .find(|(t, _, _)| t == topic)
+        .unwrap_or_else(|| panic!("the peer echoed nothing on {topic}"));
+    assert_eq!(type_name, &T::ros_type_name());
+    let value: T =
+        serde_json::from_value(sample.clone()).unwrap_or_else(|e| panic!("{topic}: {e}: {sample}"));
+    assert_eq!(
+        shape(sample),
+        shape(&serde_json::to_value(&value).unwrap()),
+        "{topic}: the peer's fields (from the .msg file) are ours"
+    );
+    value
+}
+
+fn topic<T: WireType>(node: &mut Node, ns: &str, name: &str, qos: &QosProfile) -> Topic {
+    node.create_topic(
+        &Name::new(ns, name).unwrap(),
+        MessageTypeName::new(T::PACKAGE, T::NAME),
+        qos,
+    )
+    .unwrap()
+}
+
+fn wrap(a: f64) -> f64 {
+    let w = a.rem_euclid(2.0 * PI);
+    if w > PI {
+        w - 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// Slot of FYi in a 100 m circle of nine (FY00 at the centre, FY01 at 0°, 40° apart).
+fn slot(i: u16) -> (f64, f64) {
+    if i == 0 {
+        return (0.0, 0.0);
+    }
+    let a = (40.0 * f64::from(i - 1)).to_radians();
+    (100.0 * a.cos(), 100.0 * a.sin())
+}
+
+#[test]
+fn an_independent_dds_peer_drives_a_follower() {
+    let _ = peer_python();
+    if !netns::enter("an_independent_dds_peer_drives_a_follower") {
+        return;
+    }
+    const DOMAIN: u16 = 31;
+    let started = Instant::now();
+    let mut follower = Command::new(env!("CARGO_BIN_EXE_follower_node"))
+        .args(["--ros-args", "-r", "__ns:=/fy03", "-p", "uav_id:=3"])
+        .env("ROS_DOMAIN_ID", DOMAIN.to_string())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // FY03 truly at Table A1's (112 m, 80.21°), heading 0.3 rad.
+    let (rho, theta) = (112.0_f64, 80.21_f64.to_radians());
+    let me = (rho * theta.cos(), rho * theta.sin());
+    let heading = 0.3;
+    let ids = [0u16, 1, 2, 5];
+    let bearings = BearingMeasurement {
+        receiver_id: 3,
+        round: 1,
+        bearing_stddev: 0.0,
+        bearings: ids
+            .iter()
+            .map(|&id| {
+                let (x, y) = slot(id);
+                Bearing {
+                    transmitter_id: id,
+                    bearing: wrap((y - me.1).atan2(x - me.0) - heading),
+                }
+            })
+            .collect(),
+        ..BearingMeasurement::default()
+    };
+    let assignment = LeaderAssignment {
+        round: 1,
+        transmitter_ids: ids.to_vec(),
+        transmitter_positions: ids
+            .iter()
+            .map(|&i| Point::new(slot(i).0, slot(i).1, 0.0))
+            .collect(),
+        plans: vec![ListenPlan {
+            receiver_id: 3,
+            transmitter_ids: ids.to_vec(),
+        }],
+        distance_weight: 0.9438,
+        angle_weight: 0.0562,
+        ..LeaderAssignment::default()
+    };
+    let round = serde_json::json!({ "assignment": assignment, "bearings": bearings }).to_string();
+    let out = peer(
+        DOMAIN,
+        &[
+            "publish-round",
+            &round,
+            "rt/formation/fixes",
+            "formation_keeping/msg/PositionFix",
+            "1",
+            "rt/fy03/target",
+            "formation_keeping/msg/EndpointTarget",
+            "1",
+            PEER_TIMEOUT_S,
+        ],
+    )
+    .wait_with_output()
+    .unwrap();
+    Command::new("kill")
+        .args(["-TERM", &follower.id().to_string()])
+        .status()
+        .unwrap();
+    let status = follower.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(follower.stderr.as_mut().unwrap(), &mut err).unwrap();
+    eprintln!("--- follower_node stderr\n{err}---");
+    let samples = echoed(&out);
+    assert!(status.success(), "follower_node exits cleanly on SIGTERM");
+
+    let fix: PositionFix = decoded(&samples, "rt/formation/fixes");
+    assert_eq!(
+        (fix.status, fix.uav_id, fix.round),
+        (PositionFix::STATUS_OK, 3, 1),
+        "{}",
+        fix.message
+    );
+    assert!(
+        (fix.position.x - me.0).abs() < 1e-6 && (fix.position.y - me.1).abs() < 1e-6,
+        "fix {:?}, truth {me:?}",
+        fix.position
+    );
+    assert!(
+        (fix.heading - heading).abs() < 1e-6,
+        "heading {}",
+        fix.heading
+    );
+    assert_eq!(fix.transmitter_ids, ids);
+    let target: EndpointTarget = decoded(&samples, "rt/fy03/target");
+    assert_eq!((target.uav_id, target.round), (3, 1));
+    let goal = slot(3);
+    assert!(
+        (target.target.x - goal.0).abs() < 1e-6 && (target.target.y - goal.1).abs() < 1e-6,
+        "target {:?}, slot {goal:?}",
+        target.target
+    );
+    eprintln!("the peer drove a round in {:?}", started.elapsed());
+}
+
+fn header(sec: i32, nanosec: u32, frame_id: &str) -> Header {
+    Header {
+        stamp: Time { sec, nanosec },
+        frame_id: frame_id.to_owned(),
+    }
+}
+
+#[test]
+fn an_independent_dds_peer_reads_every_message_type_we_publish() {
+    let _ = peer_python();
+    if !netns::enter("an_independent_dds_peer_reads_every_message_type_we_publish") {
+        return;
+    }
+    const DOMAIN: u16 = 32;
+    let started = Instant::now();
+    // Distinctive values: odd-length sequences and u8/u16 fields before doubles
+    // (so alignment padding matters), negative time, non-ASCII and empty strings,
+    // the unknown-id sentinel, values that are not round in binary.
+    let assignment = LeaderAssignment {
+        header: header(1_700_000_123, 456_789_012, "formation"),
+        round: 4_000_000_001,
+        cluster_id: 7,
+        transmitter_ids: vec![0, 4, 6],
+        transmitter_positions: vec![
+            Point::new(0.0, 0.0, 0.0),
+            Point::new(-12.5, 99.25, 0.125),
+            Point::new(1000.0 / 3.0, -2.0 / 3.0, 0.0),
+        ],
+        plans: vec![
+            ListenPlan {
+                receiver_id: 4,
+                transmitter_ids: vec![0, 6],
+            },
+            ListenPlan {
+                receiver_id: 8,
+                transmitter_ids: vec![0, 4, 6],
+            },
+        ],
+        distance_weight: 0.9438,
+        angle_weight: 0.0562,
+        objective: 1.0 / 7.0,
+    };
+    let bearings = BearingMeasurement {
+        header: header(-2, 300_000_000, "fy03/α"),
+        receiver_id: 3,
+        round: 9,
+        bearings: vec![
+            Bearing {
+                transmitter_id: 0,
+                bearing: PI,
+            },
+            Bearing {
+                transmitter_id: Bearing::UNKNOWN_ID,
+                bearing: -1.25,
+            },
+            Bearing {
+                transmitter_id: 5,
+                bearing: 1e-300,
+            },
+        ],
+        bearing_stddev: 0.0175,
+    };
+    let fix = PositionFix {
+        header: header(12, 5, "formation"),
+        uav_id: 3,
+        round: 9,
+        status: PositionFix::STATUS_AMBIGUOUS,
+        position: Point::new(112.1, -3.5, 0.0),
+        heading: -0.3,
+        covariance: [4.0, -0.5, -0.25, 9.0],
+        residual_rms: 1.5e-7,
+        gdop: 12.75,
+        transmitter_ids: vec![0, 1, 2, 5, 65534],
+        message: "mirror image: ünïcode ✓".to_owned(),
+    };
+    let target = EndpointTarget {
+        header: header(13, 6, "formation"),
+        uav_id: 3,
+        round: 77,
+        start: Point::new(1.0, 2.0, -0.5),
+        target: Point::new(17.364_817_766_693_033, 98.480_775_301_220_8, 0.0),
+        arrival_time: Time {
+            sec: 1_700_000_200,
+            nanosec: 999_999_999,
+        },
+        expected_cost: 0.0625,
+        constraint_probability: 0.953,
+        samples: 4096,
+    };
+    let setpoint = TrajectorySetpoint {
+        header: header(14, 7, "formation"),
+        uav_id: 3,
+        round: 77,
+        position: Point::new(10.5, 20.25, 30.125),
+        velocity: Vector3::new(-1.0, 2.0, -3.0),
+        acceleration: Vector3::new(0.1, 0.2, 0.3),
+        jerk: Vector3::new(-7.0e-3, 8.0e3, 9.0),
+    };
+    let path = Path {
+        header: header(15, 8, "formation"),
+        poses: vec![
+            PoseStamped {
+                header: header(16, 9, "formation"),
+                pose: Pose {
+                    position: Point::new(1.0, 2.0, 3.0),
+                    orientation: Quaternion {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.15_f64.sin(),
+                        w: 0.15_f64.cos(),
+                    },
+                },
+            },
+            PoseStamped {
+                header: header(17, 10, ""),
+                pose: Pose::default(),
+            },
+        ],
+    };
+
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let out = runtime.block_on(async {
+        let (ctx, _) = dds::create_context(
+            DOMAIN,
+            &discovery_from_env(Some("LOCALHOST"), None).unwrap(),
+        )
+        .unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/", "cyclone_probe").unwrap(),
+                NodeOptions::new(),
+            )
+            .unwrap();
+        let leaders = topic::<LeaderAssignment>(&mut node, "/formation", "leaders", &qos::LEADERS);
+        let bearing_t = topic::<BearingMeasurement>(&mut node, "/fy03", "bearings", &qos::BEARINGS);
+        let fixes = topic::<PositionFix>(&mut node, "/formation", "fixes", &qos::FIXES);
+        let targets = topic::<EndpointTarget>(&mut node, "/fy03", "target", &qos::TARGET);
+        let setpoints = topic::<TrajectorySetpoint>(&mut node, "/fy03", "setpoint", &qos::SETPOINT);
+        let paths = topic::<Path>(&mut node, "/fy03", "planned_path", &qos::PLANNED_PATH);
+        let leader_pub = node.create_publisher(&leaders, None).unwrap();
+        let bearing_pub = node.create_publisher(&bearing_t, None).unwrap();
+        let fix_pub = node.create_publisher(&fixes, None).unwrap();
+        let target_pub = node.create_publisher(&targets, None).unwrap();
+        let setpoint_pub = node.create_publisher(&setpoints, None).unwrap();
+        let path_pub = node.create_publisher(&paths, None).unwrap();
+        tokio::spawn(node.spinner().unwrap().spin());
+        // Transient local: published before the peer exists, it joins late.
+        leader_pub.publish(assignment.clone()).unwrap();
+        target_pub.publish(target.clone()).unwrap();
+        path_pub.publish(path.clone()).unwrap();
+        let echo = |topic: &'static str, ty: String| [topic.to_owned(), ty, "1".to_owned()];
+        let mut args = vec!["echo".to_owned()];
+        args.extend(echo(
+            "rt/formation/leaders",
+            LeaderAssignment::ros_type_name(),
+        ));
+        args.extend(echo(
+            "rt/fy03/bearings",
+            BearingMeasurement::ros_type_name(),
+        ));
+        args.extend(echo("rt/formation/fixes", PositionFix::ros_type_name()));
+        args.extend(echo("rt/fy03/target", EndpointTarget::ros_type_name()));
+        args.extend(echo(
+            "rt/fy03/setpoint",
+            TrajectorySetpoint::ros_type_name(),
+        ));
+        args.extend(echo("rt/fy03/planned_path", Path::ros_type_name()));
+        args.push(PEER_TIMEOUT_S.to_owned());
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let mut child = peer(DOMAIN, &args);
+        // Volatile: only once the peer's readers are matched (and discovery settled).
+        let matched = async {
+            bearing_pub.wait_for_subscription(&node).await;
+            fix_pub.wait_for_subscription(&node).await;
+            setpoint_pub.wait_for_subscription(&node).await;
+        };
+        tokio::time::timeout(Duration::from_secs(10), matched)
+            .await
+            .expect("the Cyclone peer's readers match our writers");
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        bearing_pub.publish(bearings.clone()).unwrap();
+        fix_pub.publish(fix.clone()).unwrap();
+        // Best effort: a stream, as the trajectory node sends it, until the peer has one.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while child.try_wait().unwrap().is_none() && Instant::now() < deadline {
+            setpoint_pub.publish(setpoint.clone()).unwrap();
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        child.wait_with_output().unwrap()
+    });
+    let samples = echoed(&out);
+    for topic in [
+        "rt/formation/leaders",
+        "rt/fy03/bearings",
+        "rt/formation/fixes",
+        "rt/fy03/target",
+        "rt/fy03/setpoint",
+        "rt/fy03/planned_path",
+    ] {
+        sample_on(&samples, topic);
+    }
+    assert_eq!(
+        decoded::<LeaderAssignment>(&samples, "rt/formation/leaders"),
+        assignment
+    );
+    assert_eq!(
+        decoded::<BearingMeasurement>(&samples, "rt/fy03/bearings"),
+        bearings
+    );
+    assert_eq!(decoded::<PositionFix>(&samples, "rt/formation/fixes"), fix);
+    assert_eq!(
+        decoded::<EndpointTarget>(&samples, "rt/fy03/target"),
+        target
+    );
+    assert_eq!(
+        decoded::<TrajectorySetpoint>(&samples, "rt/fy03/setpoint"),
+        setpoint
+    );
+    assert_eq!(decoded::<Path>(&samples, "rt/fy03/planned_path"), path);
+    eprintln!("the peer read every type in {:?}", started.elapsed());
+}

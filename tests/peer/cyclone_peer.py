@@ -1,0 +1,410 @@
+"""An independent DDS peer for tests/cyclone_peer.rs: Eclipse Cyclone DDS.
+
+Everything here is written from the ROS 2 interface files in msg/ (and the
+standard Jazzy interfaces they use) and from the ROS 2 conventions for mapping
+them onto DDS, never from the crate's Rust code:
+
+* a message `pkg/msg/Name` is the DDS type `pkg::msg::dds_::Name_`, a final
+  struct with the .msg fields in order, written as XCDR1 (plain CDR), which is
+  what every ROS 2 RMW uses;
+* a ROS topic `/a/b` is the DDS topic `rt/a/b`;
+* the QoS of each topic is the contract of the README's topic table.
+
+Modes (`ROS_DOMAIN_ID` picks the domain; `CYCLONEDDS_URI` defaults to loopback only):
+
+  echo TOPIC TYPE N [TOPIC TYPE N ...] TIMEOUT_S
+      Prints the first N samples of each topic as JSON lines
+      {"topic": ..., "type": ..., "sample": {field: value, ...}}, field names as
+      in the .msg files (non-finite floats as the strings "nan", "inf", "-inf"),
+      then exits 0; exits 1 if TIMEOUT_S passes first.
+
+  publish-round ROUND_JSON [TOPIC TYPE N ... TIMEOUT_S]
+      ROUND_JSON is {"assignment": LeaderAssignment, "bearings": BearingMeasurement}.
+      Opens the echo readers given (if any), publishes the assignment on
+      rt/formation/leaders (transient local, so no wait), waits until the
+      bearings writer on rt/fyNN/bearings (NN = receiver_id) and every echo
+      reader are matched, publishes the bearings, then echoes as above.
+
+TYPE is a ROS interface name such as formation_keeping/msg/PositionFix.
+Diagnostics go to stderr.
+"""
+
+import collections.abc
+import json
+import math
+import os
+import sys
+import time
+import typing
+from dataclasses import dataclass, fields, is_dataclass
+
+# Cyclone reads its configuration when the domain is created; default to the
+# loopback interface only so that nothing can leave the machine.
+os.environ.setdefault(
+    "CYCLONEDDS_URI",
+    '<CycloneDDS><Domain><General><Interfaces><NetworkInterface name="lo"/>'
+    "</Interfaces></General></Domain></CycloneDDS>",
+)
+
+from cyclonedds.core import Listener, ReadCondition, SampleState, ViewState, InstanceState, WaitSet  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.idl.annotations import final  # noqa: E402
+from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint16, uint32  # noqa: E402
+from cyclonedds.pub import DataWriter  # noqa: E402
+from cyclonedds.qos import Policy, Qos  # noqa: E402
+from cyclonedds.sub import DataReader  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+from cyclonedds.util import duration  # noqa: E402
+
+# ---------------------------------------------------------------------------
+# Types: standard interfaces (ROS 2 Jazzy)
+# ---------------------------------------------------------------------------
+
+
+@final
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32
+    nanosec: uint32
+
+
+@final
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time
+    frame_id: str
+
+
+@final
+@dataclass
+class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@final
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@final
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64
+    y: float64
+    z: float64
+    w: float64
+
+
+@final
+@dataclass
+class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
+    position: Point
+    orientation: Quaternion
+
+
+@final
+@dataclass
+class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header
+    pose: Pose
+
+
+@final
+@dataclass
+class Path(IdlStruct, typename="nav_msgs::msg::dds_::Path_"):
+    header: Header
+    poses: sequence[PoseStamped]
+
+
+# ---------------------------------------------------------------------------
+# Types: msg/*.msg
+# ---------------------------------------------------------------------------
+
+
+@final
+@dataclass
+class Bearing(IdlStruct, typename="formation_keeping::msg::dds_::Bearing_"):
+    transmitter_id: uint16
+    bearing: float64
+
+
+@final
+@dataclass
+class BearingMeasurement(IdlStruct, typename="formation_keeping::msg::dds_::BearingMeasurement_"):
+    header: Header
+    receiver_id: uint16
+    round: uint32
+    bearings: sequence[Bearing]
+    bearing_stddev: float64
+
+
+@final
+@dataclass
+class ListenPlan(IdlStruct, typename="formation_keeping::msg::dds_::ListenPlan_"):
+    receiver_id: uint16
+    transmitter_ids: sequence[uint16]
+
+
+@final
+@dataclass
+class LeaderAssignment(IdlStruct, typename="formation_keeping::msg::dds_::LeaderAssignment_"):
+    header: Header
+    round: uint32
+    cluster_id: uint16
+    transmitter_ids: sequence[uint16]
+    transmitter_positions: sequence[Point]
+    plans: sequence[ListenPlan]
+    distance_weight: float64
+    angle_weight: float64
+    objective: float64
+
+
+@final
+@dataclass
+class PositionFix(IdlStruct, typename="formation_keeping::msg::dds_::PositionFix_"):
+    header: Header
+    uav_id: uint16
+    round: uint32
+    status: uint8
+    position: Point
+    heading: float64
+    covariance: array[float64, 4]
+    residual_rms: float64
+    gdop: float64
+    transmitter_ids: sequence[uint16]
+    message: str
+
+
+@final
+@dataclass
+class EndpointTarget(IdlStruct, typename="formation_keeping::msg::dds_::EndpointTarget_"):
+    header: Header
+    uav_id: uint16
+    round: uint32
+    start: Point
+    target: Point
+    arrival_time: Time
+    expected_cost: float64
+    constraint_probability: float64
+    samples: uint32
+
+
+@final
+@dataclass
+class TrajectorySetpoint(IdlStruct, typename="formation_keeping::msg::dds_::TrajectorySetpoint_"):
+    header: Header
+    uav_id: uint16
+    round: uint32
+    position: Point
+    velocity: Vector3
+    acceleration: Vector3
+    jerk: Vector3
+
+
+TYPES = {
+    "formation_keeping/msg/BearingMeasurement": BearingMeasurement,
+    "formation_keeping/msg/LeaderAssignment": LeaderAssignment,
+    "formation_keeping/msg/PositionFix": PositionFix,
+    "formation_keeping/msg/EndpointTarget": EndpointTarget,
+    "formation_keeping/msg/TrajectorySetpoint": TrajectorySetpoint,
+    "nav_msgs/msg/Path": Path,
+}
+
+# ---------------------------------------------------------------------------
+# QoS: the README's topic table (reliability, durability, keep-last depth)
+# ---------------------------------------------------------------------------
+
+TOPIC_QOS = {
+    "leaders": (True, True, 1),
+    "bearings": (True, False, 10),
+    "fixes": (True, False, 100),
+    "target": (True, True, 1),
+    "setpoint": (False, False, 5),
+    "planned_path": (True, True, 1),
+}
+
+
+def qos_for(topic: str) -> Qos:
+    reliable, transient_local, depth = TOPIC_QOS[topic.rsplit("/", 1)[-1]]
+    return Qos(
+        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100))
+        if reliable
+        else Policy.Reliability.BestEffort,
+        Policy.Durability.TransientLocal if transient_local else Policy.Durability.Volatile,
+        Policy.History.KeepLast(depth),
+        # XCDR1 only, as ROS 2 RMWs write and expect.
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+    )
+
+
+# ---------------------------------------------------------------------------
+# JSON <-> samples
+# ---------------------------------------------------------------------------
+
+
+def to_json(value):
+    if is_dataclass(value):
+        return {f.name: to_json(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, (list, tuple)):
+        return [to_json(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    return value
+
+
+def from_json(tp, value, path="sample"):
+    """Builds a value of IDL type `tp` from JSON, strictly (no missing or extra fields)."""
+    if typing.get_origin(tp) is typing.Annotated:
+        return from_json(typing.get_args(tp)[0], value, path)
+    if typing.get_origin(tp) is collections.abc.Sequence:
+        (elem,) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ValueError(f"{path}: expected a list, got {value!r}")
+        return [from_json(elem, v, f"{path}[{i}]") for i, v in enumerate(value)]
+    if isinstance(tp, type) and issubclass(tp, IdlStruct):
+        hints = typing.get_type_hints(tp, include_extras=True)
+        if not isinstance(value, dict) or set(value) != set(hints):
+            raise ValueError(f"{path}: expected the fields {list(hints)} of {tp.__name__}, got {value!r}")
+        return tp(**{k: from_json(h, value[k], f"{path}.{k}") for k, h in hints.items()})
+    if tp is float:
+        return float(value)
+    if tp is int:
+        if not isinstance(value, int):
+            raise ValueError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if tp is str:
+        return str(value)
+    raise ValueError(f"{path}: unsupported type {tp!r}")
+
+
+def log(text: str) -> None:
+    print(f"cyclone_peer: {text}", file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------------------
+# Peer
+# ---------------------------------------------------------------------------
+
+
+class Peer:
+    def __init__(self) -> None:
+        self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+        self.participant = DomainParticipant(self.domain_id)
+        self.topics = {}
+        # "writer rt/..." / "reader rt/..." -> current matched count. Keyed by name:
+        # the first callback may come while the entity is still being created.
+        self.matched = {}
+
+    def topic(self, name: str, type_name: str) -> Topic:
+        if name not in self.topics:
+            self.topics[name] = Topic(self.participant, name, TYPES[type_name], qos=qos_for(name))
+        return self.topics[name]
+
+    def _listener(self, what: str) -> Listener:
+        def matched(_entity, status):
+            self.matched[what] = status.current_count
+            log(f"{what}: {status.current_count} matched")
+
+        def incompatible(entity, status):
+            log(f"{what}: incompatible QoS, policy id {status.last_policy_id}")
+
+        if what.startswith("writer"):
+            return Listener(on_publication_matched=matched, on_offered_incompatible_qos=incompatible)
+        return Listener(on_subscription_matched=matched, on_requested_incompatible_qos=incompatible)
+
+    def writer(self, name: str, type_name: str) -> DataWriter:
+        return DataWriter(self.participant, self.topic(name, type_name), qos=qos_for(name),
+                          listener=self._listener(f"writer {name}"))
+
+    def reader(self, name: str, type_name: str) -> DataReader:
+        return DataReader(self.participant, self.topic(name, type_name), qos=qos_for(name),
+                          listener=self._listener(f"reader {name}"))
+
+    def wait_matched(self, names, deadline: float) -> bool:
+        """Waits until every named endpoint ("writer rt/...", "reader rt/...") has a match."""
+        while time.monotonic() < deadline:
+            if all(self.matched.get(n, 0) > 0 for n in names):
+                return True
+            time.sleep(0.02)
+        return False
+
+
+def parse_echo(args):
+    if len(args) % 3 != 1:
+        raise SystemExit("expected TOPIC TYPE N [TOPIC TYPE N ...] TIMEOUT_S")
+    specs = [(args[i], args[i + 1], int(args[i + 2])) for i in range(0, len(args) - 1, 3)]
+    for topic, type_name, _ in specs:
+        if type_name not in TYPES:
+            raise SystemExit(f"unknown type {type_name}; known: {sorted(TYPES)}")
+        if topic.rsplit("/", 1)[-1] not in TOPIC_QOS:
+            raise SystemExit(f"no QoS known for topic {topic}")
+    return specs, float(args[-1])
+
+
+def echo(peer: Peer, readers, deadline: float) -> int:
+    waitset = WaitSet(peer.participant)
+    for reader, _, _, _ in readers:
+        waitset.attach(ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any))
+    remaining = {id(r): n for r, _, _, n in readers}
+    while any(remaining.values()):
+        now = time.monotonic()
+        if now >= deadline:
+            missing = [(t, remaining[id(r)]) for r, t, _, _ in readers if remaining[id(r)]]
+            log(f"timed out; still missing {missing}")
+            return 1
+        waitset.wait(duration(seconds=min(0.1, deadline - now)))
+        for reader, topic, type_name, _ in readers:
+            want = remaining[id(reader)]
+            if not want:
+                continue
+            for sample in reader.take(N=want):
+                if sample is None or not isinstance(sample, TYPES[type_name]):
+                    continue  # e.g. an invalid sample (dispose/unregister)
+                print(json.dumps({"topic": topic, "type": type_name, "sample": to_json(sample)}), flush=True)
+                remaining[id(reader)] -= 1
+    return 0
+
+
+def main(argv) -> int:
+    if len(argv) < 2 or argv[1] not in ("echo", "publish-round"):
+        print(__doc__, file=sys.stderr)
+        return 2
+    start = time.monotonic()
+    peer = Peer()
+    if argv[1] == "echo":
+        specs, timeout = parse_echo(argv[2:])
+        readers = [(peer.reader(t, ty), t, ty, n) for t, ty, n in specs]
+        return echo(peer, readers, start + timeout)
+
+    round_json = json.loads(argv[2])
+    if set(round_json) != {"assignment", "bearings"}:
+        raise SystemExit("ROUND_JSON must have exactly the keys assignment and bearings")
+    specs, timeout = parse_echo(argv[3:]) if len(argv) > 3 else ([], 10.0)
+    deadline = start + timeout
+    assignment = from_json(LeaderAssignment, round_json["assignment"], "assignment")
+    bearings = from_json(BearingMeasurement, round_json["bearings"], "bearings")
+    readers = [(peer.reader(t, ty), t, ty, n) for t, ty, n in specs]
+    leaders = peer.writer("rt/formation/leaders", "formation_keeping/msg/LeaderAssignment")
+    bearings_topic = f"rt/fy{bearings.receiver_id:02d}/bearings"
+    bearing_writer = peer.writer(bearings_topic, "formation_keeping/msg/BearingMeasurement")
+    leaders.write(assignment)
+    log("assignment published")
+    endpoints = [f"writer {bearings_topic}"] + [f"reader {t}" for _, t, _, _ in readers]
+    if not peer.wait_matched(endpoints, deadline):
+        log(f"timed out waiting for a match of {[e for e in endpoints if not peer.matched.get(e)]}")
+        return 1
+    # A match seen here may not yet be seen by the other side: let discovery settle.
+    time.sleep(0.5)
+    bearing_writer.write(bearings)
+    log(f"bearings published on {bearings_topic}")
+    return echo(peer, readers, deadline)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
