@@ -16,3 +16,7 @@ float64 distance_weight
 float64 angle_weight
 # Value of the program's objective (sum of eps * xi over all listen plans).
 float64 objective
+# Covariance of each transmitter's believed position, m^2, row-major 2x2, four
+# values per transmitter in transmitter_ids order (empty: not known), so that
+# receivers weight their transmitters by how well the formation knows them.
+float64[] transmitter_covariances

@@ -353,6 +353,9 @@ pub struct LeaderAssignment {
     pub distance_weight: f64,
     pub angle_weight: f64,
     pub objective: f64,
+    /// Row-major 2x2 covariance of each transmitter's believed position, m^2, four
+    /// values per transmitter (empty: not known).
+    pub transmitter_covariances: Vec<f64>,
 }
 
 /// `formation_keeping/PositionFix`: a bearing-only position fix.
@@ -434,6 +437,7 @@ fields: [
     "distance_weight": "float64",
     "angle_weight": "float64",
     "objective": "float64",
+    "transmitter_covariances": "float64[]",
 ]);
 impl_wire_type!(PositionFix, PACKAGE, "PositionFix",
 fields: [
@@ -965,6 +969,35 @@ impl LeaderAssignment {
         check_non_negative(self.distance_weight, "distance_weight")?;
         check_non_negative(self.angle_weight, "angle_weight")?;
         check_finite(self.objective, || "objective".to_owned())?;
+        if !self.transmitter_covariances.is_empty() {
+            if self.transmitter_covariances.len() != 4 * self.transmitter_ids.len() {
+                return Err(WireError::LengthMismatch {
+                    field: "transmitter_covariances".to_owned(),
+                    len: self.transmitter_covariances.len(),
+                    other: "4 x transmitter_ids".to_owned(),
+                    other_len: 4 * self.transmitter_ids.len(),
+                });
+            }
+            for (i, c) in self.transmitter_covariances.chunks(4).enumerate() {
+                let field = format!("transmitter_covariances[{}..{}]", 4 * i, 4 * i + 4);
+                for v in c {
+                    check_finite(*v, || field.clone())?;
+                }
+                let symmetric = (c[1] - c[2]).abs()
+                    <= COVARIANCE_TOLERANCE * (c[0].abs() + c[3].abs()).max(1.0);
+                if !symmetric
+                    || c[0] < 0.0
+                    || c[3] < 0.0
+                    || c[0] * c[3] - c[1] * c[2] < -COVARIANCE_TOLERANCE * (c[0] * c[3]).max(1.0)
+                {
+                    return Err(WireError::Invalid {
+                        field,
+                        value: format!("{c:?}"),
+                        reason: "not a symmetric positive semi-definite 2x2 covariance".to_owned(),
+                    });
+                }
+            }
+        }
 
         let transmitter_index: HashMap<UavId, usize> = self
             .transmitter_ids

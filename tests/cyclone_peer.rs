@@ -313,6 +313,20 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
         distance_weight: 0.9438,
         angle_weight: 0.0562,
         objective: 1.0 / 7.0,
+        transmitter_covariances: vec![
+            0.25,
+            0.0625,
+            0.0625,
+            1.0 / 3.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            1e-300,
+            0.0,
+            0.0,
+            2.5,
+        ],
     };
     let bearings = BearingMeasurement {
         header: header(-2, 300_000_000, "fy03/α"),

@@ -285,6 +285,9 @@ impl Sample for LeaderAssignment {
             distance_weight: 1.0,
             angle_weight: 2.0,
             objective: 0.75,
+            transmitter_covariances: vec![
+                0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.25, 0.1, 0.1, 0.5,
+            ],
         }
     }
 }
@@ -2246,4 +2249,22 @@ fn trajectory_setpoint_rejects_non_finite() {
     let mut s = TrajectorySetpoint::sample();
     s.velocity.x = f64::NAN;
     rejected(s.validate(), "velocity.x", "NaN");
+}
+
+#[test]
+fn leader_assignment_covariances_must_be_four_per_transmitter_and_psd() {
+    let mut a = LeaderAssignment::sample();
+    a.transmitter_covariances.pop();
+    let e = a.validate().unwrap_err().to_string();
+    assert!(e.contains("transmitter_covariances"), "{e}");
+    let mut a = LeaderAssignment::sample();
+    a.transmitter_covariances[4] = -1.0;
+    let e = a.validate().unwrap_err().to_string();
+    assert!(e.contains("transmitter_covariances[4..8]"), "{e}");
+    let mut a = LeaderAssignment::sample();
+    a.transmitter_covariances[9] = 0.3;
+    assert!(a.validate().is_err(), "asymmetric");
+    let mut a = LeaderAssignment::sample();
+    a.transmitter_covariances.clear();
+    assert!(a.validate().is_ok(), "empty means not known");
 }

@@ -184,14 +184,22 @@ impl Follower {
         a: &LeaderAssignment,
         now_s: f64,
     ) -> FollowerOutput {
+        // Transmitters weighted by how well the formation knows where they are
+        // (zero when the leader sends no covariances).
         let transmitters: Vec<Transmitter> = a
             .transmitter_ids
             .iter()
             .zip(&a.transmitter_positions)
-            .map(|(&id, p)| Transmitter {
+            .enumerate()
+            .map(|(k, (&id, p))| Transmitter {
                 id,
                 position_m: Vector2::new(p.x, p.y),
-                covariance_m2: Matrix2::zeros(),
+                covariance_m2: a
+                    .transmitter_covariances
+                    .get(4 * k..4 * k + 4)
+                    .and_then(|c| <&[f64; 4]>::try_from(c).ok())
+                    .map(wire::row_major_to_matrix2)
+                    .unwrap_or_else(Matrix2::zeros),
             })
             .collect();
         let bearings = m
@@ -245,8 +253,18 @@ impl Follower {
                 fix.residual_rms = f.rms_residual_rad;
                 fix.gdop = f.gdop;
                 fix.transmitter_ids = f.transmitter_ids.clone();
+                // Noise-free bearings leave nothing to sample: the target is the
+                // cost optimum of the fix itself (the slot). Otherwise re-solve the
+                // fix with fresh noise and transmitter errors.
+                let noise_free = m.bearing_stddev == 0.0;
                 let problem = TargetProblem {
-                    source: SampleSource::Resolve(request),
+                    source: if noise_free {
+                        SampleSource::Gaussian {
+                            covariance_m2: Matrix2::zeros(),
+                        }
+                    } else {
+                        SampleSource::Resolve(request)
+                    },
                     fix_m: f.position_m,
                     slot_m: self.slot_m,
                     distance_weight: a.distance_weight,

@@ -68,6 +68,7 @@ pub struct Leader {
     applied: BTreeSet<(UavId, u32)>,
     /// Displacements of the open round, applied after its bearings.
     pending_moves: BTreeMap<UavId, Vector2<f64>>,
+    noise_free: bool,
 }
 
 impl Leader {
@@ -103,6 +104,7 @@ impl Leader {
             round: 0,
             applied: BTreeSet::new(),
             pending_moves: BTreeMap::new(),
+            noise_free: bearing_stddev_rad == 0.0,
         })
     }
 
@@ -263,6 +265,23 @@ impl Leader {
                 distance_weight: plan.weights.distance_weight,
                 angle_weight: plan.weights.angle_weight,
                 objective: a.objective,
+                // Noise-free, the estimator's covariance only reflects how noise-free
+                // bearings are weighted, not what is known: send none.
+                transmitter_covariances: if self.noise_free {
+                    Vec::new()
+                } else {
+                    a.transmitter_ids
+                        .iter()
+                        .map(|&id| {
+                            state
+                                .estimator
+                                .estimate(id)
+                                .map(|(_, p)| crate::wire::matrix2_to_row_major(&p))
+                                .map_err(|e| cluster_error(e.to_string()))
+                        })
+                        .collect::<Result<Vec<_>, _>>()?
+                        .concat()
+                },
             });
         }
         Ok(out)

@@ -163,6 +163,7 @@ class LeaderAssignment(IdlStruct, typename="formation_keeping::msg::dds_::Leader
     distance_weight: float64
     angle_weight: float64
     objective: float64
+    transmitter_covariances: sequence[float64]
 
 
 @final
