@@ -651,30 +651,22 @@ impl Simulation {
     ) -> Result<(usize, Vector2<f64>, Vector2<f64>, f64), String> {
         let index_of = |id: UavId| cluster.members().position(|s| s.id == id);
         let k = index_of(receiver).ok_or_else(|| format!("FY{receiver:02} is not in cluster"))?;
-        let seed = self.config.simulation.seed;
         let sigma_rad = self.config.simulation.bearing_noise_deg.to_radians();
         let truth = self.truth_m[ci][k];
-        let heading_rad = {
-            let mut rng = draw_rng(seed, self.round, receiver, Draw::Heading);
-            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)
-        };
-        let mut noise_rng = draw_rng(seed, self.round, receiver, Draw::BearingNoise);
-        let mut transmitters = Vec::with_capacity(transmitter_ids.len());
-        let mut bearings = Vec::with_capacity(transmitter_ids.len());
-        for &id in transmitter_ids {
-            let j = index_of(id).ok_or_else(|| format!("FY{id:02} is not in cluster"))?;
-            let to = self.truth_m[ci][j] - truth;
-            let noise: f64 = StandardNormal.sample(&mut noise_rng);
-            bearings.push(Bearing {
-                source: Source::Known(id),
-                bearing_rad: wrap_angle_rad(to.y.atan2(to.x) - heading_rad + sigma_rad * noise),
-            });
-            transmitters.push(Transmitter {
-                id,
-                position_m: self.belief_m[ci][j],
-                covariance_m2: Matrix2::zeros(),
-            });
-        }
+        let bearings = self
+            .measure(ci, cluster, k, transmitter_ids, receiver)
+            .map_err(|e| e.to_string())?;
+        let transmitters = transmitter_ids
+            .iter()
+            .map(|&id| {
+                let j = index_of(id).ok_or_else(|| format!("FY{id:02} is not in cluster"))?;
+                Ok(Transmitter {
+                    id,
+                    position_m: self.belief_m[ci][j],
+                    covariance_m2: Matrix2::zeros(),
+                })
+            })
+            .collect::<Result<Vec<_>, String>>()?;
         let request = FixRequest {
             transmitters,
             observation: Observation::Bearings(bearings),
@@ -701,7 +693,12 @@ impl Simulation {
             k2: self.config.target.k2,
             constraint_probability: self.config.target.constraint_probability,
         };
-        let mc_seed = derive_seed(seed, self.round, receiver, Draw::MonteCarlo);
+        let mc_seed = derive_seed(
+            self.config.simulation.seed,
+            self.round,
+            receiver,
+            Draw::MonteCarlo,
+        );
         // Noise-free every sample is the fix itself: one sample says all.
         let samples = if sigma_rad == 0.0 {
             1

@@ -1,35 +1,9 @@
 //! `follower_node`: one UAV's passive fix and Monte Carlo target.
 //! See `formation_keeping::nodes::follower_node`.
 
-use formation_keeping::nodes::follower_node::run;
-use formation_keeping::ros::node::NodeSetup;
-use std::process::ExitCode;
-
-fn main() -> ExitCode {
-    let argv: Vec<String> = std::env::args().skip(1).collect();
-    let setup = match NodeSetup::from_env(&argv, "follower_node") {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("follower_node: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let runtime = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-    {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("follower_node: cannot start the async runtime: {e}");
-            return ExitCode::from(1);
-        }
-    };
-    match runtime.block_on(run(setup)) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("follower_node: {e}");
-            ExitCode::from(2)
-        }
-    }
+fn main() -> std::process::ExitCode {
+    formation_keeping::ros::node::node_main(
+        "follower_node",
+        formation_keeping::nodes::follower_node::run,
+    )
 }

@@ -1,35 +1,9 @@
 //! `trajectory_node`: minimum-jerk setpoints to the UAV's endpoint target.
 //! See `formation_keeping::nodes::trajectory_node`.
 
-use formation_keeping::nodes::trajectory_node::run;
-use formation_keeping::ros::node::NodeSetup;
-use std::process::ExitCode;
-
-fn main() -> ExitCode {
-    let argv: Vec<String> = std::env::args().skip(1).collect();
-    let setup = match NodeSetup::from_env(&argv, "trajectory_node") {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("trajectory_node: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let runtime = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-    {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("trajectory_node: cannot start the async runtime: {e}");
-            return ExitCode::from(1);
-        }
-    };
-    match runtime.block_on(run(setup)) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("trajectory_node: {e}");
-            ExitCode::from(2)
-        }
-    }
+fn main() -> std::process::ExitCode {
+    formation_keeping::ros::node::node_main(
+        "trajectory_node",
+        formation_keeping::nodes::trajectory_node::run,
+    )
 }

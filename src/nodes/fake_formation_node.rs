@@ -16,9 +16,7 @@ use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
 use crate::simulation::FormationErrors;
-use crate::wire::{
-    BearingMeasurement, LeaderAssignment, PositionFix, TrajectorySetpoint, WireType,
-};
+use crate::wire::{BearingMeasurement, LeaderAssignment, PositionFix, TrajectorySetpoint};
 use crate::UavId;
 use futures::stream::{select_all, BoxStream};
 use futures::StreamExt;
@@ -56,62 +54,20 @@ pub async fn run_until(
         .map_err(|e: ConfigError| StartError::Config(e.to_string()))?;
     let mut fake = FakeFormation::new(&config, "formation").map_err(StartError::Config)?;
     let mut ros = RosNode::start(&setup, &ParamMap::new())?;
-    let create = |what: &str, e: String| StartError::Ros {
-        what: what.to_owned(),
-        message: e,
-    };
-    let leaders_topic = ros.topic(
-        "/formation/leaders",
-        LeaderAssignment::PACKAGE,
-        LeaderAssignment::NAME,
-        &qos::LEADERS,
-    )?;
-    let fixes_topic = ros.topic(
-        "/formation/fixes",
-        PositionFix::PACKAGE,
-        PositionFix::NAME,
-        &qos::FIXES,
-    )?;
-    let leaders = ros
-        .node
-        .create_subscription::<LeaderAssignment>(&leaders_topic, None)
-        .map_err(|e| create("leaders subscription", format!("{e:?}")))?;
-    let fixes = ros
-        .node
-        .create_subscription::<PositionFix>(&fixes_topic, None)
-        .map_err(|e| create("fixes subscription", format!("{e:?}")))?;
+    let leaders = ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
+    let fixes = ros.subscribe::<PositionFix>("/formation/fixes", &qos::FIXES)?;
     let mut bearing_pubs = BTreeMap::new();
     let mut setpoint_subs = Vec::new();
     for uav in fake.uav_ids() {
-        let b = ros.topic(
-            &uav_topic(uav, "bearings"),
-            BearingMeasurement::PACKAGE,
-            BearingMeasurement::NAME,
-            &qos::BEARINGS,
-        )?;
-        let s = ros.topic(
-            &uav_topic(uav, "setpoint"),
-            TrajectorySetpoint::PACKAGE,
-            TrajectorySetpoint::NAME,
-            &qos::SETPOINT,
-        )?;
         bearing_pubs.insert(
             uav,
-            ros.node
-                .create_publisher::<BearingMeasurement>(&b, None)
-                .map_err(|e| create("bearings publisher", format!("{e:?}")))?,
+            ros.publisher::<BearingMeasurement>(&uav_topic(uav, "bearings"), &qos::BEARINGS)?,
         );
         setpoint_subs.push(
-            ros.node
-                .create_subscription::<TrajectorySetpoint>(&s, None)
-                .map_err(|e| create("setpoint subscription", format!("{e:?}")))?,
+            ros.subscribe::<TrajectorySetpoint>(&uav_topic(uav, "setpoint"), &qos::SETPOINT)?,
         );
     }
-    let spinner = ros
-        .node
-        .spinner()
-        .map_err(|e| create("spinner", format!("{e:?}")))?;
-    tokio::spawn(spinner.spin());
+    ros.spin()?;
     let mut streams: Vec<BoxStream<'_, Input>> = vec![
         leaders
             .async_stream()

@@ -14,7 +14,7 @@ use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
-use crate::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment, PositionFix, WireType};
+use crate::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment, PositionFix};
 use crate::UavId;
 use futures::StreamExt;
 
@@ -123,55 +123,11 @@ pub async fn run_until(
 ) -> Result<(), StartError> {
     let (params, plan, mut follower) = follower_from_params(&setup.args.params)?;
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
-    let create = |what: &str, e: String| StartError::Ros {
-        what: what.to_owned(),
-        message: e,
-    };
-    let leaders_topic = ros.topic(
-        "/formation/leaders",
-        LeaderAssignment::PACKAGE,
-        LeaderAssignment::NAME,
-        &qos::LEADERS,
-    )?;
-    let bearings_topic = ros.topic(
-        "bearings",
-        BearingMeasurement::PACKAGE,
-        BearingMeasurement::NAME,
-        &qos::BEARINGS,
-    )?;
-    let fixes_topic = ros.topic(
-        "/formation/fixes",
-        PositionFix::PACKAGE,
-        PositionFix::NAME,
-        &qos::FIXES,
-    )?;
-    let target_topic = ros.topic(
-        "target",
-        EndpointTarget::PACKAGE,
-        EndpointTarget::NAME,
-        &qos::TARGET,
-    )?;
-    let leaders = ros
-        .node
-        .create_subscription::<LeaderAssignment>(&leaders_topic, None)
-        .map_err(|e| create("leaders subscription", format!("{e:?}")))?;
-    let bearings = ros
-        .node
-        .create_subscription::<BearingMeasurement>(&bearings_topic, None)
-        .map_err(|e| create("bearings subscription", format!("{e:?}")))?;
-    let fixes = ros
-        .node
-        .create_publisher::<PositionFix>(&fixes_topic, None)
-        .map_err(|e| create("fixes publisher", format!("{e:?}")))?;
-    let targets = ros
-        .node
-        .create_publisher::<EndpointTarget>(&target_topic, None)
-        .map_err(|e| create("target publisher", format!("{e:?}")))?;
-    let spinner = ros
-        .node
-        .spinner()
-        .map_err(|e| create("spinner", format!("{e:?}")))?;
-    tokio::spawn(spinner.spin());
+    let leaders = ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
+    let bearings = ros.subscribe::<BearingMeasurement>("bearings", &qos::BEARINGS)?;
+    let fixes = ros.publisher::<PositionFix>("/formation/fixes", &qos::FIXES)?;
+    let targets = ros.publisher::<EndpointTarget>("target", &qos::TARGET)?;
+    ros.spin()?;
     ros.log(
         LogLevel::Info,
         &format!("following as FY{:02}", params.uav_id),

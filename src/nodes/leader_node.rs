@@ -12,7 +12,7 @@ use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
-use crate::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment, WireType};
+use crate::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment};
 use futures::stream::{select_all, BoxStream};
 use futures::StreamExt;
 use std::time::Duration;
@@ -75,51 +75,16 @@ pub async fn run_until(
         ParamValue::Double(params.bearing_noise_deg),
     );
     let mut ros = RosNode::start(&setup, &declared)?;
-    let create = |what: &str, e: String| StartError::Ros {
-        what: what.to_owned(),
-        message: e,
-    };
-    let leaders_topic = ros.topic(
-        "/formation/leaders",
-        LeaderAssignment::PACKAGE,
-        LeaderAssignment::NAME,
-        &qos::LEADERS,
-    )?;
-    let leaders = ros
-        .node
-        .create_publisher::<LeaderAssignment>(&leaders_topic, None)
-        .map_err(|e| create("leaders publisher", format!("{e:?}")))?;
+    let leaders = ros.publisher::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
     let mut bearing_subs = Vec::new();
     let mut target_subs = Vec::new();
     for uav in leader.uav_ids() {
-        let b = ros.topic(
-            &uav_topic(uav, "bearings"),
-            BearingMeasurement::PACKAGE,
-            BearingMeasurement::NAME,
-            &qos::BEARINGS,
-        )?;
-        let t = ros.topic(
-            &uav_topic(uav, "target"),
-            EndpointTarget::PACKAGE,
-            EndpointTarget::NAME,
-            &qos::TARGET,
-        )?;
         bearing_subs.push(
-            ros.node
-                .create_subscription::<BearingMeasurement>(&b, None)
-                .map_err(|e| create("bearings subscription", format!("{e:?}")))?,
+            ros.subscribe::<BearingMeasurement>(&uav_topic(uav, "bearings"), &qos::BEARINGS)?,
         );
-        target_subs.push(
-            ros.node
-                .create_subscription::<EndpointTarget>(&t, None)
-                .map_err(|e| create("target subscription", format!("{e:?}")))?,
-        );
+        target_subs.push(ros.subscribe::<EndpointTarget>(&uav_topic(uav, "target"), &qos::TARGET)?);
     }
-    let spinner = ros
-        .node
-        .spinner()
-        .map_err(|e| create("spinner", format!("{e:?}")))?;
-    tokio::spawn(spinner.spin());
+    ros.spin()?;
     let mut streams: Vec<BoxStream<'_, Input>> = Vec::new();
     for s in &bearing_subs {
         streams.push(

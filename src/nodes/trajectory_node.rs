@@ -13,7 +13,7 @@ use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
-use crate::wire::{EndpointTarget, Path, Time, TrajectorySetpoint, WireType};
+use crate::wire::{EndpointTarget, Path, Time, TrajectorySetpoint};
 use crate::UavId;
 use futures::StreamExt;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -93,45 +93,10 @@ pub async fn run_until(
     let params = TrajectoryParams::from_params(&setup.args.params)
         .map_err(|e| StartError::Config(e.to_string()))?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
-    let target_topic = ros.topic(
-        "target",
-        EndpointTarget::PACKAGE,
-        EndpointTarget::NAME,
-        &qos::TARGET,
-    )?;
-    let setpoint_topic = ros.topic(
-        "setpoint",
-        TrajectorySetpoint::PACKAGE,
-        TrajectorySetpoint::NAME,
-        &qos::SETPOINT,
-    )?;
-    let path_topic = ros.topic(
-        "planned_path",
-        Path::PACKAGE,
-        Path::NAME,
-        &qos::PLANNED_PATH,
-    )?;
-    let create = |what: &str, e: String| StartError::Ros {
-        what: what.to_owned(),
-        message: e,
-    };
-    let targets = ros
-        .node
-        .create_subscription::<EndpointTarget>(&target_topic, None)
-        .map_err(|e| create("target subscription", format!("{e:?}")))?;
-    let setpoints = ros
-        .node
-        .create_publisher::<TrajectorySetpoint>(&setpoint_topic, None)
-        .map_err(|e| create("setpoint publisher", format!("{e:?}")))?;
-    let paths = ros
-        .node
-        .create_publisher::<Path>(&path_topic, None)
-        .map_err(|e| create("planned_path publisher", format!("{e:?}")))?;
-    let spinner = ros
-        .node
-        .spinner()
-        .map_err(|e| create("spinner", format!("{e:?}")))?;
-    tokio::spawn(spinner.spin());
+    let targets = ros.subscribe::<EndpointTarget>("target", &qos::TARGET)?;
+    let setpoints = ros.publisher::<TrajectorySetpoint>("setpoint", &qos::SETPOINT)?;
+    let paths = ros.publisher::<Path>("planned_path", &qos::PLANNED_PATH)?;
+    ros.spin()?;
     ros.log(
         LogLevel::Info,
         &format!(

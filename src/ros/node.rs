@@ -175,6 +175,91 @@ impl RosNode {
     }
 }
 
+impl RosNode {
+    /// A subscription to one of our wire types on `name` (resolved and remapped).
+    pub fn subscribe<T>(
+        &mut self,
+        name: &str,
+        qos: &QosProfile,
+    ) -> Result<ros2_client::Subscription<T>, StartError>
+    where
+        T: crate::wire::WireType + serde::de::DeserializeOwned + 'static,
+    {
+        let topic = self.topic(name, T::PACKAGE, T::NAME, qos)?;
+        self.node
+            .create_subscription::<T>(&topic, None)
+            .map_err(|e| StartError::Ros {
+                what: format!("subscription to {name}"),
+                message: format!("{e:?}"),
+            })
+    }
+
+    /// A publisher of one of our wire types on `name` (resolved and remapped).
+    pub fn publisher<T>(
+        &mut self,
+        name: &str,
+        qos: &QosProfile,
+    ) -> Result<ros2_client::Publisher<T>, StartError>
+    where
+        T: crate::wire::WireType + serde::Serialize,
+    {
+        let topic = self.topic(name, T::PACKAGE, T::NAME, qos)?;
+        self.node
+            .create_publisher::<T>(&topic, None)
+            .map_err(|e| StartError::Ros {
+                what: format!("publisher on {name}"),
+                message: format!("{e:?}"),
+            })
+    }
+
+    /// Starts the node's spinner (discovery, parameter services, rosout) on tokio.
+    pub fn spin(&mut self) -> Result<(), StartError> {
+        let spinner = self.node.spinner().map_err(|e| StartError::Ros {
+            what: "spinner".into(),
+            message: format!("{e:?}"),
+        })?;
+        tokio::spawn(spinner.spin());
+        Ok(())
+    }
+}
+
+/// The `main` of every node executable: reads the command line and environment,
+/// runs `run` on a two-thread tokio runtime, and maps errors to exit codes
+/// (2: bad arguments or parameters, refused before starting; 1: runtime).
+pub fn node_main<F, Fut>(default_node_name: &str, run: F) -> std::process::ExitCode
+where
+    F: FnOnce(NodeSetup) -> Fut,
+    Fut: std::future::Future<Output = Result<(), StartError>>,
+{
+    use std::process::ExitCode;
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let setup = match NodeSetup::from_env(&argv, default_node_name) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{default_node_name}: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("{default_node_name}: cannot start the async runtime: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    match runtime.block_on(run(setup)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{default_node_name}: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
 fn rank(level: LogLevel) -> u8 {
     match level {
         LogLevel::Debug => 0,
