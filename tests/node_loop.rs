@@ -76,5 +76,8 @@ fn the_nodes_logic_converges_table_a1_noise_free() {
 fn the_nodes_logic_converges_under_noise() {
     let errors = run(0.1, 12);
     println!("max position error per round at 0.1 deg: {errors:?}");
-    assert!(*errors.last().unwrap() < 1.0, "{errors:?}");
+    // Each follower filters its own position across rounds (and weights its
+    // transmitters by the leader's pooled covariances): about 0.24 m after 12
+    // rounds here, against 0.47 m for single-round fixes.
+    assert!(*errors.last().unwrap() < 0.4, "{errors:?}");
 }

@@ -16,6 +16,23 @@ use crate::wire::{
 use nalgebra::{Matrix2, Vector2};
 use thiserror::Error;
 
+/// Combines two independent Gaussian estimates of one position by their
+/// information; falls back to the second when either covariance is singular.
+fn fuse(
+    a_m: Vector2<f64>,
+    a_cov: Matrix2<f64>,
+    b_m: Vector2<f64>,
+    b_cov: Matrix2<f64>,
+) -> (Vector2<f64>, Matrix2<f64>) {
+    let (Some(ia), Some(ib)) = (a_cov.try_inverse(), b_cov.try_inverse()) else {
+        return (b_m, b_cov);
+    };
+    match (ia + ib).try_inverse() {
+        Some(cov) => (cov * (ia * a_m + ib * b_m), cov),
+        None => (b_m, b_cov),
+    }
+}
+
 /// Why a measurement was not used; counted and logged, never fatal.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum FollowerError {
@@ -79,6 +96,9 @@ pub struct Follower {
     settings: FollowerSettings,
     slot_m: Vector2<f64>,
     believed_m: Vector2<f64>,
+    /// Covariance of the believed position, once a fix has been taken (motion is
+    /// exact, so flying keeps it).
+    believed_cov_m2: Option<Matrix2<f64>>,
     assignment: Option<LeaderAssignment>,
     pending: Option<BearingMeasurement>,
     last_answered: Option<u32>,
@@ -103,6 +123,7 @@ impl Follower {
             settings,
             slot_m: slot.position_m,
             believed_m: slot.position_m,
+            believed_cov_m2: None,
             assignment: None,
             pending: None,
             last_answered: None,
@@ -246,26 +267,37 @@ impl Follower {
                 FollowerOutput { fix, target: None }
             }
             Ok(f) => {
+                // Filter across rounds: the new fix and what the UAV already knew
+                // of its position (its last estimate, flown exactly to the believed
+                // position) are independent measurements; combine them by their
+                // information. Noise-free, the fix alone is exact.
+                let noise_free = m.bearing_stddev == 0.0;
+                let (position_m, covariance_m2) = match self.believed_cov_m2 {
+                    Some(prior) if !noise_free => {
+                        fuse(self.believed_m, prior, f.position_m, f.covariance_m2)
+                    }
+                    _ => (f.position_m, f.covariance_m2),
+                };
+                self.believed_cov_m2 = Some(covariance_m2);
                 fix.status = PositionFix::STATUS_OK;
-                fix.position = Point::from(f.position_m);
+                fix.position = Point::from(position_m);
                 fix.heading = f.heading_rad.unwrap_or(f64::NAN);
-                fix.covariance = wire::matrix2_to_row_major(&f.covariance_m2);
+                fix.covariance = wire::matrix2_to_row_major(&covariance_m2);
                 fix.residual_rms = f.rms_residual_rad;
                 fix.gdop = f.gdop;
                 fix.transmitter_ids = f.transmitter_ids.clone();
                 // Noise-free bearings leave nothing to sample: the target is the
                 // cost optimum of the fix itself (the slot). Otherwise re-solve the
                 // fix with fresh noise and transmitter errors.
-                let noise_free = m.bearing_stddev == 0.0;
                 let problem = TargetProblem {
-                    source: if noise_free {
-                        SampleSource::Gaussian {
-                            covariance_m2: Matrix2::zeros(),
-                        }
-                    } else {
-                        SampleSource::Resolve(request)
+                    source: SampleSource::Gaussian {
+                        covariance_m2: if noise_free {
+                            Matrix2::zeros()
+                        } else {
+                            covariance_m2
+                        },
                     },
-                    fix_m: f.position_m,
+                    fix_m: position_m,
                     slot_m: self.slot_m,
                     distance_weight: a.distance_weight,
                     angle_weight: a.angle_weight,
@@ -287,7 +319,7 @@ impl Follower {
                             header,
                             uav_id: self.settings.uav_id,
                             round: m.round,
-                            start: Point::from(f.position_m),
+                            start: Point::from(position_m),
                             target: Point::from(t.target_m),
                             arrival_time: Time::from_secs_f64(
                                 now_s + self.settings.trajectory_duration_s,
