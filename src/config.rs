@@ -133,6 +133,19 @@ impl<'a> ParamReader<'a> {
         }
     }
 
+    /// The required `uav_id` parameter: the UAV a per-UAV node serves.
+    pub fn uav_id(&mut self) -> Result<crate::UavId, ConfigError> {
+        let max = crate::UavId::MAX as i64 - 1;
+        match self.integer("uav_id", -1, -1, max)? {
+            id if id >= 0 => Ok(id as crate::UavId),
+            _ => Err(ConfigError::OutOfRange {
+                name: "uav_id".into(),
+                value: "(not set)".into(),
+                allowed: format!("[0, {max}]: the UAV this node serves must be given"),
+            }),
+        }
+    }
+
     /// A string from a fixed set of choices.
     pub fn choice(
         &mut self,

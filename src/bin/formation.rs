@@ -290,20 +290,21 @@ fn demo_in_private_netns() -> Option<ExitCode> {
     ))
 }
 
-fn demo(config: Option<PathBuf>, options: DemoOptions) -> Result<(), CliError> {
-    let text = match &config {
-        Some(path) => Some(
+/// The text and name of a `--config` file, if one was given.
+fn read_config(config: Option<&PathBuf>) -> Result<Option<(String, String)>, CliError> {
+    config
+        .map(|path| {
             std::fs::read_to_string(path)
-                .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?,
-        ),
-        None => None,
-    };
-    let name = config
-        .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_default();
+                .map(|text| (text, path.display().to_string()))
+                .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
+        })
+        .transpose()
+}
+
+fn demo(config: Option<PathBuf>, options: DemoOptions) -> Result<(), CliError> {
+    let file = read_config(config.as_ref())?;
     let converged = run_demo(
-        text.as_deref().map(|t| (t, name.as_str())),
+        file.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
         &options,
         io::stdout().lock(),
     )?;
@@ -326,18 +327,11 @@ fn plan(
     mode: Mode,
     json: bool,
 ) -> Result<(), CliError> {
-    let text = match &config {
-        Some(path) => Some(
-            std::fs::read_to_string(path)
-                .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?,
-        ),
-        None => None,
-    };
-    let name = config
-        .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_default();
-    let cfg = plan_config(text.as_deref().map(|t| (t, name.as_str())), &overrides)?;
+    let file = read_config(config.as_ref())?;
+    let cfg = plan_config(
+        file.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
+        &overrides,
+    )?;
     let out = BufWriter::new(io::stdout().lock());
     match mode {
         Mode::Single => run_plan(cfg, json, out),

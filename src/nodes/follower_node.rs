@@ -35,23 +35,13 @@ impl FollowerParams {
     /// Reads and validates the parameters.
     pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
         let mut r = ParamReader::new(map);
-        let uav_id = r.integer("uav_id", -1, -1, UavId::MAX as i64 - 1)?;
+        let uav_id = r.uav_id()?;
         let trajectory_duration_s = r.double("trajectory_duration_s", 5.0, 0.1, 600.0)?;
         let seed = r.integer("seed", 0, 0, i64::MAX)? as u64;
         let frame_id = r.choice("frame_id", "formation", &["formation"])?;
         r.finish_sharing(PACKAGE_PARAMETERS)?;
-        if uav_id < 0 {
-            return Err(ConfigError::OutOfRange {
-                name: "uav_id".into(),
-                value: "(not set)".into(),
-                allowed: format!(
-                    "[0, {}]: the UAV this node serves must be given",
-                    UavId::MAX - 1
-                ),
-            });
-        }
         Ok(Self {
-            uav_id: uav_id as UavId,
+            uav_id,
             trajectory_duration_s,
             seed,
             frame_id,

@@ -33,22 +33,12 @@ impl TrajectoryParams {
     /// Reads and validates the parameters; names the offending one on error.
     pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
         let mut r = ParamReader::new(map);
-        let uav_id = r.integer("uav_id", -1, -1, UavId::MAX as i64 - 1)?;
+        let uav_id = r.uav_id()?;
         let setpoint_rate_hz = r.double("setpoint_rate_hz", 50.0, 0.1, 1000.0)?;
         let frame_id = r.choice("frame_id", "formation", &["formation"])?;
         r.finish_sharing(PACKAGE_PARAMETERS)?;
-        if uav_id < 0 {
-            return Err(ConfigError::OutOfRange {
-                name: "uav_id".into(),
-                value: "(not set)".into(),
-                allowed: format!(
-                    "[0, {}]: the UAV this node flies must be given",
-                    UavId::MAX - 1
-                ),
-            });
-        }
         Ok(Self {
-            uav_id: uav_id as UavId,
+            uav_id,
             setpoint_rate_hz,
             frame_id,
         })
