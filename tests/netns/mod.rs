@@ -6,6 +6,9 @@
 //! the namespace this re-runs the same test binary, filtered to that one test,
 //! under `unshare -n` (loopback up, multicast on, 224.0.0.0/4 routed to lo) and
 //! asserts that it passed; inside, it returns true and the test body runs.
+//! The namespace has its own process ids too (`-p -f`, the test is its init), so
+//! when the test ends, even by a failed assertion, every node process it started
+//! is killed with it and none can hold the test's output open.
 
 use std::process::Command;
 
@@ -34,7 +37,7 @@ pub fn enter(test: &str) -> bool {
     let script = "ip link set lo up && ip link set lo multicast on && \
                   ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
     let out = Command::new("unshare")
-        .args(["-n", "--", "sh", "-c", script])
+        .args(["-n", "-p", "-f", "--", "sh", "-c", script])
         .arg(&exe)
         .args([test, "--exact", "--nocapture", "--test-threads=1"])
         .env(INSIDE, "1")
