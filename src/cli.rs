@@ -748,11 +748,14 @@ pub fn run_demo(
     let formation = config.formation.build()?;
     // Validate every node's parameters before any node starts.
     crate::nodes::leader_node::LeaderParams::from_params(&shared)?;
-    crate::nodes::follower_node::FollowerParams::from_params(&{
-        let mut m = shared.clone();
-        m.insert("uav_id".into(), ParamValue::Integer(1));
-        m
-    })?;
+    crate::nodes::follower_node::FollowerParams::from_params(
+        &{
+            let mut m = shared.clone();
+            m.insert("uav_id".into(), ParamValue::Integer(1));
+            m
+        },
+        config.simulation.seed,
+    )?;
     // Self-contained: whatever the environment says, nothing leaves this machine.
     let discovery = Discovery {
         range: DiscoveryRange::Localhost,

@@ -133,6 +133,15 @@ impl<'a> ParamReader<'a> {
         }
     }
 
+    /// A boolean.
+    pub fn boolean(&mut self, name: &str, default: bool) -> Result<bool, ConfigError> {
+        match self.take(name) {
+            None => Ok(default),
+            Some(ParamValue::Bool(v)) => Ok(*v),
+            Some(other) => Err(wrong_type(name, other, "bool")),
+        }
+    }
+
     /// The required `uav_id` parameter: the UAV a per-UAV node serves.
     pub fn uav_id(&mut self) -> Result<crate::UavId, ConfigError> {
         let max = crate::UavId::MAX as i64 - 1;
@@ -365,9 +374,15 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
     "frame_id",
     "round_period_s",
     "trajectory_duration_s",
+    "pooled",
+    "pool_timeout_s",
     "bearing_noise_deg",
     "seed",
     "use_sim_time",
+    "world.origin_m",
+    "world.yaw_deg",
+    "world.velocity_mps",
+    "world.epoch_s",
 ];
 
 /// The schemes `formation plan` can run: `cooperative` (pooled estimation with

@@ -28,6 +28,7 @@ pub mod cli;
 pub mod config;
 pub mod cooperative;
 pub mod fix;
+pub mod frames;
 pub mod geometry;
 pub mod monte_carlo;
 pub mod nodes;

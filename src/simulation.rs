@@ -190,10 +190,13 @@ pub struct Simulation {
 }
 
 /// Purposes of random draws, so that no two draws share a stream.
-#[derive(Clone, Copy)]
-enum Draw {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Draw {
+    /// The receiver's unknown heading.
     Heading = 1,
+    /// The bearings' noise.
     BearingNoise = 2,
+    /// The Monte Carlo target's samples.
     MonteCarlo = 3,
 }
 
@@ -763,7 +766,7 @@ pub fn formation_errors(
 
 /// A seed for one draw: SplitMix64 over (seed, round, UAV, purpose), so streams
 /// never collide and each is reproducible on its own.
-fn derive_seed(seed: u64, round: usize, uav: UavId, draw: Draw) -> u64 {
+pub fn derive_seed(seed: u64, round: usize, uav: UavId, draw: Draw) -> u64 {
     let mut x = seed;
     for v in [round as u64, uav as u64, draw as u64] {
         x = splitmix64(x ^ splitmix64(v));
@@ -778,6 +781,8 @@ fn splitmix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-fn draw_rng(seed: u64, round: usize, uav: UavId, draw: Draw) -> ChaCha12Rng {
+/// The generator of one draw (see [`derive_seed`]); the fake formation node uses
+/// the same streams, so a node run replays `formation plan` on the same seed.
+pub fn draw_rng(seed: u64, round: usize, uav: UavId, draw: Draw) -> ChaCha12Rng {
     ChaCha12Rng::seed_from_u64(derive_seed(seed, round, uav, draw))
 }

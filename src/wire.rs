@@ -413,6 +413,19 @@ pub struct TrajectorySetpoint {
     pub jerk: Vector3,
 }
 
+/// `formation_keeping/FormationTruth`: the fake formation's ground truth.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FormationTruth {
+    pub header: Header,
+    pub round: u32,
+    pub uav_ids: Vec<UavId>,
+    pub true_positions: Vec<Point>,
+    pub max_radial_error: f64,
+    pub max_angular_error: f64,
+    pub rms_position_error: f64,
+    pub max_position_error: f64,
+}
+
 impl_wire_type!(Bearing, PACKAGE, "Bearing",
     fields: ["transmitter_id": "uint16", "bearing": "float64"],
     constants: ["UNKNOWN_ID" = ConstValue::UInt16(Bearing::UNKNOWN_ID)]);
@@ -482,6 +495,17 @@ fields: [
     "velocity": "geometry_msgs/Vector3",
     "acceleration": "geometry_msgs/Vector3",
     "jerk": "geometry_msgs/Vector3",
+]);
+impl_wire_type!(FormationTruth, PACKAGE, "FormationTruth",
+fields: [
+    "header": "std_msgs/Header",
+    "round": "uint32",
+    "uav_ids": "uint16[]",
+    "true_positions": "geometry_msgs/Point[]",
+    "max_radial_error": "float64",
+    "max_angular_error": "float64",
+    "rms_position_error": "float64",
+    "max_position_error": "float64",
 ]);
 
 /// The `PositionFix.status` values: the solver's own status type, whose
@@ -1150,6 +1174,37 @@ impl TrajectorySetpoint {
         check_vector3(&self.velocity, "velocity")?;
         check_vector3(&self.acceleration, "acceleration")?;
         check_vector3(&self.jerk, "jerk")
+    }
+}
+
+impl FormationTruth {
+    /// Rejects an invalid stamp, more than [`MAX_PLANS`] UAVs, an unknown or
+    /// repeated UAV number, `true_positions` not as long as `uav_ids`, and
+    /// non-finite or negative errors.
+    pub fn validate(&self) -> Result<(), WireError> {
+        self.header.validate_at("header")?;
+        check_max_len(self.uav_ids.len(), MAX_PLANS, "uav_ids")?;
+        for (i, id) in self.uav_ids.iter().enumerate() {
+            check_uav_id(*id, || format!("uav_ids[{i}]"))?;
+        }
+        check_unique(self.uav_ids.iter().copied(), false, |i| {
+            format!("uav_ids[{i}]")
+        })?;
+        if self.true_positions.len() != self.uav_ids.len() {
+            return Err(WireError::LengthMismatch {
+                field: "true_positions".to_owned(),
+                len: self.true_positions.len(),
+                other: "uav_ids".to_owned(),
+                other_len: self.uav_ids.len(),
+            });
+        }
+        for (i, p) in self.true_positions.iter().enumerate() {
+            check_point(p, &format!("true_positions[{i}]"))?;
+        }
+        check_non_negative(self.max_radial_error, "max_radial_error")?;
+        check_non_negative(self.max_angular_error, "max_angular_error")?;
+        check_non_negative(self.rms_position_error, "rms_position_error")?;
+        check_non_negative(self.max_position_error, "max_position_error")
     }
 }
 

@@ -18,8 +18,9 @@ mod netns;
 use formation_keeping::ros::{dds, qos};
 use formation_keeping::ros_args::discovery_from_env;
 use formation_keeping::wire::{
-    Bearing, BearingMeasurement, EndpointTarget, Header, LeaderAssignment, ListenPlan, Path, Point,
-    Pose, PoseStamped, PositionFix, Quaternion, Time, TrajectorySetpoint, Vector3, WireType,
+    Bearing, BearingMeasurement, EndpointTarget, FormationTruth, Header, LeaderAssignment,
+    ListenPlan, Path, Point, Pose, PoseStamped, PositionFix, Quaternion, Time, TrajectorySetpoint,
+    Vector3, WireType,
 };
 use ros2_client::dds::rustdds::Topic;
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
@@ -174,7 +175,17 @@ fn an_independent_dds_peer_drives_a_follower() {
     const DOMAIN: u16 = 31;
     let started = Instant::now();
     let mut follower = Command::new(env!("CARGO_BIN_EXE_follower_node"))
-        .args(["--ros-args", "-r", "__ns:=/fy03", "-p", "uav_id:=3"])
+        // The peer is its only receiver: the follower fixes itself from its own
+        // bearings (the pooled mode is tested with the whole system).
+        .args([
+            "--ros-args",
+            "-r",
+            "__ns:=/fy03",
+            "-p",
+            "uav_id:=3",
+            "-p",
+            "pooled:=false",
+        ])
         .env("ROS_DOMAIN_ID", DOMAIN.to_string())
         .stderr(Stdio::piped())
         .spawn()
@@ -406,6 +417,20 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
         ],
     };
 
+    let truth = FormationTruth {
+        header: header(18, 11, "formation"),
+        round: 78,
+        uav_ids: vec![0, 1, 3],
+        true_positions: vec![
+            Point::new(0.0, 0.0, 0.0),
+            Point::new(100.0, 0.0, 0.0),
+            Point::new(19.448_595_898_696_2, 110.298_468_339_672_7, -0.25),
+        ],
+        max_radial_error: 12.0,
+        max_angular_error: 0.1_f64.to_radians(),
+        rms_position_error: 4.003_348,
+        max_position_error: 12.000_227_445,
+    };
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let out = runtime.block_on(async {
         let (ctx, _) = dds::create_context(
@@ -425,17 +450,20 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
         let targets = topic::<EndpointTarget>(&mut node, "/fy03", "target", &qos::TARGET);
         let setpoints = topic::<TrajectorySetpoint>(&mut node, "/fy03", "setpoint", &qos::SETPOINT);
         let paths = topic::<Path>(&mut node, "/fy03", "planned_path", &qos::PLANNED_PATH);
+        let truths = topic::<FormationTruth>(&mut node, "/formation", "truth", &qos::TRUTH);
         let leader_pub = node.create_publisher(&leaders, None).unwrap();
         let bearing_pub = node.create_publisher(&bearing_t, None).unwrap();
         let fix_pub = node.create_publisher(&fixes, None).unwrap();
         let target_pub = node.create_publisher(&targets, None).unwrap();
         let setpoint_pub = node.create_publisher(&setpoints, None).unwrap();
         let path_pub = node.create_publisher(&paths, None).unwrap();
+        let truth_pub = node.create_publisher(&truths, None).unwrap();
         tokio::spawn(node.spinner().unwrap().spin());
         // Transient local: published before the peer exists, it joins late.
         leader_pub.publish(assignment.clone()).unwrap();
         target_pub.publish(target.clone()).unwrap();
         path_pub.publish(path.clone()).unwrap();
+        truth_pub.publish(truth.clone()).unwrap();
         let echo = |topic: &'static str, ty: String| [topic.to_owned(), ty, "1".to_owned()];
         let mut args = vec!["echo".to_owned()];
         args.extend(echo(
@@ -453,6 +481,7 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
             TrajectorySetpoint::ros_type_name(),
         ));
         args.extend(echo("rt/fy03/planned_path", Path::ros_type_name()));
+        args.extend(echo("rt/formation/truth", FormationTruth::ros_type_name()));
         args.push(PEER_TIMEOUT_S.to_owned());
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let mut child = peer(DOMAIN, &args);
@@ -484,6 +513,7 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
         "rt/fy03/target",
         "rt/fy03/setpoint",
         "rt/fy03/planned_path",
+        "rt/formation/truth",
     ] {
         sample_on(&samples, topic);
     }
@@ -505,5 +535,9 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
         setpoint
     );
     assert_eq!(decoded::<Path>(&samples, "rt/fy03/planned_path"), path);
+    assert_eq!(
+        decoded::<FormationTruth>(&samples, "rt/formation/truth"),
+        truth
+    );
     eprintln!("the peer read every type in {:?}", started.elapsed());
 }

@@ -17,7 +17,9 @@ fn settings() -> FollowerSettings {
         constraint_probability: 0.9,
         samples: 200,
         seed: 1,
-        frame_id: "formation".into(),
+        // These tests are of the own-fix mode; the pooled mode has its own below.
+        pooled: false,
+        ..FollowerSettings::new(3)
     }
 }
 
@@ -70,7 +72,7 @@ fn noise_free_bearings_give_the_true_fix_and_the_slot_as_target() {
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
     let mut f = Follower::new(settings(), &c).unwrap();
     assert!(f.on_assignment(assignment(1), 100.0).unwrap().is_none());
-    let out = f.on_bearings(bearings(1, 0.0), 100.0).unwrap();
+    let out = f.on_bearings(bearings(1, 0.0), 100.0).unwrap().unwrap();
     let truth = table_a1_positions_m()[3];
     assert_eq!(
         out.fix.status,
@@ -172,7 +174,7 @@ fn too_few_bearings_are_published_as_an_insufficient_fix() {
     f.on_assignment(assignment(1), 0.0).unwrap();
     let mut two = bearings(1, 0.0);
     two.bearings.truncate(2);
-    let out = f.on_bearings(two, 0.0).unwrap();
+    let out = f.on_bearings(two, 0.0).unwrap().unwrap();
     assert_eq!(out.fix.status, PositionFix::STATUS_INSUFFICIENT);
     assert!(!out.fix.message.is_empty());
     assert!(out.target.is_none());
@@ -185,6 +187,7 @@ fn noisy_bearings_give_a_covariance_and_a_target_near_the_slot() {
     f.on_assignment(assignment(1), 0.0).unwrap();
     let out = f
         .on_bearings(bearings(1, 0.1f64.to_radians()), 0.0)
+        .unwrap()
         .unwrap();
     assert_eq!(out.fix.status, PositionFix::STATUS_OK);
     assert!(out.fix.covariance[0] > 0.0 && out.fix.covariance[3] > 0.0);
@@ -192,4 +195,136 @@ fn noisy_bearings_give_a_covariance_and_a_target_near_the_slot() {
     let slot = c.slot(3).unwrap().position_m;
     assert!(((t.target.x - slot.x).powi(2) + (t.target.y - slot.y).powi(2)).sqrt() < 2.0);
     assert_eq!(t.samples, 200);
+}
+
+/// Round `round` of a two-receiver cluster plan: FY03 and FY04 hear FY00, FY01,
+/// FY02, FY05 at their slots.
+fn pooled_assignment(round: u32) -> LeaderAssignment {
+    let mut a = assignment(round);
+    a.plans.push(ListenPlan {
+        receiver_id: 4,
+        transmitter_ids: a.transmitter_ids.clone(),
+    });
+    a
+}
+
+fn bearings_of(receiver: u16, round: u32) -> BearingMeasurement {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let me = table_a1_positions_m()[receiver as usize];
+    let mut m = bearings(round, 0.0);
+    m.receiver_id = receiver;
+    for b in &mut m.bearings {
+        let d = c.slot(b.transmitter_id).unwrap().position_m - me;
+        b.bearing = (d.y.atan2(d.x) - 0.3)
+            .sin()
+            .atan2((d.y.atan2(d.x) - 0.3).cos());
+    }
+    m
+}
+
+fn pooled(timeout_s: f64) -> Follower {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let settings = FollowerSettings {
+        pool_timeout_s: timeout_s,
+        ..FollowerSettings::new(3)
+    };
+    Follower::new(settings, &c).unwrap()
+}
+
+#[test]
+fn pooled_followers_wait_for_every_receiver_of_the_round() {
+    let mut f = pooled(10.0);
+    assert!(f.is_pooled());
+    f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+    assert_eq!(
+        f.on_bearings(bearings_of(3, 1), 0.0),
+        Err(FollowerError::Waiting {
+            round: 1,
+            missing: 1
+        })
+    );
+    assert_eq!(f.on_tick(1.0), Ok(None), "the timeout has not passed");
+    let out = f
+        .on_bearings(bearings_of(4, 1), 0.1)
+        .unwrap()
+        .expect("answered once FY04 is in");
+    assert_eq!(
+        out.fix.status,
+        PositionFix::STATUS_OK,
+        "{}",
+        out.fix.message
+    );
+    assert!(
+        out.fix.message.contains("pooled 2 receivers"),
+        "{}",
+        out.fix.message
+    );
+    assert!(out.target.is_some());
+    // The round is answered once; its bearings again are stale.
+    assert!(matches!(
+        f.on_bearings(bearings_of(4, 1), 0.2),
+        Err(FollowerError::StaleRound { .. })
+    ));
+}
+
+#[test]
+fn pooled_followers_answer_with_what_arrived_after_the_timeout() {
+    let mut f = pooled(0.25);
+    f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+    assert!(f.on_bearings(bearings_of(3, 1), 10.0).is_err());
+    assert_eq!(f.on_tick(10.2), Ok(None));
+    let out = f.on_tick(10.3).unwrap().expect("answered after 0.25 s");
+    assert_eq!(out.fix.round, 1);
+    assert!(
+        out.fix.message.contains("pooled 1 receivers"),
+        "{}",
+        out.fix.message
+    );
+}
+
+#[test]
+fn pooled_followers_refuse_what_does_not_belong_to_the_cluster() {
+    let mut f = pooled(10.0);
+    f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+    let mut stranger = bearings_of(4, 1);
+    stranger.receiver_id = 42;
+    assert_eq!(
+        f.on_bearings(stranger, 0.0),
+        Err(FollowerError::UnknownUav(42))
+    );
+    let mut bad_tx = bearings_of(4, 1);
+    bad_tx.bearings[0].transmitter_id = 77;
+    assert_eq!(
+        f.on_bearings(bad_tx, 0.0),
+        Err(FollowerError::UnknownUav(77))
+    );
+    assert!(matches!(
+        f.on_bearings(bearings_of(4, 1_000_000), 0.0),
+        Err(FollowerError::FarFuture { .. })
+    ));
+    assert_eq!(f.on_bearings(bearings_of(4, 1), 0.0), Ok(None));
+    assert!(matches!(
+        f.on_bearings(bearings_of(4, 1), 0.0),
+        Err(FollowerError::Duplicate { uav: 4, round: 1 })
+    ));
+    let mut t = formation_keeping::wire::EndpointTarget {
+        uav_id: 1,
+        round: 1,
+        samples: 1,
+        ..Default::default()
+    };
+    let r = f.on_target(&t);
+    assert!(
+        matches!(&r, Err(FollowerError::Estimator(m)) if m.contains("anchor")),
+        "the reference never moves: {r:?}"
+    );
+    t.uav_id = 4;
+    t.round = 9_000_000;
+    assert!(matches!(
+        f.on_target(&t),
+        Err(FollowerError::FarFuture { .. })
+    ));
+    t.round = 1;
+    t.target.x = f64::NAN;
+    assert!(matches!(f.on_target(&t), Err(FollowerError::Invalid(_))));
 }

@@ -24,7 +24,17 @@ fn the_follower_fixes_itself_and_targets_its_slot_over_dds() {
         return;
     }
     let mut child = Command::new(env!("CARGO_BIN_EXE_follower_node"))
-        .args(["--ros-args", "-r", "__ns:=/fy03", "-p", "uav_id:=3"])
+        // Alone in its cluster, it fixes itself from its own bearings (pooling is
+        // tested with the whole system in tests/system.rs).
+        .args([
+            "--ros-args",
+            "-r",
+            "__ns:=/fy03",
+            "-p",
+            "uav_id:=3",
+            "-p",
+            "pooled:=false",
+        ])
         .env("ROS_DOMAIN_ID", "24")
         .stderr(Stdio::piped())
         .spawn()

@@ -1,83 +1,144 @@
 //! Test idea: the four nodes' logic wired together by hand, without DDS, in the
-//! order the topics carry their messages (assignment, bearings, fix and target,
-//! setpoints): the Table A1 formation converges. The same logic runs in the
-//! node executables and in `formation demo`.
+//! order the topics carry their messages (assignment, every receiver's bearings
+//! to every follower, fixes and targets, setpoints): the Table A1 formation
+//! converges, and round by round it is the formation `formation plan` computes
+//! for the same configuration and seed (the fake formation draws the same noise,
+//! the followers pool the same bearings and draw the same Monte Carlo samples).
+//! The same logic runs in the node executables and in `formation demo`.
 
 use formation_keeping::config::PlanConfig;
 use formation_keeping::nodes::fake::FakeFormation;
 use formation_keeping::nodes::follower::{Follower, FollowerSettings};
 use formation_keeping::nodes::leader::Leader;
 use formation_keeping::nodes::tracker::Tracker;
+use formation_keeping::simulation::{FormationErrors, Simulation};
 use std::collections::BTreeMap;
 
-fn run(noise_deg: f64, rounds: u32) -> Vec<f64> {
+fn config(noise_deg: f64, seed: u64) -> PlanConfig {
     let mut config = PlanConfig::table_a1().unwrap();
     config.simulation.bearing_noise_deg = noise_deg;
+    config.simulation.seed = seed;
     config.target.samples = 100;
-    let mut leader = Leader::new(config.clone(), noise_deg.to_radians(), "formation").unwrap();
-    let mut fake = FakeFormation::new(&config, "formation").unwrap();
+    config
+}
+
+/// The nodes' logic; the errors of the true positions after each round.
+fn run_nodes(config: &PlanConfig, rounds: u32, pooled: bool) -> Vec<FormationErrors> {
+    let noise_rad = config.simulation.bearing_noise_deg.to_radians();
+    let mut leader = Leader::new(config.clone(), noise_rad, "formation").unwrap();
+    let mut fake = FakeFormation::new(config, "formation").unwrap();
     let cluster = fake.formation().clusters[0].clone();
     let mut followers: BTreeMap<u16, Follower> = BTreeMap::new();
     let mut trackers: BTreeMap<u16, Tracker> = BTreeMap::new();
-    for s in cluster.ring.iter() {
+    for s in cluster.ring.iter().filter(|s| !cluster.is_anchor(s.id)) {
         let settings = FollowerSettings {
-            uav_id: s.id,
             trajectory_duration_s: 1.0,
             k1: config.target.k1,
             k2: config.target.k2,
             constraint_probability: config.target.constraint_probability,
             samples: config.target.samples,
-            seed: 5,
-            frame_id: "formation".into(),
+            seed: config.simulation.seed,
+            pooled,
+            ..FollowerSettings::new(s.id)
         };
         followers.insert(s.id, Follower::new(settings, &cluster).unwrap());
         trackers.insert(s.id, Tracker::new(s.id, "formation"));
     }
-    let mut errors = vec![fake.errors().max_position_error_m];
+    let mut errors = Vec::new();
     let mut now = 1000.0;
     for _ in 0..rounds {
         let assignments = leader.next_round(now).unwrap();
         for a in &assignments {
             for f in followers.values_mut() {
-                f.on_assignment(a.clone(), now).unwrap();
+                assert!(f.on_assignment(a.clone(), now).unwrap().is_none());
             }
+            let mut outputs = Vec::new();
             for m in fake.measure(a, now) {
                 leader.on_bearings(&m).unwrap();
-                let out = followers
-                    .get_mut(&m.receiver_id)
-                    .unwrap()
-                    .on_bearings(m, now)
-                    .unwrap();
-                fake.on_fix(&out.fix);
-                if let Some(t) = out.target {
-                    leader.on_target(&t).unwrap();
-                    let tracker = trackers.get_mut(&t.uav_id).unwrap();
-                    tracker.on_target(&t, now).unwrap();
-                    let arrival = t.arrival_time.as_secs_f64();
-                    fake.on_setpoint(&tracker.setpoint(arrival, t.arrival_time).unwrap());
+                for (&id, f) in followers.iter_mut() {
+                    if !pooled && id != m.receiver_id {
+                        continue;
+                    }
+                    // A follower answers once every receiver of the round is in.
+                    if let Ok(Some(out)) = f.on_bearings(m.clone(), now) {
+                        outputs.push(out);
+                    }
                 }
+            }
+            assert_eq!(outputs.len(), a.plans.len(), "every receiver answered");
+            for out in outputs {
+                fake.on_fix(&out.fix);
+                let t = out.target.expect("a target");
+                leader.on_target(&t).unwrap();
+                for f in followers.values_mut() {
+                    f.on_target(&t).unwrap();
+                }
+                let tracker = trackers.get_mut(&t.uav_id).unwrap();
+                tracker.on_target(&t, now).unwrap();
+                let arrival = t.arrival_time.as_secs_f64();
+                fake.on_setpoint(&tracker.setpoint(arrival, t.arrival_time).unwrap());
             }
         }
         now += 2.0;
-        errors.push(fake.errors().max_position_error_m);
+        errors.push(fake.errors());
     }
     errors
 }
 
-#[test]
-fn the_nodes_logic_converges_table_a1_noise_free() {
-    let errors = run(0.0, 6);
-    println!("max position error per round: {errors:?}");
-    assert!(errors[0] > 10.0);
-    assert!(*errors.last().unwrap() < 1e-6, "{errors:?}");
+fn run_plan(config: &PlanConfig, rounds: u32) -> Vec<FormationErrors> {
+    let mut sim = Simulation::new(config.clone()).unwrap();
+    (0..rounds).map(|_| sim.step().unwrap().errors).collect()
 }
 
 #[test]
-fn the_nodes_logic_converges_under_noise() {
-    let errors = run(0.1, 12);
-    println!("max position error per round at 0.1 deg: {errors:?}");
-    // Each follower filters its own position across rounds (and weights its
-    // transmitters by the leader's pooled covariances): about 0.24 m after 12
-    // rounds here, against 0.47 m for single-round fixes.
-    assert!(*errors.last().unwrap() < 0.4, "{errors:?}");
+fn the_nodes_logic_converges_table_a1_noise_free_as_formation_plan_does() {
+    let config = config(0.0, 0);
+    let nodes = run_nodes(&config, 4, true);
+    let plan = run_plan(&config, 4);
+    let max: Vec<f64> = nodes.iter().map(|e| e.max_position_error_m).collect();
+    println!("max position error after each round: {max:?}");
+    assert!(*max.last().unwrap() < 1e-6, "{max:?}");
+    for (n, p) in nodes.iter().zip(&plan) {
+        assert!((n.max_position_error_m - p.max_position_error_m).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn under_noise_the_nodes_logic_replays_formation_plan_on_the_same_seed() {
+    for seed in [1u64, 7] {
+        let config = config(0.1, seed);
+        let nodes = run_nodes(&config, 12, true);
+        let plan = run_plan(&config, 12);
+        for (round, (n, p)) in nodes.iter().zip(&plan).enumerate() {
+            println!(
+                "seed {seed} round {}: nodes rms {:.6} max {:.6} m, plan rms {:.6} max {:.6} m",
+                round + 1,
+                n.rms_position_error_m,
+                n.max_position_error_m,
+                p.rms_position_error_m,
+                p.max_position_error_m
+            );
+            // Same bearings, same pooled estimate, same samples: the same formation
+            // up to rounding.
+            assert!(
+                (n.rms_position_error_m - p.rms_position_error_m).abs() < 1e-9
+                    && (n.max_position_error_m - p.max_position_error_m).abs() < 1e-9,
+                "seed {seed} round {}: nodes {n:?} vs plan {p:?}",
+                round + 1
+            );
+        }
+        let last = nodes.last().unwrap();
+        assert!(last.rms_position_error_m < 0.2, "{last:?}");
+    }
+}
+
+#[test]
+fn followers_fixing_alone_still_converge_under_noise() {
+    let config = config(0.1, 1);
+    let own = run_nodes(&config, 12, false);
+    let pooled = run_nodes(&config, 12, true);
+    let own_rms = own.last().unwrap().rms_position_error_m;
+    let pooled_rms = pooled.last().unwrap().rms_position_error_m;
+    println!("after 12 rounds at 0.1 deg: own fixes rms {own_rms:.4} m, pooled {pooled_rms:.4} m");
+    assert!(own_rms < 0.5, "own fixes still converge: {own_rms}");
 }

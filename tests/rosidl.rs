@@ -105,9 +105,10 @@ fn rosidl_translates_every_msg_and_agrees_with_the_mirrors() {
     check::<PositionFix>(&out);
     check::<EndpointTarget>(&out);
     check::<TrajectorySetpoint>(&out);
+    check::<formation_keeping::wire::FormationTruth>(&out);
     assert_eq!(
         files.len(),
-        7,
+        8,
         "a new .msg file needs a check here: {files:?}"
     );
     let _ = std::fs::remove_dir_all(&out);

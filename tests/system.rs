@@ -1,38 +1,57 @@
 //! Test idea: the whole system as separate processes, as a user would launch it
 //! (one leader, one fake formation, a follower and a trajectory node per ring UAV
 //! in its /fyNN namespace, all from the same parameter file), converges on Table
-//! A1 over DDS, as `formation plan` does for the same data. Runs in a private
-//! network namespace; the fake formation's log gives the error per round.
+//! A1 over DDS, and under 0.1 deg noise it flies, round by round, the formation
+//! `formation plan` computes for the same parameters and seed. The noise-free run
+//! flies its setpoints in a travelling world frame. The figures come
+//! from the fake formation's `/formation/truth` topic. Runs in a private network
+//! namespace.
 
 mod netns;
 
-use std::io::{BufRead, BufReader};
+use formation_keeping::config::PlanConfig;
+use formation_keeping::ros::dds;
+use formation_keeping::ros::qos;
+use formation_keeping::ros_args::discovery_from_env;
+use formation_keeping::simulation::Simulation;
+use formation_keeping::wire::{FormationTruth, WireType};
+use futures::StreamExt;
+use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+const DOMAIN: u16 = 27;
 
 fn spawn(exe: &str, args: &[String]) -> Child {
     Command::new(exe)
         .args(args)
-        .env("ROS_DOMAIN_ID", "27")
+        .env("ROS_DOMAIN_ID", DOMAIN.to_string())
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(Stdio::null())
         .spawn()
         .unwrap()
 }
 
-#[test]
-fn separate_node_processes_converge_like_formation_plan() {
-    if !netns::enter("separate_node_processes_converge_like_formation_plan") {
-        return;
-    }
+/// Runs the 20 processes with `extra` parameters for every node (and
+/// `trajectory_extra` for the trajectory nodes) until the truth of round `rounds`
+/// (or `stop_below_m`) is seen; returns the truths by round.
+fn run_system(
+    extra: &[&str],
+    trajectory_extra: &[&str],
+    rounds: u32,
+    stop_below_m: f64,
+) -> Vec<FormationTruth> {
     let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml").to_string();
-    let ros = |extra: &[&str]| -> Vec<String> {
+    let ros = |own: &[&str]| -> Vec<String> {
         let mut v: Vec<String> = vec!["--ros-args".into(), "--params-file".into(), params.clone()];
-        v.extend(extra.iter().map(|s| s.to_string()));
+        for p in extra {
+            v.push("-p".into());
+            v.push((*p).into());
+        }
+        v.extend(own.iter().map(|s| s.to_string()));
         v
     };
-    let mut children = Vec::new();
-    let mut fake = spawn(env!("CARGO_BIN_EXE_fake_formation_node"), &ros(&[]));
+    let mut children = vec![spawn(env!("CARGO_BIN_EXE_fake_formation_node"), &ros(&[]))];
     for id in 1..=9u16 {
         let ns = format!("__ns:=/fy{id:02}");
         let uav = format!("uav_id:={id}");
@@ -41,56 +60,153 @@ fn separate_node_processes_converge_like_formation_plan() {
             env!("CARGO_BIN_EXE_follower_node"),
             &ros(&["-r", &ns, "-p", &uav, "-p", "trajectory_duration_s:=0.8"]),
         ));
-        children.push(spawn(
-            env!("CARGO_BIN_EXE_trajectory_node"),
-            &ros(&[
-                "-r",
-                &ns,
-                "-p",
-                &uav,
-                "-p",
-                "setpoint_rate_hz:=50.0",
-                "--log-level",
-                "warn",
-            ]),
-        ));
+        let mut own = vec!["-r", &ns, "-p", &uav, "-p", "setpoint_rate_hz:=50.0"];
+        for p in trajectory_extra {
+            own.extend(["-p", p]);
+        }
+        children.push(spawn(env!("CARGO_BIN_EXE_trajectory_node"), &ros(&own)));
     }
-    let mut leader = spawn(
+    children.push(spawn(
         env!("CARGO_BIN_EXE_leader_assignment_node"),
         &ros(&["-p", "round_period_s:=1.5"]),
-    );
-    let lines = BufReader::new(fake.stderr.take().unwrap()).lines();
-    let start = Instant::now();
-    let mut errors = Vec::new();
-    for line in lines {
-        let line = line.unwrap();
-        if let Some(rest) = line.split("max position error ").nth(1) {
-            let value: f64 = rest.split(' ').next().unwrap().parse().unwrap();
-            errors.push(value);
-            if value <= 1e-6 || errors.len() >= 16 {
-                break;
+    ));
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let truths = runtime.block_on(async {
+        let discovery = discovery_from_env(Some("LOCALHOST"), None).unwrap();
+        let (ctx, _) = dds::create_context(DOMAIN, &discovery).unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/", "system_test").unwrap(),
+                NodeOptions::new(),
+            )
+            .unwrap();
+        let topic = node
+            .create_topic(
+                &Name::new("/formation", "truth").unwrap(),
+                MessageTypeName::new(FormationTruth::PACKAGE, FormationTruth::NAME),
+                &qos::TRUTH,
+            )
+            .unwrap();
+        let subscription = node
+            .create_subscription::<FormationTruth>(&topic, None)
+            .unwrap();
+        tokio::spawn(node.spinner().unwrap().spin());
+        let mut stream = Box::pin(subscription.async_stream());
+        let mut truths: Vec<FormationTruth> = Vec::new();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+        while tokio::time::Instant::now() < deadline {
+            if let Ok(Some(Ok((t, _)))) =
+                tokio::time::timeout(Duration::from_millis(500), stream.next()).await
+            {
+                assert_eq!(t.validate(), Ok(()));
+                if truths.last().is_some_and(|l| l.round >= t.round) {
+                    continue;
+                }
+                let done = t.round >= rounds || t.max_position_error <= stop_below_m;
+                truths.push(t);
+                if done {
+                    break;
+                }
             }
         }
-        if start.elapsed() > Duration::from_secs(60) {
-            break;
-        }
-    }
-    for c in children.iter_mut().chain([&mut leader, &mut fake]) {
+        truths
+    });
+    for c in &children {
         let _ = Command::new("kill")
             .args(["-TERM", &c.id().to_string()])
             .status();
     }
-    for c in children.iter_mut().chain([&mut leader, &mut fake]) {
+    for c in &mut children {
         let _ = c.wait();
     }
-    println!("max position error at the start of each round: {errors:?}");
-    assert!(
-        errors.len() >= 2,
-        "the fake formation reported rounds: {errors:?}"
+    truths
+}
+
+#[test]
+fn separate_node_processes_converge_like_formation_plan() {
+    if !netns::enter("separate_node_processes_converge_like_formation_plan") {
+        return;
+    }
+    // The trajectory nodes fly in the world frame of a formation travelling at
+    // (4, -3, 0.5) m/s; the fake formation takes their setpoints back with the
+    // same world.* parameters.
+    let epoch = format!(
+        "world.epoch_s:={:.3}",
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64()
     );
-    assert!(errors[0] > 10.0, "Table A1 starts 12 m off: {errors:?}");
+    let world = [
+        "world.origin_m:=[500.0, -200.0, 40.0]",
+        "world.yaw_deg:=25.0",
+        "world.velocity_mps:=[4.0, -3.0, 0.5]",
+        epoch.as_str(),
+    ];
+    let truths = run_system(&world, &["frame_id:=world"], 16, 1e-6);
+    let errors: Vec<(u32, f64)> = truths
+        .iter()
+        .map(|t| (t.round, t.max_position_error))
+        .collect();
+    println!("max position error at the start of each round: {errors:?}");
+    assert!(truths.len() >= 2, "the fake formation reported: {errors:?}");
     assert!(
-        *errors.last().unwrap() <= 1e-6,
+        truths.iter().any(|t| t.max_position_error > 10.0),
+        "Table A1 starts 12 m off: {errors:?}"
+    );
+    assert!(
+        truths.last().unwrap().max_position_error <= 1e-6,
         "converged like formation plan (<= 1e-6 m): {errors:?}"
+    );
+    let last = truths.last().unwrap();
+    assert_eq!(last.uav_ids, (0..=9).collect::<Vec<u16>>());
+}
+
+#[test]
+fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
+    if !netns::enter("under_noise_the_node_processes_fly_what_formation_plan_computes") {
+        return;
+    }
+    let rounds = 6;
+    let truths = run_system(
+        &[
+            "simulation.bearing_noise_deg:=0.1",
+            "bearing_noise_deg:=0.1",
+            "simulation.seed:=3",
+        ],
+        &[],
+        rounds + 1,
+        0.0,
+    );
+    let mut config = PlanConfig::table_a1().unwrap();
+    config.simulation.bearing_noise_deg = 0.1;
+    config.simulation.seed = 3;
+    let mut sim = Simulation::new(config).unwrap();
+    // The truth published when round r + 1 starts is the formation after round r.
+    let plan: Vec<_> = (0..rounds).map(|_| sim.step().unwrap().errors).collect();
+    let mut compared = 0;
+    for t in &truths {
+        let Some(p) = (t.round as usize).checked_sub(2).and_then(|r| plan.get(r)) else {
+            continue;
+        };
+        println!(
+            "after round {}: nodes rms {:.9} max {:.9} m, formation plan rms {:.9} max {:.9} m",
+            t.round - 1,
+            t.rms_position_error,
+            t.max_position_error,
+            p.rms_position_error_m,
+            p.max_position_error_m
+        );
+        assert!(
+            (t.rms_position_error - p.rms_position_error_m).abs() < 1e-6
+                && (t.max_position_error - p.max_position_error_m).abs() < 1e-6,
+            "round {}: nodes {t:?} vs plan {p:?}",
+            t.round - 1
+        );
+        compared += 1;
+    }
+    assert!(
+        compared >= rounds as usize - 1,
+        "rounds compared: {compared} of {truths:?}"
     );
 }

@@ -85,3 +85,90 @@ fn bad_targets_are_refused_and_the_running_plan_kept() {
     ));
     assert_eq!(t.round(), Some(5));
 }
+
+#[test]
+fn world_setpoints_are_the_formation_setpoints_carried_by_the_travel() {
+    use formation_keeping::frames::WorldFrame;
+    let world = WorldFrame {
+        origin_m: [1000.0, -500.0, 30.0],
+        yaw_rad: 30f64.to_radians(),
+        velocity_mps: [5.0, 2.0, 0.5],
+        epoch_s: 100.0,
+    };
+    let mut f = Tracker::new(3, "formation");
+    let mut w = Tracker::in_world(3, world);
+    let goal = target(1, (0.0, 0.0), (3.0, -4.0), 110.0);
+    f.on_target(&goal, 100.0).unwrap();
+    w.on_target(&goal, 100.0).unwrap();
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    for t in [100.0, 103.7, 110.0] {
+        let a = f.setpoint(t, Time::from_secs_f64(t).unwrap()).unwrap();
+        let b = w.setpoint(t, Time::from_secs_f64(t).unwrap()).unwrap();
+        assert_eq!(b.header.frame_id, "world");
+        let dt = t - 100.0;
+        let px = 1000.0 + 5.0 * dt + c * a.position.x - s * a.position.y;
+        let py = -500.0 + 2.0 * dt + s * a.position.x + c * a.position.y;
+        assert!((b.position.x - px).abs() < 1e-9 && (b.position.y - py).abs() < 1e-9);
+        assert!((b.position.z - (30.0 + 0.5 * dt)).abs() < 1e-12);
+        let vx = 5.0 + c * a.velocity.x - s * a.velocity.y;
+        let vy = 2.0 + s * a.velocity.x + c * a.velocity.y;
+        assert!((b.velocity.x - vx).abs() < 1e-12 && (b.velocity.y - vy).abs() < 1e-12);
+        assert!(
+            (b.velocity.z - 0.5).abs() < 1e-12,
+            "the travel is in the velocity"
+        );
+        let ax = c * a.acceleration.x - s * a.acceleration.y;
+        assert!((b.acceleration.x - ax).abs() < 1e-12);
+        let jy = s * a.jerk.x + c * a.jerk.y;
+        assert!((b.jerk.y - jy).abs() < 1e-12);
+        // And back: the fake formation takes world setpoints into its frame.
+        let back = world.position_to_formation(t, [b.position.x, b.position.y, b.position.z]);
+        assert!((back[0] - a.position.x).abs() < 1e-9 && (back[1] - a.position.y).abs() < 1e-9);
+        assert!(back[2].abs() < 1e-9);
+    }
+    let path = w.path(10.0, Time::default()).unwrap();
+    assert_eq!(path.header.frame_id, "world");
+    let last = path.poses.last().unwrap();
+    let end = world.position_to_world(110.0, [3.0, -4.0, 0.0]);
+    assert!((last.pose.position.x - end[0]).abs() < 1e-9);
+}
+
+#[test]
+fn world_frame_parameters_are_checked() {
+    use formation_keeping::config::ParamReader;
+    use formation_keeping::frames::WorldFrame;
+    use formation_keeping::params::{ParamMap, ParamValue};
+    let read = |pairs: &[(&str, ParamValue)]| {
+        let mut m = ParamMap::new();
+        for (k, v) in pairs {
+            m.insert((*k).to_owned(), v.clone());
+        }
+        WorldFrame::from_params(&mut ParamReader::new(&m)).map_err(|e| e.to_string())
+    };
+    assert_eq!(read(&[]), Ok(WorldFrame::default()));
+    let e = read(&[("world.origin_m", ParamValue::DoubleArray(vec![1.0, 2.0]))]).unwrap_err();
+    assert!(
+        e.contains("world.origin_m") && e.contains("three numbers"),
+        "{e}"
+    );
+    let e = read(&[(
+        "world.velocity_mps",
+        ParamValue::DoubleArray(vec![1.0, 0.0, 0.0]),
+    )])
+    .unwrap_err();
+    assert!(
+        e.contains("world.epoch_s"),
+        "a travelling formation needs an epoch: {e}"
+    );
+    let e = read(&[("world.yaw_deg", ParamValue::Double(f64::NAN))]).unwrap_err();
+    assert!(e.contains("world.yaw_deg"), "{e}");
+    let ok = read(&[
+        (
+            "world.velocity_mps",
+            ParamValue::DoubleArray(vec![1.0, 0.0, 0.0]),
+        ),
+        ("world.epoch_s", ParamValue::Double(1.7e9)),
+    ])
+    .unwrap();
+    assert_eq!(ok.velocity_mps, [1.0, 0.0, 0.0]);
+}

@@ -326,6 +326,24 @@ impl Sample for EndpointTarget {
         }
     }
 }
+impl Sample for FormationTruth {
+    fn sample() -> Self {
+        FormationTruth {
+            header: Header::sample(),
+            round: 7,
+            uav_ids: vec![0, 1, 4],
+            true_positions: vec![
+                Point::new(0.0, 0.0, 0.0),
+                Point::new(100.0, 0.0, 0.0),
+                Point::new(-52.1, 91.2, 0.0),
+            ],
+            max_radial_error: 5.0,
+            max_angular_error: 0.002,
+            rms_position_error: 2.9,
+            max_position_error: 5.0,
+        }
+    }
+}
 impl Sample for TrajectorySetpoint {
     fn sample() -> Self {
         TrajectorySetpoint {
@@ -920,6 +938,7 @@ fn mirrors() -> Vec<Mirror> {
         mirror::<PositionFix>(),
         mirror::<EndpointTarget>(),
         mirror::<TrajectorySetpoint>(),
+        mirror::<FormationTruth>(),
     ]
 }
 
@@ -1214,6 +1233,10 @@ fn dds_type_names() {
         (
             TrajectorySetpoint::dds_type_name(),
             "formation_keeping::msg::dds_::TrajectorySetpoint_",
+        ),
+        (
+            FormationTruth::dds_type_name(),
+            "formation_keeping::msg::dds_::FormationTruth_",
         ),
     ];
     assert_eq!(expected.len(), mirrors().len());
@@ -2267,4 +2290,30 @@ fn leader_assignment_covariances_must_be_four_per_transmitter_and_psd() {
     let mut a = LeaderAssignment::sample();
     a.transmitter_covariances.clear();
     assert!(a.validate().is_ok(), "empty means not known");
+}
+
+#[test]
+fn formation_truth_refuses_what_a_truth_cannot_be() {
+    assert_eq!(FormationTruth::sample().validate(), Ok(()));
+    let mut t = FormationTruth::sample();
+    t.true_positions.pop();
+    assert!(matches!(
+        t.validate(),
+        Err(WireError::LengthMismatch { .. })
+    ));
+    let mut t = FormationTruth::sample();
+    t.uav_ids[2] = 1;
+    assert!(t.validate().is_err(), "a UAV listed twice");
+    let mut t = FormationTruth::sample();
+    t.true_positions[1].y = f64::INFINITY;
+    assert!(
+        matches!(t.validate(), Err(WireError::NonFinite { field, .. }) if field == "true_positions[1].y")
+    );
+    let mut t = FormationTruth::sample();
+    t.rms_position_error = -1.0;
+    assert!(t.validate().is_err());
+    let mut t = FormationTruth::sample();
+    t.uav_ids = vec![0; 1_000_000];
+    t.true_positions = vec![Point::default(); 1_000_000];
+    assert!(matches!(t.validate(), Err(WireError::TooLong { .. })));
 }

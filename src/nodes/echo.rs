@@ -6,8 +6,8 @@ use crate::ros::dds::create_context;
 use crate::ros::qos;
 use crate::ros_args::{discovery_from_env, domain_id_from_env, Discovery};
 use crate::wire::{
-    BearingMeasurement, EndpointTarget, LeaderAssignment, Path, PositionFix, TrajectorySetpoint,
-    WireType,
+    BearingMeasurement, EndpointTarget, FormationTruth, LeaderAssignment, Path, PositionFix,
+    TrajectorySetpoint, WireType,
 };
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
@@ -39,6 +39,7 @@ pub const KNOWN_TYPES: &[&str] = &[
     "formation_keeping/msg/EndpointTarget",
     "formation_keeping/msg/TrajectorySetpoint",
     "nav_msgs/msg/Path",
+    "formation_keeping/msg/FormationTruth",
 ];
 
 /// The type and QoS of one of our topics, from its name.
@@ -51,6 +52,7 @@ pub fn topic_type(topic: &str) -> Option<(&'static str, QosProfile)> {
         (_, "target") => (KNOWN_TYPES[3], qos::TARGET),
         (_, "setpoint") => (KNOWN_TYPES[4], qos::SETPOINT),
         (_, "planned_path") => (KNOWN_TYPES[5], qos::PLANNED_PATH),
+        ("/formation/truth", _) => (KNOWN_TYPES[6], qos::TRUTH),
         _ => return None,
     })
 }
@@ -145,6 +147,9 @@ pub async fn echo(
             echo_typed::<TrajectorySetpoint>(topic, &q, count, timeout, out).await
         }
         "nav_msgs/msg/Path" => echo_typed::<Path>(topic, &q, count, timeout, out).await,
+        "formation_keeping/msg/FormationTruth" => {
+            echo_typed::<FormationTruth>(topic, &q, count, timeout, out).await
+        }
         other => Err(EchoError::UnknownTopic(
             format!("{topic} of type {other}"),
             KNOWN_TYPES.join(", "),

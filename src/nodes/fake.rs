@@ -9,16 +9,20 @@
 //! here: to make bearings and to score.
 
 use crate::config::PlanConfig;
+use crate::frames::WorldFrame;
 use crate::geometry::{wrap_angle_rad, Formation, UavId};
-use crate::simulation::{formation_errors, FormationErrors};
+use crate::simulation::{draw_rng, formation_errors, Draw, FormationErrors};
 use crate::wire::{
-    Bearing, BearingMeasurement, Header, LeaderAssignment, PositionFix, Time, TrajectorySetpoint,
+    Bearing, BearingMeasurement, FormationTruth, Header, LeaderAssignment, Point, PositionFix,
+    Time, TrajectorySetpoint,
 };
 use nalgebra::Vector2;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha12Rng;
+use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use std::collections::BTreeMap;
+
+/// Rounds for which a measurement waits for its fix.
+pub const MEASUREMENTS_KEPT_ROUNDS: u32 = 8;
 
 /// A simulated formation.
 pub struct FakeFormation {
@@ -32,6 +36,8 @@ pub struct FakeFormation {
     sigma_rad: f64,
     seed: u64,
     frame_id: String,
+    /// Where the formation frame is, for setpoints published in `world`.
+    world: WorldFrame,
 }
 
 impl FakeFormation {
@@ -58,7 +64,15 @@ impl FakeFormation {
             sigma_rad: config.simulation.bearing_noise_deg.to_radians(),
             seed: config.simulation.seed,
             frame_id: frame_id.to_owned(),
+            world: WorldFrame::default(),
         })
+    }
+
+    /// Setpoints in the `world` frame are taken back into the formation frame
+    /// with `world` (the same `world.*` parameters as the trajectory nodes).
+    pub fn with_world(mut self, world: WorldFrame) -> Self {
+        self.world = world;
+        self
     }
 
     /// The formation flown.
@@ -86,18 +100,41 @@ impl FakeFormation {
         formation_errors(&self.formation, &positions)
     }
 
+    /// The ground truth as a message: every UAV's true position and the errors.
+    pub fn truth(&self, round: u32, now_s: f64) -> FormationTruth {
+        let e = self.errors();
+        FormationTruth {
+            header: Header {
+                stamp: Time::from_secs_f64(now_s).unwrap_or_default(),
+                frame_id: self.frame_id.clone(),
+            },
+            round,
+            uav_ids: self.truth_m.keys().copied().collect(),
+            true_positions: self.truth_m.values().map(|&p| Point::from(p)).collect(),
+            max_radial_error: e.max_radial_error_m,
+            max_angular_error: e.max_angular_error_deg.to_radians(),
+            rms_position_error: e.rms_position_error_m,
+            max_position_error: e.max_position_error_m,
+        }
+    }
+
     /// The bearings every receiver of `a` measures now (true positions, a random
     /// heading per receiver and round, Gaussian noise).
     pub fn measure(&mut self, a: &LeaderAssignment, now_s: f64) -> Vec<BearingMeasurement> {
         let mut out = Vec::with_capacity(a.plans.len());
+        // Fixes of rounds long past will not come: keep the memory bounded.
+        let oldest = a.round.saturating_sub(MEASUREMENTS_KEPT_ROUNDS);
+        self.measured_at.retain(|&(_, r), _| r >= oldest);
         for plan in &a.plans {
             let Some(&me) = self.truth_m.get(&plan.receiver_id) else {
                 continue;
             };
-            let mut rng = ChaCha12Rng::seed_from_u64(
-                self.seed ^ ((a.round as u64) << 20) ^ plan.receiver_id as u64,
-            );
-            let heading: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+            // The same streams as `formation plan` (simulation::draw_rng), so a run
+            // of the nodes replays the offline plan on the same seed.
+            let round = a.round as usize;
+            let heading: f64 = draw_rng(self.seed, round, plan.receiver_id, Draw::Heading)
+                .random_range(-std::f64::consts::PI..std::f64::consts::PI);
+            let mut rng = draw_rng(self.seed, round, plan.receiver_id, Draw::BearingNoise);
             let bearings = plan
                 .transmitter_ids
                 .iter()
@@ -146,6 +183,16 @@ impl FakeFormation {
         if !(sp.position.x.is_finite() && sp.position.y.is_finite()) {
             return;
         }
+        let position = match sp.header.frame_id.as_str() {
+            "world" => {
+                let p = self.world.position_to_formation(
+                    sp.header.stamp.as_secs_f64(),
+                    [sp.position.x, sp.position.y, sp.position.z],
+                );
+                Vector2::new(p[0], p[1])
+            }
+            _ => Vector2::new(sp.position.x, sp.position.y),
+        };
         let (Some(e), Some(truth)) = (
             self.offset_m.get(&sp.uav_id).copied(),
             self.truth_m.get_mut(&sp.uav_id),
@@ -161,6 +208,6 @@ impl FakeFormation {
         {
             return;
         }
-        *truth = Vector2::new(sp.position.x, sp.position.y) - e;
+        *truth = position - e;
     }
 }

@@ -2,12 +2,15 @@
 //! positions (the configured formation, Table A1 by default), publishes every
 //! receiver's bearings when a round's assignment arrives, and moves each UAV as
 //! its flight controller would when it tracks its setpoints (see
-//! [`crate::nodes::fake`]). Logs the formation error every round.
+//! [`crate::nodes::fake`]). Logs the formation error every round and publishes
+//! the ground truth (true positions and errors) on `/formation/truth`.
 //!
 //! Subscribes `/formation/leaders`, `/formation/fixes` and every `/fyNN/setpoint`;
-//! publishes every `/fyNN/bearings`.
+//! publishes every `/fyNN/bearings` and `/formation/truth` (`FormationTruth`,
+//! reliable, transient local): at start (round 0) and when each round starts.
 
-use crate::config::{ConfigError, PlanConfig};
+use crate::config::{ConfigError, ParamReader, PlanConfig};
+use crate::frames::WorldFrame;
 use crate::nodes::fake::FakeFormation;
 use crate::nodes::leader_node::uav_topic;
 use crate::nodes::trajectory_node::now_s;
@@ -16,7 +19,9 @@ use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
 use crate::simulation::FormationErrors;
-use crate::wire::{BearingMeasurement, LeaderAssignment, PositionFix, TrajectorySetpoint};
+use crate::wire::{
+    BearingMeasurement, FormationTruth, LeaderAssignment, PositionFix, TrajectorySetpoint,
+};
 use crate::UavId;
 use futures::stream::{select_all, BoxStream};
 use futures::StreamExt;
@@ -52,10 +57,15 @@ pub async fn run_until(
 ) -> Result<(), StartError> {
     let config = PlanConfig::from_params(&setup.args.params)
         .map_err(|e: ConfigError| StartError::Config(e.to_string()))?;
-    let mut fake = FakeFormation::new(&config, "formation").map_err(StartError::Config)?;
+    let world = WorldFrame::from_params(&mut ParamReader::new(&setup.args.params))
+        .map_err(|e| StartError::Config(e.to_string()))?;
+    let mut fake = FakeFormation::new(&config, "formation")
+        .map_err(StartError::Config)?
+        .with_world(world);
     let mut ros = RosNode::start(&setup, &ParamMap::new())?;
     let leaders = ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
     let fixes = ros.subscribe::<PositionFix>("/formation/fixes", &qos::FIXES)?;
+    let truth = ros.publisher::<FormationTruth>("/formation/truth", &qos::TRUTH)?;
     let mut bearing_pubs = BTreeMap::new();
     let mut setpoint_subs = Vec::new();
     for uav in fake.uav_ids() {
@@ -90,6 +100,9 @@ pub async fn run_until(
         LogLevel::Info,
         &format!("simulating {} UAVs", fake.uav_ids().len()),
     );
+    if let Err(e) = truth.publish(fake.truth(0, now_s())) {
+        ros.log(LogLevel::Warn, &format!("truth not published: {e:?}"));
+    }
     let mut last_round = BTreeMap::new();
     tokio::pin!(stop);
     loop {
@@ -107,6 +120,9 @@ pub async fn run_until(
                         "round {}: max position error {:.3e} m, rms {:.3e} m",
                         a.round, errors.max_position_error_m, errors.rms_position_error_m
                     ));
+                    if let Err(e) = truth.publish(fake.truth(a.round, now_s())) {
+                        ros.log(LogLevel::Warn, &format!("truth not published: {e:?}"));
+                    }
                     if let Some(tx) = &report {
                         let _ = tx.send(RoundErrors { round: a.round, transmitters: a.transmitter_ids.clone(), errors });
                     }

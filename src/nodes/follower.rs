@@ -1,20 +1,42 @@
-//! The follower node's logic, without DDS: one UAV turns the bearings it measured
-//! in a round into a passive fix (with its covariance and status) and, when the
-//! fix is good, into a Monte Carlo endpoint target.
+//! The follower node's logic, without DDS: one UAV turns the bearings of a round
+//! into a passive fix (with its covariance and status) and, when the fix is good,
+//! into a Monte Carlo endpoint target.
 //!
-//! It uses what the UAV can know: its bearings, the round's assignment (which
-//! transmitters, and where they believe they are), the weights the leader
-//! published, and where it believes it is (its last target, which it flew to).
-//! Time and randomness are arguments.
+//! Two modes:
+//!
+//! - **pooled** (the default, the `cooperative` scheme of `formation plan`): the
+//!   UAV hears every cluster member's bearings of the round (they are broadcast on
+//!   `/fyNN/bearings`) and every member's targets (`/fyNN/target`, the displacement
+//!   each flies), and runs the same [`ClusterEstimator`] as the leader. Its fix is
+//!   its pooled estimate, filtered across rounds; its target is a Monte Carlo draw
+//!   from that estimate's covariance with the same seed stream as `formation plan`,
+//!   so the nodes replay the offline plan. A round is pooled when every receiver
+//!   of the assignment has reported, or `pool_timeout_s` after the UAV's own
+//!   bearings arrived (lossy links), with what has arrived.
+//! - **own** (`pooled: false`): the UAV fixes itself from its own bearings alone,
+//!   the transmitters weighted by the covariances the leader publishes, fused
+//!   with its previous estimate.
+//!
+//! It uses what the UAV can know: bearings, the round's assignment (which
+//! transmitters, and where they are believed to be), the weights the leader
+//! published, and the displacements the UAVs flew. Time and randomness are
+//! arguments.
 
-use crate::fix::{solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter};
+use crate::cooperative::{ClusterEstimator, EstimatorConfig, ReceiverBearings};
+use crate::fix::{solve, Bearing, Fix, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{Cluster, UavId};
 use crate::monte_carlo::{endpoint_target, SampleSource, TargetProblem};
+use crate::simulation::{derive_seed, Draw};
 use crate::wire::{
     self, BearingMeasurement, EndpointTarget, Header, LeaderAssignment, Point, PositionFix, Time,
 };
 use nalgebra::{Matrix2, Vector2};
+use std::collections::{BTreeMap, BTreeSet};
 use thiserror::Error;
+
+/// Rounds ahead of the current assignment whose bearings or targets are kept;
+/// anything further ahead is refused (memory stays bounded).
+pub const ROUNDS_AHEAD_KEPT: u32 = 4;
 
 /// Combines two independent Gaussian estimates of one position by their
 /// information; falls back to the second when either covariance is singular.
@@ -39,7 +61,7 @@ pub enum FollowerError {
     /// The message breaks the wire contract (NaN, lengths, duplicates, ...).
     #[error("invalid message: {0}")]
     Invalid(String),
-    /// Bearings meant for another UAV.
+    /// Bearings meant for another UAV (own mode).
     #[error("bearings for FY{got:02} received by FY{expected:02}")]
     WrongReceiver {
         /// This UAV.
@@ -47,6 +69,9 @@ pub enum FollowerError {
         /// The message's.
         got: UavId,
     },
+    /// A UAV that is not in this UAV's cluster.
+    #[error("FY{0:02} is not in this UAV's cluster")]
+    UnknownUav(UavId),
     /// A round already answered or older than the current assignment.
     #[error("round {got} is stale (current round {current})")]
     StaleRound {
@@ -55,9 +80,36 @@ pub enum FollowerError {
         /// The message's.
         got: u32,
     },
+    /// A round too far ahead of the current one to be believed.
+    #[error("round {got} is too far ahead of round {current} (at most {ROUNDS_AHEAD_KEPT} kept)")]
+    FarFuture {
+        /// Current round.
+        current: u32,
+        /// The message's.
+        got: u32,
+    },
+    /// The same receiver's bearings twice in one round.
+    #[error("FY{uav:02} already sent bearings for round {round}")]
+    Duplicate {
+        /// The receiver.
+        uav: UavId,
+        /// The round.
+        round: u32,
+    },
     /// No assignment of that round has arrived (yet): kept until it does.
     #[error("no assignment of round {0} yet")]
     NoAssignment(u32),
+    /// Kept until the other receivers of the round have reported.
+    #[error("round {round}: waiting for {missing} more receivers")]
+    Waiting {
+        /// The round.
+        round: u32,
+        /// Receivers not heard yet.
+        missing: usize,
+    },
+    /// The pooled estimator refused a displacement or a round.
+    #[error("pooled estimator: {0}")]
+    Estimator(String),
 }
 
 /// Parameters of the follower's computation.
@@ -75,10 +127,38 @@ pub struct FollowerSettings {
     pub constraint_probability: f64,
     /// Monte Carlo samples.
     pub samples: usize,
-    /// Seed of the Monte Carlo draws (mixed with the round).
+    /// Seed of the Monte Carlo draws (the same streams as `formation plan`).
     pub seed: u64,
     /// Frame of the published points.
     pub frame_id: String,
+    /// Pool the cluster's bearings (see the module docs); `false` fixes alone.
+    pub pooled: bool,
+    /// Seconds to wait for the other receivers after the own bearings arrived.
+    pub pool_timeout_s: f64,
+    /// Prior of the pooled estimator about the slots, metres (1-sigma).
+    pub initial_stddev_m: f64,
+    /// Rounds the pooled estimator solves exactly.
+    pub window_rounds: usize,
+}
+
+impl FollowerSettings {
+    /// Defaults for `uav_id` (the CUMCM coefficients, pooled).
+    pub fn new(uav_id: UavId) -> Self {
+        Self {
+            uav_id,
+            trajectory_duration_s: 5.0,
+            k1: 0.5,
+            k2: 1.0,
+            constraint_probability: 0.9,
+            samples: 1000,
+            seed: 0,
+            frame_id: "formation".into(),
+            pooled: true,
+            pool_timeout_s: 0.25,
+            initial_stddev_m: 10.0,
+            window_rounds: 64,
+        }
+    }
 }
 
 /// What one round's bearings produced.
@@ -90,18 +170,36 @@ pub struct FollowerOutput {
     pub target: Option<EndpointTarget>,
 }
 
+/// The pooled estimator and the bookkeeping that keeps bearings and motion in
+/// the order they happened.
+#[derive(Debug, Clone)]
+struct Pool {
+    estimator: ClusterEstimator,
+    /// Last round added to the estimator (0 before the first).
+    pooled_round: u32,
+    /// Displacements of rounds not pooled yet, applied after their bearings.
+    pending_moves: BTreeMap<(u32, UavId), Vector2<f64>>,
+    /// (UAV, round) of every displacement taken, so echoes count once.
+    applied: BTreeSet<(UavId, u32)>,
+}
+
 /// One UAV's follower state.
 #[derive(Debug, Clone)]
 pub struct Follower {
     settings: FollowerSettings,
+    cluster: Cluster,
     slot_m: Vector2<f64>,
     believed_m: Vector2<f64>,
     /// Covariance of the believed position, once a fix has been taken (motion is
     /// exact, so flying keeps it).
     believed_cov_m2: Option<Matrix2<f64>>,
     assignment: Option<LeaderAssignment>,
-    pending: Option<BearingMeasurement>,
+    /// Bearings of rounds not answered yet, per round and receiver.
+    inbox: BTreeMap<u32, BTreeMap<UavId, BearingMeasurement>>,
+    /// When the first bearings of a waiting round arrived.
+    first_arrived_s: Option<(u32, f64)>,
     last_answered: Option<u32>,
+    pool: Option<Pool>,
 }
 
 impl Follower {
@@ -119,20 +217,54 @@ impl Follower {
                 settings.uav_id
             ));
         }
+        if !(settings.pool_timeout_s.is_finite() && settings.pool_timeout_s >= 0.0) {
+            return Err(format!(
+                "pool_timeout_s = {} is out of range: allowed [0, inf)",
+                settings.pool_timeout_s
+            ));
+        }
+        // Checks the estimator's parameters now rather than at the first round.
+        ClusterEstimator::new(
+            cluster,
+            EstimatorConfig {
+                initial_stddev_m: settings.initial_stddev_m,
+                window_rounds: settings.window_rounds,
+                ..EstimatorConfig::default()
+            },
+        )
+        .map_err(|e| e.to_string())?;
         Ok(Self {
-            settings,
             slot_m: slot.position_m,
             believed_m: slot.position_m,
+            cluster: cluster.clone(),
+            settings,
             believed_cov_m2: None,
             assignment: None,
-            pending: None,
+            inbox: BTreeMap::new(),
+            first_arrived_s: None,
             last_answered: None,
+            pool: None,
         })
     }
 
     /// Where the UAV believes it is.
     pub fn believed_m(&self) -> Vector2<f64> {
         self.believed_m
+    }
+
+    /// Every member of the cluster (the pooled mode subscribes their topics).
+    pub fn cluster_ids(&self) -> Vec<UavId> {
+        self.cluster.members().map(|s| s.id).collect()
+    }
+
+    /// Whether the cluster's bearings are pooled.
+    pub fn is_pooled(&self) -> bool {
+        self.settings.pooled
+    }
+
+    fn current_round(&self) -> u32 {
+        let a = self.assignment.as_ref().map_or(0, |a| a.round);
+        a.max(self.last_answered.unwrap_or(0))
     }
 
     /// Takes a round's assignment; answers bearings of that round that arrived first.
@@ -144,6 +276,10 @@ impl Follower {
         assignment
             .validate()
             .map_err(|e| FollowerError::Invalid(e.to_string()))?;
+        if assignment.cluster_id != self.cluster.cluster_id {
+            // Another cluster's round: not ours to answer.
+            return Ok(None);
+        }
         if let Some(current) = &self.assignment {
             if assignment.round < current.round {
                 return Err(FollowerError::StaleRound {
@@ -153,60 +289,235 @@ impl Follower {
             }
         }
         self.assignment = Some(assignment);
-        match self.pending.take() {
-            Some(m) => self.on_bearings(m, now_s).map(Some),
-            None => Ok(None),
-        }
+        self.try_answer(now_s, false)
     }
 
-    /// Takes this UAV's bearings of a round.
+    /// Takes a member's bearings of a round (only this UAV's own in own mode).
+    /// Returns the round's output once it can be computed.
     pub fn on_bearings(
         &mut self,
         m: BearingMeasurement,
         now_s: f64,
-    ) -> Result<FollowerOutput, FollowerError> {
+    ) -> Result<Option<FollowerOutput>, FollowerError> {
         m.validate()
             .map_err(|e| FollowerError::Invalid(e.to_string()))?;
-        if m.receiver_id != self.settings.uav_id {
+        let me = self.settings.uav_id;
+        if m.receiver_id != me && !self.settings.pooled {
             return Err(FollowerError::WrongReceiver {
-                expected: self.settings.uav_id,
+                expected: me,
                 got: m.receiver_id,
             });
         }
-        if let Some(last) = self.last_answered {
-            if m.round <= last {
-                return Err(FollowerError::StaleRound {
-                    current: last,
-                    got: m.round,
-                });
-            }
+        if self.cluster.slot(m.receiver_id).is_none() {
+            return Err(FollowerError::UnknownUav(m.receiver_id));
         }
-        let assignment = match &self.assignment {
-            Some(a) if a.round == m.round => a.clone(),
-            Some(a) if a.round > m.round => {
-                return Err(FollowerError::StaleRound {
-                    current: a.round,
-                    got: m.round,
-                })
-            }
-            _ => {
-                let round = m.round;
-                self.pending = Some(m);
-                return Err(FollowerError::NoAssignment(round));
-            }
-        };
-        self.last_answered = Some(m.round);
-        Ok(self.answer(&m, &assignment, now_s))
+        if let Some(b) = m.bearings.iter().find(|b| {
+            b.transmitter_id != wire::Bearing::UNKNOWN_ID
+                && self.cluster.slot(b.transmitter_id).is_none()
+        }) {
+            return Err(FollowerError::UnknownUav(b.transmitter_id));
+        }
+        let current = self.current_round();
+        let answered = self.last_answered.unwrap_or(0);
+        let assigned = self.assignment.as_ref().map_or(0, |a| a.round);
+        if (self.last_answered.is_some() && m.round <= answered) || m.round < assigned {
+            return Err(FollowerError::StaleRound {
+                current,
+                got: m.round,
+            });
+        }
+        if self.assignment.is_some() && m.round > current.saturating_add(ROUNDS_AHEAD_KEPT) {
+            return Err(FollowerError::FarFuture {
+                current,
+                got: m.round,
+            });
+        }
+        let round = m.round;
+        let receiver = m.receiver_id;
+        let slot = self.inbox.entry(round).or_default();
+        if slot.contains_key(&receiver) {
+            return Err(FollowerError::Duplicate {
+                uav: receiver,
+                round,
+            });
+        }
+        slot.insert(receiver, m);
+        // Before any assignment, keep only the newest few rounds.
+        while self.inbox.len() > (ROUNDS_AHEAD_KEPT + 1) as usize {
+            self.inbox.pop_first();
+        }
+        if self.first_arrived_s.is_none_or(|(r, _)| r != round) {
+            self.first_arrived_s = Some((round, now_s));
+        }
+        match &self.assignment {
+            Some(a) if a.round == round => self.try_answer(now_s, false),
+            _ if receiver == me => Err(FollowerError::NoAssignment(round)),
+            _ => Ok(None),
+        }
     }
 
-    fn answer(
+    /// Takes a member's target: the displacement it flies after its bearings of
+    /// that round (pooled mode; ignored in own mode).
+    pub fn on_target(&mut self, t: &EndpointTarget) -> Result<(), FollowerError> {
+        if !self.settings.pooled {
+            return Ok(());
+        }
+        t.validate()
+            .map_err(|e| FollowerError::Invalid(e.to_string()))?;
+        if self.cluster.slot(t.uav_id).is_none() {
+            return Err(FollowerError::UnknownUav(t.uav_id));
+        }
+        if self.cluster.is_anchor(t.uav_id) {
+            return Err(FollowerError::Estimator(format!(
+                "FY{:02} is an anchor and does not move",
+                t.uav_id
+            )));
+        }
+        let current = self.current_round();
+        if t.round > current.saturating_add(ROUNDS_AHEAD_KEPT) {
+            return Err(FollowerError::FarFuture {
+                current,
+                got: t.round,
+            });
+        }
+        let delta = Vector2::new(t.target.x - t.start.x, t.target.y - t.start.y);
+        let pool = self.pool_mut()?;
+        if !pool.applied.insert((t.uav_id, t.round)) {
+            return Ok(());
+        }
+        if t.round <= pool.pooled_round {
+            pool.estimator
+                .apply_motion(t.uav_id, delta)
+                .map_err(|e| FollowerError::Estimator(e.to_string()))
+        } else {
+            *pool
+                .pending_moves
+                .entry((t.round, t.uav_id))
+                .or_insert_with(Vector2::zeros) += delta;
+            Ok(())
+        }
+    }
+
+    /// Answers a waiting round once `pool_timeout_s` has passed since its first
+    /// bearings arrived, with the receivers heard so far.
+    pub fn on_tick(&mut self, now_s: f64) -> Result<Option<FollowerOutput>, FollowerError> {
+        match self.first_arrived_s {
+            Some((round, at)) if now_s - at >= self.settings.pool_timeout_s => {
+                if self.assignment.as_ref().is_some_and(|a| a.round == round) {
+                    self.try_answer(now_s, true)
+                } else {
+                    Ok(None)
+                }
+            }
+            _ => Ok(None),
+        }
+    }
+
+    fn pool_mut(&mut self) -> Result<&mut Pool, FollowerError> {
+        if self.pool.is_none() {
+            let estimator = ClusterEstimator::new(
+                &self.cluster,
+                EstimatorConfig {
+                    initial_stddev_m: self.settings.initial_stddev_m,
+                    window_rounds: self.settings.window_rounds,
+                    ..EstimatorConfig::default()
+                },
+            )
+            .map_err(|e| FollowerError::Estimator(e.to_string()))?;
+            self.pool = Some(Pool {
+                estimator,
+                pooled_round: 0,
+                pending_moves: BTreeMap::new(),
+                applied: BTreeSet::new(),
+            });
+        }
+        self.pool
+            .as_mut()
+            .ok_or_else(|| FollowerError::Estimator("no estimator".into()))
+    }
+
+    /// Answers the assignment's round when its bearings are in: every receiver's
+    /// (pooled), or what has arrived once `timed_out`. In pooled mode a UAV that
+    /// transmits this round pools the others' bearings too, without an answer.
+    fn try_answer(
         &mut self,
+        now_s: f64,
+        timed_out: bool,
+    ) -> Result<Option<FollowerOutput>, FollowerError> {
+        let Some(a) = self.assignment.clone() else {
+            return Ok(None);
+        };
+        let round = a.round;
+        if self.last_answered.is_some_and(|last| round <= last) {
+            return Ok(None);
+        }
+        // Bearings of rounds before the assignment's will never be answered.
+        while self
+            .inbox
+            .first_key_value()
+            .is_some_and(|(&r, _)| r < round)
+        {
+            self.inbox.pop_first();
+        }
+        let me = self.settings.uav_id;
+        let Some(heard) = self.inbox.get(&round) else {
+            return Ok(None);
+        };
+        let receives = a.plans.iter().any(|p| p.receiver_id == me);
+        let own = heard.get(&me).cloned();
+        if receives && own.is_none() {
+            return Ok(None);
+        }
+        if !self.settings.pooled && !receives {
+            return Ok(None);
+        }
+        if self.settings.pooled {
+            let missing = a
+                .plans
+                .iter()
+                .filter(|p| !heard.contains_key(&p.receiver_id))
+                .count();
+            if missing > 0 && !timed_out {
+                return Err(FollowerError::Waiting { round, missing });
+            }
+        }
+        let heard = self.inbox.remove(&round).unwrap_or_default();
+        self.last_answered = Some(round);
+        self.first_arrived_s = None;
+        if self.settings.pooled {
+            // Receivers in the assignment's order, as `formation plan` adds them.
+            let mut ordered: Vec<&BearingMeasurement> = a
+                .plans
+                .iter()
+                .filter_map(|p| heard.get(&p.receiver_id))
+                .collect();
+            for (id, m) in &heard {
+                if !a.plans.iter().any(|p| p.receiver_id == *id) {
+                    ordered.push(m);
+                }
+            }
+            match own {
+                Some(own) => Ok(Some(self.answer_pooled(&own, &ordered, &a, now_s))),
+                None => {
+                    let stddev = ordered.first().map_or(0.0, |m| m.bearing_stddev);
+                    self.pool_round(round, stddev, &ordered).map(|_| None)
+                }
+            }
+        } else {
+            match own {
+                Some(own) => Ok(Some(self.answer(&own, &a, now_s))),
+                None => Ok(None),
+            }
+        }
+    }
+
+    /// The own fix from the own bearings, transmitters weighted by the leader's
+    /// covariances (zero when it sends none).
+    fn own_fix(
+        &self,
         m: &BearingMeasurement,
         a: &LeaderAssignment,
-        now_s: f64,
-    ) -> FollowerOutput {
-        // Transmitters weighted by how well the formation knows where they are
-        // (zero when the leader sends no covariances).
+    ) -> Result<Fix, crate::fix::FixError> {
         let transmitters: Vec<Transmitter> = a
             .transmitter_ids
             .iter()
@@ -236,7 +547,7 @@ impl Follower {
                 bearing_rad: b.bearing,
             })
             .collect();
-        let request = FixRequest {
+        solve(&FixRequest {
             transmitters,
             observation: Observation::Bearings(bearings),
             prior_m: self.believed_m,
@@ -245,22 +556,220 @@ impl Follower {
                 bearing_stddev_rad: m.bearing_stddev,
                 ..FixOptions::default()
             },
-        };
-        let header = Header {
-            stamp: Time::from_secs_f64(now_s).unwrap_or_default(),
-            frame_id: self.settings.frame_id.clone(),
-        };
-        let mut fix = PositionFix {
-            header: header.clone(),
+        })
+    }
+
+    fn blank_fix(&self, round: u32, now_s: f64) -> PositionFix {
+        PositionFix {
+            header: Header {
+                stamp: Time::from_secs_f64(now_s).unwrap_or_default(),
+                frame_id: self.settings.frame_id.clone(),
+            },
             uav_id: self.settings.uav_id,
-            round: m.round,
+            round,
             heading: f64::NAN,
             covariance: [f64::NAN; 4],
             residual_rms: f64::NAN,
             gdop: f64::NAN,
             ..PositionFix::default()
+        }
+    }
+
+    /// The Monte Carlo target from an estimate, with the seed stream of
+    /// `formation plan`.
+    fn target(
+        &self,
+        round: u32,
+        position_m: Vector2<f64>,
+        covariance_m2: Matrix2<f64>,
+        noise_free: bool,
+        a: &LeaderAssignment,
+        now_s: f64,
+    ) -> Result<EndpointTarget, String> {
+        let problem = TargetProblem {
+            // Noise-free the estimate is exact: nothing to sample.
+            source: SampleSource::Gaussian {
+                covariance_m2: if noise_free {
+                    Matrix2::zeros()
+                } else {
+                    covariance_m2
+                },
+            },
+            fix_m: position_m,
+            slot_m: self.slot_m,
+            distance_weight: a.distance_weight,
+            angle_weight: a.angle_weight,
+            k1: self.settings.k1,
+            k2: self.settings.k2,
+            constraint_probability: self.settings.constraint_probability,
         };
-        match solve(&request) {
+        let seed = derive_seed(
+            self.settings.seed,
+            round as usize,
+            self.settings.uav_id,
+            Draw::MonteCarlo,
+        );
+        let samples = if noise_free { 1 } else { self.settings.samples };
+        let t = endpoint_target(&problem, seed, samples).map_err(|e| e.to_string())?;
+        Ok(EndpointTarget {
+            header: Header {
+                stamp: Time::from_secs_f64(now_s).unwrap_or_default(),
+                frame_id: self.settings.frame_id.clone(),
+            },
+            uav_id: self.settings.uav_id,
+            round,
+            start: Point::from(position_m),
+            target: Point::from(t.target_m),
+            arrival_time: Time::from_secs_f64(now_s + self.settings.trajectory_duration_s)
+                .unwrap_or_default(),
+            expected_cost: t.expected_cost,
+            constraint_probability: t.constraint_probability,
+            samples: t.samples as u32,
+        })
+    }
+
+    /// Pools the round's bearings with everything before, then fixes and targets
+    /// this UAV from the pooled estimate.
+    fn answer_pooled(
+        &mut self,
+        own: &BearingMeasurement,
+        heard: &[&BearingMeasurement],
+        a: &LeaderAssignment,
+        now_s: f64,
+    ) -> FollowerOutput {
+        let round = own.round;
+        let me = self.settings.uav_id;
+        let mut fix = self.blank_fix(round, now_s);
+        let own_fix = self.own_fix(own, a);
+        let pooled = self.pool_round(round, own.bearing_stddev, heard);
+        let (position_m, covariance_m2) = match pooled {
+            Ok(estimate) => estimate,
+            Err(e) => {
+                fix.status = PositionFix::STATUS_NOT_CONVERGED;
+                fix.message = e.to_string();
+                return FollowerOutput { fix, target: None };
+            }
+        };
+        fix.status = PositionFix::STATUS_OK;
+        fix.position = Point::from(position_m);
+        fix.covariance = wire::matrix2_to_row_major(&covariance_m2);
+        fix.transmitter_ids = own.bearings.iter().map(|b| b.transmitter_id).collect();
+        match &own_fix {
+            Ok(f) => {
+                fix.heading = f.heading_rad.unwrap_or(f64::NAN);
+                fix.residual_rms = f.rms_residual_rad;
+                fix.gdop = f.gdop;
+                fix.message = format!("pooled {} receivers", heard.len());
+            }
+            Err(e) => {
+                fix.message = format!("pooled {} receivers; own fix: {e}", heard.len());
+            }
+        }
+        self.believed_cov_m2 = Some(covariance_m2);
+        let noise_free = own.bearing_stddev == 0.0;
+        match self.target(round, position_m, covariance_m2, noise_free, a, now_s) {
+            Ok(t) => {
+                self.believed_m = Vector2::new(t.target.x, t.target.y);
+                let delta = self.believed_m - position_m;
+                if let Some(pool) = self.pool.as_mut() {
+                    if pool.applied.insert((me, round)) {
+                        if let Err(e) = pool.estimator.apply_motion(me, delta) {
+                            fix.message = format!("{}; own move: {e}", fix.message);
+                        }
+                    }
+                }
+                FollowerOutput {
+                    fix,
+                    target: Some(t),
+                }
+            }
+            Err(e) => {
+                fix.message = format!("fix ok, no target: {e}");
+                FollowerOutput { fix, target: None }
+            }
+        }
+    }
+
+    /// Adds a round to the pooled estimator, with the motions before and after it
+    /// in order; returns this UAV's estimate.
+    fn pool_round(
+        &mut self,
+        round: u32,
+        bearing_stddev_rad: f64,
+        heard: &[&BearingMeasurement],
+    ) -> Result<(Vector2<f64>, Matrix2<f64>), FollowerError> {
+        let me = self.settings.uav_id;
+        let est_err =
+            |e: crate::cooperative::EstimatorError| FollowerError::Estimator(e.to_string());
+        let cluster = self.cluster.clone();
+        let settings = self.settings.clone();
+        let pool = self.pool_mut()?;
+        if pool.pooled_round == 0 {
+            // The estimator weights bearings by the sensor's stated noise.
+            pool.estimator = ClusterEstimator::new(
+                &cluster,
+                EstimatorConfig {
+                    initial_stddev_m: settings.initial_stddev_m,
+                    bearing_stddev_rad,
+                    window_rounds: settings.window_rounds,
+                    ..EstimatorConfig::default()
+                },
+            )
+            .map_err(est_err)?;
+        }
+        // Moves of earlier rounds whose bearings were never pooled here.
+        let earlier: Vec<(u32, UavId)> = pool
+            .pending_moves
+            .keys()
+            .copied()
+            .filter(|&(r, _)| r < round)
+            .collect();
+        for key in earlier {
+            if let Some(delta) = pool.pending_moves.remove(&key) {
+                pool.estimator.apply_motion(key.1, delta).map_err(est_err)?;
+            }
+        }
+        let bearings: Vec<ReceiverBearings> = heard
+            .iter()
+            .map(|m| ReceiverBearings {
+                receiver: m.receiver_id,
+                bearings: m
+                    .bearings
+                    .iter()
+                    .filter(|b| b.transmitter_id != wire::Bearing::UNKNOWN_ID)
+                    .map(|b| (b.transmitter_id, b.bearing))
+                    .collect(),
+            })
+            .collect();
+        pool.estimator.add_round(&bearings).map_err(est_err)?;
+        pool.pooled_round = round;
+        let estimate = pool.estimator.estimate(me).map_err(est_err)?;
+        // Moves of this round that arrived before its pooling: after it.
+        let now: Vec<(u32, UavId)> = pool
+            .pending_moves
+            .keys()
+            .copied()
+            .filter(|&(r, _)| r <= round)
+            .collect();
+        for key in now {
+            if let Some(delta) = pool.pending_moves.remove(&key) {
+                pool.estimator.apply_motion(key.1, delta).map_err(est_err)?;
+            }
+        }
+        let oldest = round.saturating_sub(2 * ROUNDS_AHEAD_KEPT);
+        pool.applied.retain(|&(_, r)| r >= oldest);
+        Ok(estimate)
+    }
+
+    /// Own mode: the fix from the own bearings, fused with the previous estimate.
+    fn answer(
+        &mut self,
+        m: &BearingMeasurement,
+        a: &LeaderAssignment,
+        now_s: f64,
+    ) -> FollowerOutput {
+        let mut fix = self.blank_fix(m.round, now_s);
+        match self.own_fix(m, a) {
             Err(e) => {
                 fix.status = e.status() as u8;
                 fix.message = e.to_string();
@@ -286,52 +795,12 @@ impl Follower {
                 fix.residual_rms = f.rms_residual_rad;
                 fix.gdop = f.gdop;
                 fix.transmitter_ids = f.transmitter_ids.clone();
-                // Noise-free bearings leave nothing to sample: the target is the
-                // cost optimum of the fix itself (the slot). Otherwise re-solve the
-                // fix with fresh noise and transmitter errors.
-                let problem = TargetProblem {
-                    source: SampleSource::Gaussian {
-                        covariance_m2: if noise_free {
-                            Matrix2::zeros()
-                        } else {
-                            covariance_m2
-                        },
-                    },
-                    fix_m: position_m,
-                    slot_m: self.slot_m,
-                    distance_weight: a.distance_weight,
-                    angle_weight: a.angle_weight,
-                    k1: self.settings.k1,
-                    k2: self.settings.k2,
-                    constraint_probability: self.settings.constraint_probability,
-                };
-                let seed =
-                    self.settings.seed ^ ((m.round as u64) << 16) ^ self.settings.uav_id as u64;
-                let samples = if m.bearing_stddev == 0.0 {
-                    1
-                } else {
-                    self.settings.samples
-                };
-                match endpoint_target(&problem, seed, samples) {
+                match self.target(m.round, position_m, covariance_m2, noise_free, a, now_s) {
                     Ok(t) => {
-                        self.believed_m = t.target_m;
-                        let target = EndpointTarget {
-                            header,
-                            uav_id: self.settings.uav_id,
-                            round: m.round,
-                            start: Point::from(position_m),
-                            target: Point::from(t.target_m),
-                            arrival_time: Time::from_secs_f64(
-                                now_s + self.settings.trajectory_duration_s,
-                            )
-                            .unwrap_or_default(),
-                            expected_cost: t.expected_cost,
-                            constraint_probability: t.constraint_probability,
-                            samples: t.samples as u32,
-                        };
+                        self.believed_m = Vector2::new(t.target.x, t.target.y);
                         FollowerOutput {
                             fix,
-                            target: Some(target),
+                            target: Some(t),
                         }
                     }
                     Err(e) => {

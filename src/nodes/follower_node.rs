@@ -1,14 +1,17 @@
 //! `follower_node`: one UAV's passive fix and Monte Carlo target.
 //!
 //! Subscribes `/formation/leaders` (`LeaderAssignment`, transient local) and
-//! `bearings` (`BearingMeasurement`); publishes `/formation/fixes`
-//! (`PositionFix`, with a status for every round it answers) and `target`
-//! (`EndpointTarget`, transient local). Run it in the UAV's namespace
+//! `bearings` (`BearingMeasurement`), and with `pooled: true` (the default) also
+//! every other cluster member's `/fyNN/bearings` and `/fyNN/target`, to run the
+//! pooled estimator (see [`crate::nodes::follower`]); publishes
+//! `/formation/fixes` (`PositionFix`, with a status for every round it answers)
+//! and `target` (`EndpointTarget`, transient local). Run it in the UAV's namespace
 //! (`-r __ns:=/fy03 -p uav_id:=3`); the formation comes from the shared
 //! parameters (`formation.*`, `target.*`; the CUMCM Table A1 circle by default).
 
 use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
 use crate::nodes::follower::{Follower, FollowerError, FollowerSettings};
+use crate::nodes::leader_node::{uav_inputs, uav_topic, UavInput};
 use crate::nodes::trajectory_node::now_s;
 use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
@@ -17,6 +20,7 @@ use crate::ros_args::LogLevel;
 use crate::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment, PositionFix};
 use crate::UavId;
 use futures::StreamExt;
+use std::time::Duration;
 
 /// The node's own validated parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,22 +33,36 @@ pub struct FollowerParams {
     pub seed: u64,
     /// Frame of published points.
     pub frame_id: String,
+    /// Pool the cluster's bearings (the cooperative scheme) or fix alone.
+    pub pooled: bool,
+    /// Seconds to wait for the other receivers' bearings of a round.
+    pub pool_timeout_s: f64,
 }
 
 impl FollowerParams {
-    /// Reads and validates the parameters.
-    pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
+    /// Reads and validates the parameters; `seed` defaults to `default_seed`
+    /// (the plan's `simulation.seed`, so the nodes replay `formation plan`).
+    pub fn from_params(map: &ParamMap, default_seed: u64) -> Result<Self, ConfigError> {
         let mut r = ParamReader::new(map);
         let uav_id = r.uav_id()?;
         let trajectory_duration_s = r.double("trajectory_duration_s", 5.0, 0.1, 600.0)?;
-        let seed = r.integer("seed", 0, 0, i64::MAX)? as u64;
+        let seed = r.integer(
+            "seed",
+            default_seed.min(i64::MAX as u64) as i64,
+            0,
+            i64::MAX,
+        )? as u64;
         let frame_id = r.choice("frame_id", "formation", &["formation"])?;
+        let pooled = r.boolean("pooled", true)?;
+        let pool_timeout_s = r.double("pool_timeout_s", 0.25, 0.0, 60.0)?;
         r.finish_sharing(PACKAGE_PARAMETERS)?;
         Ok(Self {
             uav_id,
             trajectory_duration_s,
             seed,
             frame_id,
+            pooled,
+            pool_timeout_s,
         })
     }
 
@@ -60,6 +78,11 @@ impl FollowerParams {
             ParamValue::Integer(self.seed.min(i64::MAX as u64) as i64),
         );
         m.insert("frame_id".into(), ParamValue::String(self.frame_id.clone()));
+        m.insert("pooled".into(), ParamValue::Bool(self.pooled));
+        m.insert(
+            "pool_timeout_s".into(),
+            ParamValue::Double(self.pool_timeout_s),
+        );
         m.insert("target.k1".into(), ParamValue::Double(plan.target.k1));
         m.insert("target.k2".into(), ParamValue::Double(plan.target.k2));
         m.insert(
@@ -75,11 +98,11 @@ pub fn follower_from_params(
     map: &ParamMap,
 ) -> Result<(FollowerParams, PlanConfig, Follower), StartError> {
     let config = |e: ConfigError| StartError::Config(e.to_string());
-    let params = FollowerParams::from_params(map).map_err(config)?;
     let mut shared = map.clone();
     // The follower has no use for a plan's own starting positions.
     shared.retain(|k, _| !k.starts_with("formation.initial_"));
     let plan = PlanConfig::from_params(&shared).map_err(config)?;
+    let params = FollowerParams::from_params(map, plan.simulation.seed).map_err(config)?;
     let formation = plan.formation.build().map_err(config)?;
     let cluster = formation.cluster_of(params.uav_id).ok_or_else(|| {
         StartError::Config(format!(
@@ -96,6 +119,10 @@ pub fn follower_from_params(
         samples: plan.target.samples,
         seed: params.seed,
         frame_id: params.frame_id.clone(),
+        pooled: params.pooled,
+        pool_timeout_s: params.pool_timeout_s,
+        initial_stddev_m: plan.estimator.initial_stddev_m,
+        window_rounds: plan.estimator.window_rounds,
     };
     let follower = Follower::new(settings, cluster).map_err(StartError::Config)?;
     Ok((params, plan, follower))
@@ -114,17 +141,43 @@ pub async fn run_until(
     let (params, plan, mut follower) = follower_from_params(&setup.args.params)?;
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
     let leaders = ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
-    let bearings = ros.subscribe::<BearingMeasurement>("bearings", &qos::BEARINGS)?;
+    // Its own bearings first, then (pooled) every other member's bearings and
+    // targets (the centre and the reference are anchors and never publish
+    // targets, which costs nothing).
+    let mut shared_subs = vec![ros.subscribe::<BearingMeasurement>("bearings", &qos::BEARINGS)?];
+    let mut target_subs = Vec::new();
+    if follower.is_pooled() {
+        for uav in follower.cluster_ids() {
+            if uav == params.uav_id {
+                continue;
+            }
+            shared_subs.push(
+                ros.subscribe::<BearingMeasurement>(&uav_topic(uav, "bearings"), &qos::BEARINGS)?,
+            );
+            target_subs
+                .push(ros.subscribe::<EndpointTarget>(&uav_topic(uav, "target"), &qos::TARGET)?);
+        }
+    }
     let fixes = ros.publisher::<PositionFix>("/formation/fixes", &qos::FIXES)?;
     let targets = ros.publisher::<EndpointTarget>("target", &qos::TARGET)?;
     ros.spin()?;
     ros.log(
         LogLevel::Info,
-        &format!("following as FY{:02}", params.uav_id),
+        &format!(
+            "following as FY{:02} ({})",
+            params.uav_id,
+            if params.pooled {
+                "pooling the cluster's bearings"
+            } else {
+                "own bearings only"
+            }
+        ),
     );
 
     let mut leader_stream = Box::pin(leaders.async_stream());
-    let mut bearing_stream = Box::pin(bearings.async_stream());
+    let mut inputs = uav_inputs(&shared_subs, &target_subs);
+    let mut tick = tokio::time::interval(Duration::from_millis(TICK_MS));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(stop);
     let mut refused = 0u64;
     loop {
@@ -135,11 +188,12 @@ pub async fn run_until(
                 Some(Err(e)) => Err(Refusal::Decode(format!("{e:?}"))),
                 None => break,
             },
-            received = bearing_stream.next() => match received {
-                Some(Ok((m, _))) => follower.on_bearings(m, now_s()).map(Some).map_err(Refusal::Logic),
-                Some(Err(e)) => Err(Refusal::Decode(format!("{e:?}"))),
-                None => break,
+            Some(input) = inputs.next() => match input {
+                UavInput::Bearings(Ok(m)) => follower.on_bearings(m, now_s()).map_err(Refusal::Logic),
+                UavInput::Target(Ok(t)) => follower.on_target(&t).map(|()| None).map_err(Refusal::Logic),
+                UavInput::Bearings(Err(e)) | UavInput::Target(Err(e)) => Err(Refusal::Decode(e)),
             },
+            _ = tick.tick() => follower.on_tick(now_s()).map_err(Refusal::Logic),
         };
         match outcome {
             Ok(Some(out)) => {
@@ -165,6 +219,9 @@ pub async fn run_until(
                     &format!("bearings of round {round} kept until its assignment arrives"),
                 );
             }
+            Err(Refusal::Logic(e @ FollowerError::Waiting { .. })) => {
+                ros.log(LogLevel::Debug, &e.to_string());
+            }
             Err(reason) => {
                 refused += 1;
                 ros.log(
@@ -177,6 +234,9 @@ pub async fn run_until(
     ros.log(LogLevel::Info, "shutting down");
     Ok(())
 }
+
+/// How often a round waiting for other receivers is checked for its timeout.
+const TICK_MS: u64 = 20;
 
 /// Why a received message was not used.
 #[derive(Debug)]

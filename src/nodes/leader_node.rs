@@ -13,8 +13,9 @@ use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
 use crate::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment};
-use futures::stream::{select_all, BoxStream};
+use futures::stream::{select_all, BoxStream, SelectAll};
 use futures::StreamExt;
+use ros2_client::Subscription;
 use std::time::Duration;
 
 /// The node's own parameters.
@@ -45,9 +46,35 @@ pub fn uav_topic(uav: u16, name: &str) -> String {
     format!("/fy{uav:02}/{name}")
 }
 
-enum Input {
+/// A message from one of the UAVs' topics (decoding errors as text).
+pub enum UavInput {
+    /// From a `bearings` topic.
     Bearings(Result<BearingMeasurement, String>),
+    /// From a `target` topic.
     Target(Result<EndpointTarget, String>),
+}
+
+/// One stream of every bearings and target subscription, as they arrive.
+pub fn uav_inputs<'a>(
+    bearings: &'a [Subscription<BearingMeasurement>],
+    targets: &'a [Subscription<EndpointTarget>],
+) -> SelectAll<BoxStream<'a, UavInput>> {
+    let mut streams: Vec<BoxStream<'a, UavInput>> = Vec::new();
+    for s in bearings {
+        streams.push(
+            s.async_stream()
+                .map(|r| UavInput::Bearings(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+                .boxed(),
+        );
+    }
+    for s in targets {
+        streams.push(
+            s.async_stream()
+                .map(|r| UavInput::Target(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+                .boxed(),
+        );
+    }
+    select_all(streams)
 }
 
 /// Runs the node until Ctrl-C or SIGTERM.
@@ -85,22 +112,7 @@ pub async fn run_until(
         target_subs.push(ros.subscribe::<EndpointTarget>(&uav_topic(uav, "target"), &qos::TARGET)?);
     }
     ros.spin()?;
-    let mut streams: Vec<BoxStream<'_, Input>> = Vec::new();
-    for s in &bearing_subs {
-        streams.push(
-            s.async_stream()
-                .map(|r| Input::Bearings(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
-                .boxed(),
-        );
-    }
-    for s in &target_subs {
-        streams.push(
-            s.async_stream()
-                .map(|r| Input::Target(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
-                .boxed(),
-        );
-    }
-    let mut inputs = select_all(streams);
+    let mut inputs = uav_inputs(&bearing_subs, &target_subs);
     ros.log(
         LogLevel::Info,
         &format!(
@@ -132,9 +144,9 @@ pub async fn run_until(
             },
             Some(input) = inputs.next() => {
                 let outcome = match input {
-                    Input::Bearings(Ok(m)) => leader.on_bearings(&m).map_err(|e| e.to_string()),
-                    Input::Target(Ok(t)) => leader.on_target(&t).map_err(|e| e.to_string()),
-                    Input::Bearings(Err(e)) | Input::Target(Err(e)) => Err(format!("undecodable: {e}")),
+                    UavInput::Bearings(Ok(m)) => leader.on_bearings(&m).map_err(|e| e.to_string()),
+                    UavInput::Target(Ok(t)) => leader.on_target(&t).map_err(|e| e.to_string()),
+                    UavInput::Bearings(Err(e)) | UavInput::Target(Err(e)) => Err(format!("undecodable: {e}")),
                 };
                 if let Err(reason) = outcome {
                     refused += 1;

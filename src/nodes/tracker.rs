@@ -7,6 +7,7 @@
 //! the moment of the switch, so neither jumps. Time is an argument (seconds on the
 //! ROS clock), never read here.
 
+use crate::frames::WorldFrame;
 use crate::trajectory::{plan_from_state, Trajectory, TrajectoryRequest};
 use crate::wire::{
     EndpointTarget, Header, Path, Point, Pose, PoseStamped, Time, TrajectorySetpoint, Vector3,
@@ -68,20 +69,41 @@ struct Running {
 pub struct Tracker {
     uav_id: UavId,
     frame_id: String,
+    /// Where the formation frame is, when `frame_id` is `world`.
+    world: Option<WorldFrame>,
     running: Option<Running>,
     /// Where the UAV is held when no plan has been received yet.
     hold_m: Option<[f64; 2]>,
 }
 
 impl Tracker {
-    /// A tracker for `uav_id` whose setpoints carry `frame_id`.
+    /// A tracker for `uav_id` whose setpoints are in the formation frame and
+    /// carry `frame_id`.
     pub fn new(uav_id: UavId, frame_id: &str) -> Self {
         Self {
             uav_id,
             frame_id: frame_id.to_owned(),
+            world: None,
             running: None,
             hold_m: None,
         }
+    }
+
+    /// A tracker whose setpoints and paths are in the world frame `world`
+    /// (`frame_id` `world`); targets still come in the formation frame.
+    pub fn in_world(uav_id: UavId, world: WorldFrame) -> Self {
+        Self {
+            world: Some(world),
+            ..Self::new(uav_id, "world")
+        }
+    }
+
+    fn position_out(&self, t_s: f64, x: f64, y: f64) -> Point {
+        let p = match &self.world {
+            Some(w) => w.position_to_world(t_s, [x, y, 0.0]),
+            None => [x, y, 0.0],
+        };
+        Point::new(p[0], p[1], p[2])
     }
 
     /// The round of the plan being flown.
@@ -148,7 +170,16 @@ impl Tracker {
     pub fn setpoint(&self, now_s: f64, stamp: Time) -> Option<TrajectorySetpoint> {
         let r = self.running.as_ref()?;
         let s = r.trajectory.state_at(now_s);
-        let v2 = |v: &[f64]| Vector3::new(v[0], v[1], 0.0);
+        let v3 = |v: [f64; 3]| Vector3::new(v[0], v[1], v[2]);
+        let d = |v: &[f64]| [v[0], v[1], 0.0];
+        let (velocity, acceleration, jerk) = match &self.world {
+            Some(w) => (
+                w.velocity_to_world(d(&s.velocity_mps)),
+                w.derivative_to_world(d(&s.acceleration_mps2)),
+                w.derivative_to_world(d(&s.jerk_mps3)),
+            ),
+            None => (d(&s.velocity_mps), d(&s.acceleration_mps2), d(&s.jerk_mps3)),
+        };
         Some(TrajectorySetpoint {
             header: Header {
                 stamp,
@@ -156,10 +187,10 @@ impl Tracker {
             },
             uav_id: self.uav_id,
             round: r.round,
-            position: Point::new(s.position_m[0], s.position_m[1], 0.0),
-            velocity: v2(&s.velocity_mps),
-            acceleration: v2(&s.acceleration_mps2),
-            jerk: v2(&s.jerk_mps3),
+            position: self.position_out(now_s, s.position_m[0], s.position_m[1]),
+            velocity: v3(velocity),
+            acceleration: v3(acceleration),
+            jerk: v3(jerk),
         })
     }
 
@@ -181,7 +212,7 @@ impl Tracker {
                         frame_id: self.frame_id.clone(),
                     },
                     pose: Pose {
-                        position: Point::new(s.position_m[0], s.position_m[1], 0.0),
+                        position: self.position_out(s.t_s, s.position_m[0], s.position_m[1]),
                         ..Pose::default()
                     },
                 })

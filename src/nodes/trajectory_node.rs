@@ -8,6 +8,7 @@
 //! namespace (`-r __ns:=/fy03`).
 
 use crate::config::{ConfigError, ParamReader, PACKAGE_PARAMETERS};
+use crate::frames::{WorldFrame, FRAMES};
 use crate::nodes::tracker::Tracker;
 use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
@@ -25,8 +26,10 @@ pub struct TrajectoryParams {
     pub uav_id: UavId,
     /// Setpoint stream rate, Hz.
     pub setpoint_rate_hz: f64,
-    /// Frame of the setpoints.
+    /// Frame of the setpoints: `formation` or `world`.
     pub frame_id: String,
+    /// Where the formation frame is in the world (used when `frame_id` is `world`).
+    pub world: WorldFrame,
 }
 
 impl TrajectoryParams {
@@ -35,12 +38,14 @@ impl TrajectoryParams {
         let mut r = ParamReader::new(map);
         let uav_id = r.uav_id()?;
         let setpoint_rate_hz = r.double("setpoint_rate_hz", 50.0, 0.1, 1000.0)?;
-        let frame_id = r.choice("frame_id", "formation", &["formation"])?;
+        let frame_id = r.choice("frame_id", "formation", FRAMES)?;
+        let world = WorldFrame::from_params(&mut r)?;
         r.finish_sharing(PACKAGE_PARAMETERS)?;
         Ok(Self {
             uav_id,
             setpoint_rate_hz,
             frame_id,
+            world,
         })
     }
 
@@ -53,6 +58,20 @@ impl TrajectoryParams {
             ParamValue::Double(self.setpoint_rate_hz),
         );
         m.insert("frame_id".into(), ParamValue::String(self.frame_id.clone()));
+        let w = &self.world;
+        m.insert(
+            "world.origin_m".into(),
+            ParamValue::DoubleArray(w.origin_m.to_vec()),
+        );
+        m.insert(
+            "world.yaw_deg".into(),
+            ParamValue::Double(w.yaw_rad.to_degrees()),
+        );
+        m.insert(
+            "world.velocity_mps".into(),
+            ParamValue::DoubleArray(w.velocity_mps.to_vec()),
+        );
+        m.insert("world.epoch_s".into(), ParamValue::Double(w.epoch_s));
         m
     }
 }
@@ -95,7 +114,11 @@ pub async fn run_until(
         ),
     );
 
-    let mut tracker = Tracker::new(params.uav_id, &params.frame_id);
+    let mut tracker = if params.frame_id == "world" {
+        Tracker::in_world(params.uav_id, params.world)
+    } else {
+        Tracker::new(params.uav_id, &params.frame_id)
+    };
     let mut target_stream = Box::pin(targets.async_stream());
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / params.setpoint_rate_hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);

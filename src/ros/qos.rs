@@ -46,3 +46,7 @@ pub const SETPOINT: QosProfile = QosProfile::publisher_default()
 /// `/fyNN/planned_path`: reliable, transient local, keep last 1 — RViz opened
 /// later still draws the current plan.
 pub const PLANNED_PATH: QosProfile = reliable(Durability::TransientLocal, 1);
+
+/// `/formation/truth` (fake formation only): reliable, transient local, keep
+/// last 1 — a test or plot that joins late sees the latest state at once.
+pub const TRUTH: QosProfile = reliable(Durability::TransientLocal, 1);

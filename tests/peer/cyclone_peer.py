@@ -208,6 +208,19 @@ class TrajectorySetpoint(IdlStruct, typename="formation_keeping::msg::dds_::Traj
     jerk: Vector3
 
 
+@final
+@dataclass
+class FormationTruth(IdlStruct, typename="formation_keeping::msg::dds_::FormationTruth_"):
+    header: Header
+    round: uint32
+    uav_ids: sequence[uint16]
+    true_positions: sequence[Point]
+    max_radial_error: float64
+    max_angular_error: float64
+    rms_position_error: float64
+    max_position_error: float64
+
+
 TYPES = {
     "formation_keeping/msg/BearingMeasurement": BearingMeasurement,
     "formation_keeping/msg/LeaderAssignment": LeaderAssignment,
@@ -215,6 +228,7 @@ TYPES = {
     "formation_keeping/msg/EndpointTarget": EndpointTarget,
     "formation_keeping/msg/TrajectorySetpoint": TrajectorySetpoint,
     "nav_msgs/msg/Path": Path,
+    "formation_keeping/msg/FormationTruth": FormationTruth,
 }
 
 # ---------------------------------------------------------------------------
@@ -228,6 +242,7 @@ TOPIC_QOS = {
     "target": (True, True, 1),
     "setpoint": (False, False, 5),
     "planned_path": (True, True, 1),
+    "truth": (True, True, 1),
 }
 
 
