@@ -14,3 +14,8 @@ geometry_msgs/Vector3 velocity
 geometry_msgs/Vector3 acceleration
 # Jerk, m/s^3.
 geometry_msgs/Vector3 jerk
+# Whether the plan arrives at the predefined time or later, within the speed and
+# acceleration limits (trajectory_node's limits.* parameters).
+uint8 status
+uint8 STATUS_ON_TIME=0
+uint8 STATUS_STRETCHED=1

@@ -320,6 +320,8 @@ pub struct PlanOverrides {
     pub noise_deg: Option<f64>,
     /// `--seed`.
     pub seed: Option<u64>,
+    /// `--drop`.
+    pub drop_probability: Option<f64>,
     /// `--scheme`.
     pub scheme: Option<String>,
     /// `--formation`: `cumcm` (Table A1), `cone` (the CUMCM cone, 10 % deviations) or
@@ -398,6 +400,12 @@ pub fn plan_config(
     }
     if let Some(seed) = o.seed {
         map.insert("simulation.seed".into(), integer("--seed", seed)?);
+    }
+    if let Some(p) = o.drop_probability {
+        map.insert(
+            "simulation.bearing_drop_probability".into(),
+            ParamValue::Double(p),
+        );
     }
     if let Some(s) = &o.scheme {
         map.insert("simulation.scheme".into(), ParamValue::String(s.clone()));

@@ -327,6 +327,9 @@ pub struct SimulationConfig {
     pub seed: u64,
     /// Scheme name.
     pub scheme: String,
+    /// Probability that a receiver's bearings of a round are lost (lossy link):
+    /// nobody hears them, and that receiver does not move that round.
+    pub bearing_drop_probability: f64,
 }
 
 /// Everything `formation plan` needs.
@@ -369,6 +372,7 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
     "simulation.bearing_noise_deg",
     "simulation.seed",
     "simulation.scheme",
+    "simulation.bearing_drop_probability",
     "uav_id",
     "setpoint_rate_hz",
     "frame_id",
@@ -383,6 +387,10 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
     "world.yaw_deg",
     "world.velocity_mps",
     "world.epoch_s",
+    "limits.max_speed_mps",
+    "limits.max_acceleration_mps2",
+    "limits.policy",
+    "limits.max_stretch",
 ];
 
 /// The schemes `formation plan` can run: `cooperative` (pooled estimation with
@@ -465,6 +473,12 @@ impl PlanConfig {
             bearing_noise_deg: r.double("simulation.bearing_noise_deg", 0.0, 0.0, 10.0)?,
             seed: r.integer("simulation.seed", 0, 0, i64::MAX)? as u64,
             scheme: r.choice("simulation.scheme", "cooperative", SCHEMES)?,
+            bearing_drop_probability: r.double(
+                "simulation.bearing_drop_probability",
+                0.0,
+                0.0,
+                0.9,
+            )?,
         };
         // Node parameters (uav_id, rates, ...) may share the file: they are known.
         r.finish_sharing(PACKAGE_PARAMETERS)?;

@@ -198,6 +198,8 @@ pub enum Draw {
     BearingNoise = 2,
     /// The Monte Carlo target's samples.
     MonteCarlo = 3,
+    /// Whether a receiver's bearings of a round are lost.
+    Drop = 4,
 }
 
 impl Simulation {
@@ -328,9 +330,15 @@ impl Simulation {
                 .map_err(|e| self.assignment_error(&cluster, e))?;
             objective += assignment.objective;
             transmitters.extend(assignment.transmitter_ids.iter().copied());
-            // Every receiver hears every transmitter of the round.
+            // Every receiver hears every transmitter of the round, but on a lossy
+            // link a receiver's bearings may be lost: nobody pools them and that
+            // receiver does not move this round.
             let mut round_bearings = Vec::with_capacity(assignment.plans.len());
-            for plan in &assignment.plans {
+            for plan in assignment
+                .plans
+                .iter()
+                .filter(|p| !bearings_dropped(&self.config, round, p.receiver_id))
+            {
                 let k = member_index(&members, plan.receiver_id, &cluster)?;
                 let heard: Vec<UavId> = assignment.transmitter_ids.clone();
                 let bearings = self.measure(ci, &cluster, k, &heard, plan.receiver_id)?;
@@ -382,9 +390,11 @@ impl Simulation {
                     own_fixes.push((rb.receiver, rb.bearings.iter().map(|b| b.0).collect(), fix));
                 }
             }
-            self.estimators[ci]
-                .add_round(&round_bearings)
-                .map_err(estimator_error)?;
+            if !round_bearings.is_empty() {
+                self.estimators[ci]
+                    .add_round(&round_bearings)
+                    .map_err(estimator_error)?;
+            }
             // Move every receiver to its target.
             for (receiver, heard, own) in own_fixes {
                 let k = member_index(&members, receiver, &cluster)?;
@@ -779,6 +789,13 @@ fn splitmix64(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// Whether receiver `uav`'s bearings of `round` are lost, for the configured
+/// drop probability (the fake formation node draws the same).
+pub fn bearings_dropped(config: &PlanConfig, round: usize, uav: UavId) -> bool {
+    let p = config.simulation.bearing_drop_probability;
+    p > 0.0 && draw_rng(config.simulation.seed, round, uav, Draw::Drop).random::<f64>() < p
 }
 
 /// The generator of one draw (see [`derive_seed`]); the fake formation node uses

@@ -411,6 +411,14 @@ pub struct TrajectorySetpoint {
     pub velocity: Vector3,
     pub acceleration: Vector3,
     pub jerk: Vector3,
+    pub status: u8,
+}
+
+impl TrajectorySetpoint {
+    /// The plan arrives at the predefined time.
+    pub const STATUS_ON_TIME: u8 = 0;
+    /// The plan was stretched in time to stay within the limits.
+    pub const STATUS_STRETCHED: u8 = 1;
 }
 
 /// `formation_keeping/FormationTruth`: the fake formation's ground truth.
@@ -495,6 +503,11 @@ fields: [
     "velocity": "geometry_msgs/Vector3",
     "acceleration": "geometry_msgs/Vector3",
     "jerk": "geometry_msgs/Vector3",
+    "status": "uint8",
+],
+constants: [
+    "STATUS_ON_TIME" = ConstValue::UInt8(TrajectorySetpoint::STATUS_ON_TIME),
+    "STATUS_STRETCHED" = ConstValue::UInt8(TrajectorySetpoint::STATUS_STRETCHED),
 ]);
 impl_wire_type!(FormationTruth, PACKAGE, "FormationTruth",
 fields: [
@@ -1173,7 +1186,15 @@ impl TrajectorySetpoint {
         check_point(&self.position, "position")?;
         check_vector3(&self.velocity, "velocity")?;
         check_vector3(&self.acceleration, "acceleration")?;
-        check_vector3(&self.jerk, "jerk")
+        check_vector3(&self.jerk, "jerk")?;
+        if self.status > Self::STATUS_STRETCHED {
+            return Err(WireError::OutOfRange {
+                field: "status".to_owned(),
+                value: self.status.to_string(),
+                expected: "STATUS_ON_TIME (0) or STATUS_STRETCHED (1)".to_owned(),
+            });
+        }
+        Ok(())
     }
 }
 

@@ -394,6 +394,7 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
         velocity: Vector3::new(-1.0, 2.0, -3.0),
         acceleration: Vector3::new(0.1, 0.2, 0.3),
         jerk: Vector3::new(-7.0e-3, 8.0e3, 9.0),
+        status: TrajectorySetpoint::STATUS_STRETCHED,
     };
     let path = Path {
         header: header(15, 8, "formation"),

@@ -22,7 +22,8 @@ fn config(noise_deg: f64, seed: u64) -> PlanConfig {
     config
 }
 
-/// The nodes' logic; the errors of the true positions after each round.
+/// The nodes' logic; the errors of the true positions after each round. Rounds
+/// whose bearings are partly lost are pooled on the followers' timeout.
 fn run_nodes(config: &PlanConfig, rounds: u32, pooled: bool) -> Vec<FormationErrors> {
     let noise_rad = config.simulation.bearing_noise_deg.to_radians();
     let mut leader = Leader::new(config.clone(), noise_rad, "formation").unwrap();
@@ -65,7 +66,24 @@ fn run_nodes(config: &PlanConfig, rounds: u32, pooled: bool) -> Vec<FormationErr
                     }
                 }
             }
-            assert_eq!(outputs.len(), a.plans.len(), "every receiver answered");
+            // Lost bearings: the followers pool what arrived once they time out.
+            for f in followers.values_mut() {
+                if let Ok(Some(out)) = f.on_tick(now + 1.0) {
+                    outputs.push(out);
+                }
+            }
+            let heard = a
+                .plans
+                .iter()
+                .filter(|p| {
+                    !formation_keeping::simulation::bearings_dropped(
+                        config,
+                        a.round as usize,
+                        p.receiver_id,
+                    )
+                })
+                .count();
+            assert_eq!(outputs.len(), heard, "every receiver heard answered");
             for out in outputs {
                 fake.on_fix(&out.fix);
                 let t = out.target.expect("a target");
@@ -141,4 +159,27 @@ fn followers_fixing_alone_still_converge_under_noise() {
     let pooled_rms = pooled.last().unwrap().rms_position_error_m;
     println!("after 12 rounds at 0.1 deg: own fixes rms {own_rms:.4} m, pooled {pooled_rms:.4} m");
     assert!(own_rms < 0.5, "own fixes still converge: {own_rms}");
+}
+
+#[test]
+fn with_30_percent_of_the_bearings_lost_the_nodes_still_replay_formation_plan() {
+    let mut config = config(0.1, 1);
+    config.simulation.bearing_drop_probability = 0.3;
+    let nodes = run_nodes(&config, 20, true);
+    let plan = run_plan(&config, 20);
+    for (n, p) in nodes.iter().zip(&plan) {
+        assert!((n.rms_position_error_m - p.rms_position_error_m).abs() < 1e-9);
+    }
+    let lossless = run_plan(&self::config(0.1, 1), 20);
+    let rms = |v: &[FormationErrors], r: usize| v[r - 1].rms_position_error_m;
+    println!(
+        "0.1 deg, seed 1, rms after rounds 5/10/20: lossless {:.3} {:.3} {:.3} m, 30 % lost {:.3} {:.3} {:.3} m",
+        rms(&lossless, 5),
+        rms(&lossless, 10),
+        rms(&lossless, 20),
+        rms(&nodes, 5),
+        rms(&nodes, 10),
+        rms(&nodes, 20)
+    );
+    assert!(rms(&nodes, 20) < 0.3, "still converges: {:?}", nodes.last());
 }

@@ -22,6 +22,9 @@ use std::time::Duration;
 
 const DOMAIN: u16 = 27;
 
+/// One system at a time: 20 processes each are enough for 2 cores.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn spawn(exe: &str, args: &[String]) -> Child {
     Command::new(exe)
         .args(args)
@@ -55,10 +58,20 @@ fn run_system(
     for id in 1..=9u16 {
         let ns = format!("__ns:=/fy{id:02}");
         let uav = format!("uav_id:={id}");
-        // Each UAV arrives well within the 1.5 s round.
+        // Each UAV arrives well within the 1.5 s round; nothing is lost here, so
+        // a follower may wait long for a slow peer's bearings on a loaded machine.
         children.push(spawn(
             env!("CARGO_BIN_EXE_follower_node"),
-            &ros(&["-r", &ns, "-p", &uav, "-p", "trajectory_duration_s:=0.8"]),
+            &ros(&[
+                "-r",
+                &ns,
+                "-p",
+                &uav,
+                "-p",
+                "trajectory_duration_s:=0.8",
+                "-p",
+                "pool_timeout_s:=0.6",
+            ]),
         ));
         let mut own = vec!["-r", &ns, "-p", &uav, "-p", "setpoint_rate_hz:=50.0"];
         for p in trajectory_extra {
@@ -124,6 +137,8 @@ fn run_system(
 
 #[test]
 fn separate_node_processes_converge_like_formation_plan() {
+    // Held while the test runs in its namespace (a child process).
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !netns::enter("separate_node_processes_converge_like_formation_plan") {
         return;
     }
@@ -164,6 +179,7 @@ fn separate_node_processes_converge_like_formation_plan() {
 
 #[test]
 fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !netns::enter("under_noise_the_node_processes_fly_what_formation_plan_computes") {
         return;
     }

@@ -172,3 +172,87 @@ fn world_frame_parameters_are_checked() {
     .unwrap();
     assert_eq!(ok.velocity_mps, [1.0, 0.0, 0.0]);
 }
+
+fn limited(policy: formation_keeping::nodes::tracker::LimitPolicy) -> Tracker {
+    use formation_keeping::nodes::tracker::SetpointLimits;
+    use formation_keeping::trajectory::Limits;
+    Tracker::new(3, "formation").with_limits(SetpointLimits {
+        limits: Limits {
+            max_speed_mps: 2.0,
+            max_acceleration_mps2: 1.0,
+        },
+        policy,
+        max_stretch: 4.0,
+    })
+}
+
+#[test]
+fn a_target_beyond_the_limits_is_stretched_to_the_earliest_arrival_within_them() {
+    use formation_keeping::nodes::tracker::LimitPolicy;
+    use formation_keeping::wire::TrajectorySetpoint;
+    // 10 m in 3 s, rest to rest: a quintic peaks at 1.875 d/T = 6.25 m/s and
+    // 5.77 d/T^2 = 6.4 m/s^2. Within 2 m/s and 1 m/s^2 it needs
+    // T = max(1.875 * 10 / 2, sqrt(5.7735 * 10 / 1)) = max(9.375, 7.598) = 9.375 s
+    // (at most 4 x 3 s = 12 s allowed).
+    let mut t = limited(LimitPolicy::Stretch);
+    t.on_target(&target(1, (0.0, 0.0), (10.0, 0.0), 103.0), 100.0)
+        .unwrap();
+    let arrival = t.arrival_s().unwrap();
+    println!("stretched arrival {:.6} s after the start", arrival - 100.0);
+    assert!((arrival - 109.375).abs() < 1e-3, "{arrival}");
+    let end = t.setpoint(arrival, Time::default()).unwrap();
+    assert!(
+        (end.position.x - 10.0).abs() < 1e-9,
+        "it still reaches the target"
+    );
+    assert_eq!(end.status, TrajectorySetpoint::STATUS_STRETCHED);
+    let mut peak = 0.0f64;
+    let mut k = 0.0;
+    while k <= 9.4 {
+        let s = t.setpoint(100.0 + k, Time::default()).unwrap();
+        peak = peak.max(s.velocity.x.hypot(s.velocity.y));
+        k += 0.001;
+    }
+    assert!(
+        peak <= 2.0 + 1e-9 && peak > 1.99,
+        "speed peaks at the limit: {peak}"
+    );
+    // A target within the limits is flown on time.
+    let mut t = limited(LimitPolicy::Stretch);
+    t.on_target(&target(1, (0.0, 0.0), (1.0, 0.0), 110.0), 100.0)
+        .unwrap();
+    assert_eq!(t.arrival_s(), Some(110.0));
+    assert_eq!(
+        t.setpoint(101.0, Time::default()).unwrap().status,
+        TrajectorySetpoint::STATUS_ON_TIME
+    );
+}
+
+#[test]
+fn a_target_beyond_the_limits_is_refused_when_asked_or_beyond_the_largest_stretch() {
+    use formation_keeping::nodes::tracker::LimitPolicy;
+    let mut t = limited(LimitPolicy::Refuse);
+    t.on_target(&target(1, (0.0, 0.0), (1.0, 0.0), 110.0), 100.0)
+        .unwrap();
+    let e = t
+        .on_target(&target(2, (1.0, 0.0), (11.0, 0.0), 102.0), 101.0)
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            TrackerError::BeyondLimits {
+                quantity: "speed",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert_eq!(t.round(), Some(1), "the running plan is kept");
+    // Stretching by at most 4x cannot fit 100 m in 8 s within 2 m/s.
+    let mut t = limited(LimitPolicy::Stretch);
+    let e = t
+        .on_target(&target(1, (0.0, 0.0), (100.0, 0.0), 102.0), 100.0)
+        .unwrap_err();
+    assert!(e.to_string().contains("even stretched"), "{e}");
+    assert!(t.round().is_none());
+}

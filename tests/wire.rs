@@ -354,6 +354,7 @@ impl Sample for TrajectorySetpoint {
             velocity: Vector3::new(0.5, -0.1, 0.0),
             acceleration: Vector3::new(0.01, 0.0, 0.0),
             jerk: Vector3::new(-0.001, 0.0, 0.0),
+            status: TrajectorySetpoint::STATUS_STRETCHED,
         }
     }
 }

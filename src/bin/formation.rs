@@ -100,6 +100,9 @@ enum Command {
         /// Seed of every random draw.
         #[arg(long, value_name = "K")]
         seed: Option<u64>,
+        /// Probability that a receiver's bearings of a round are lost (lossy link).
+        #[arg(long = "drop", value_name = "P")]
+        drop_probability: Option<f64>,
         /// Scheme: cooperative (pooled estimation, the default) or paper.
         #[arg(long, value_name = "NAME")]
         scheme: Option<String>,
@@ -195,6 +198,7 @@ fn main() -> ExitCode {
             rounds,
             noise_deg,
             seed,
+            drop_probability,
             scheme,
             formation,
             clusters,
@@ -211,6 +215,7 @@ fn main() -> ExitCode {
                 rounds,
                 noise_deg,
                 seed,
+                drop_probability,
                 scheme,
                 formation,
                 clusters,

@@ -11,7 +11,7 @@
 use crate::config::PlanConfig;
 use crate::frames::WorldFrame;
 use crate::geometry::{wrap_angle_rad, Formation, UavId};
-use crate::simulation::{draw_rng, formation_errors, Draw, FormationErrors};
+use crate::simulation::{bearings_dropped, draw_rng, formation_errors, Draw, FormationErrors};
 use crate::wire::{
     Bearing, BearingMeasurement, FormationTruth, Header, LeaderAssignment, Point, PositionFix,
     Time, TrajectorySetpoint,
@@ -35,6 +35,7 @@ pub struct FakeFormation {
     measured_at: BTreeMap<(UavId, u32), Vector2<f64>>,
     sigma_rad: f64,
     seed: u64,
+    config: PlanConfig,
     frame_id: String,
     /// Where the formation frame is, for setpoints published in `world`.
     world: WorldFrame,
@@ -63,6 +64,7 @@ impl FakeFormation {
             measured_at: BTreeMap::new(),
             sigma_rad: config.simulation.bearing_noise_deg.to_radians(),
             seed: config.simulation.seed,
+            config: config.clone(),
             frame_id: frame_id.to_owned(),
             world: WorldFrame::default(),
         })
@@ -129,6 +131,10 @@ impl FakeFormation {
             let Some(&me) = self.truth_m.get(&plan.receiver_id) else {
                 continue;
             };
+            // A lossy link: the same draw as `formation plan`.
+            if bearings_dropped(&self.config, a.round as usize, plan.receiver_id) {
+                continue;
+            }
             // The same streams as `formation plan` (simulation::draw_rng), so a run
             // of the nodes replays the offline plan on the same seed.
             let round = a.round as usize;

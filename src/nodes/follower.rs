@@ -465,10 +465,9 @@ impl Follower {
         };
         let receives = a.plans.iter().any(|p| p.receiver_id == me);
         let own = heard.get(&me).cloned();
-        if receives && own.is_none() {
-            return Ok(None);
-        }
-        if !self.settings.pooled && !receives {
+        // Without its own bearings a UAV does not move this round; pooled, it
+        // still pools the others' once the wait is over.
+        if own.is_none() && (!self.settings.pooled || (receives && !timed_out)) {
             return Ok(None);
         }
         if self.settings.pooled {

@@ -181,35 +181,55 @@ pub async fn run_until(
     tokio::pin!(stop);
     let mut refused = 0u64;
     loop {
+        let mut received_s = 0.0;
         let outcome = tokio::select! {
             _ = &mut stop => break,
             received = leader_stream.next() => match received {
-                Some(Ok((a, _))) => follower.on_assignment(a, now_s()).map_err(Refusal::Logic),
+                Some(Ok((a, _))) => {
+                    received_s = now_s();
+                    follower.on_assignment(a, received_s).map_err(Refusal::Logic)
+                }
                 Some(Err(e)) => Err(Refusal::Decode(format!("{e:?}"))),
                 None => break,
             },
             Some(input) = inputs.next() => match input {
-                UavInput::Bearings(Ok(m)) => follower.on_bearings(m, now_s()).map_err(Refusal::Logic),
+                UavInput::Bearings(Ok(m)) => {
+                    received_s = now_s();
+                    follower.on_bearings(m, received_s).map_err(Refusal::Logic)
+                }
                 UavInput::Target(Ok(t)) => follower.on_target(&t).map(|()| None).map_err(Refusal::Logic),
                 UavInput::Bearings(Err(e)) | UavInput::Target(Err(e)) => Err(Refusal::Decode(e)),
             },
-            _ = tick.tick() => follower.on_tick(now_s()).map_err(Refusal::Logic),
+            _ = tick.tick() => {
+                received_s = now_s();
+                follower.on_tick(received_s).map_err(Refusal::Logic)
+            }
         };
         match outcome {
             Ok(Some(out)) => {
+                ros.log(
+                    LogLevel::Debug,
+                    &format!(
+                        "round {}: answered in {:.3} ms (pooled fix and {} Monte Carlo samples)",
+                        out.fix.round,
+                        (now_s() - received_s) * 1e3,
+                        out.target.as_ref().map_or(0, |t| t.samples)
+                    ),
+                );
                 if out.fix.status != PositionFix::STATUS_OK {
                     ros.log(
                         LogLevel::Warn,
                         &format!("round {}: no fix: {}", out.fix.round, out.fix.message),
                     );
                 }
-                if let Err(e) = fixes.publish(out.fix) {
-                    ros.log(LogLevel::Warn, &format!("fix not published: {e:?}"));
-                }
+                // The target first: the trajectory node waits for it.
                 if let Some(t) = out.target {
                     if let Err(e) = targets.publish(t) {
                         ros.log(LogLevel::Warn, &format!("target not published: {e:?}"));
                     }
+                }
+                if let Err(e) = fixes.publish(out.fix) {
+                    ros.log(LogLevel::Warn, &format!("fix not published: {e:?}"));
                 }
             }
             Ok(None) => {}

@@ -8,7 +8,7 @@
 //! ROS clock), never read here.
 
 use crate::frames::WorldFrame;
-use crate::trajectory::{plan_from_state, Trajectory, TrajectoryRequest};
+use crate::trajectory::{plan_from_state, LimitReport, Limits, Trajectory, TrajectoryRequest};
 use crate::wire::{
     EndpointTarget, Header, Path, Point, Pose, PoseStamped, Time, TrajectorySetpoint, Vector3,
 };
@@ -55,13 +55,58 @@ pub enum TrackerError {
     /// The planner refused.
     #[error("planning failed: {0}")]
     Plan(String),
+    /// The target cannot be reached within the speed and acceleration limits:
+    /// at the predefined time (policy `refuse`) or even stretched by the largest
+    /// allowed factor (policy `stretch`).
+    #[error(
+        "target refused: {quantity} {worst:.3} exceeds its limit {limit:.3} \
+         (arrival {arrival_s:.3} s, {policy})"
+    )]
+    BeyondLimits {
+        /// `speed` (m/s) or `acceleration` (m/s^2).
+        quantity: &'static str,
+        /// The worst value of the plan at the latest arrival tried.
+        worst: f64,
+        /// The limit.
+        limit: f64,
+        /// The latest arrival tried, seconds.
+        arrival_s: f64,
+        /// What was tried.
+        policy: &'static str,
+    },
 }
+
+/// What to do with a target that the limits do not allow at its arrival time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LimitPolicy {
+    /// Arrive later: the earliest arrival within the limits, up to
+    /// `max_stretch` times the predefined duration.
+    Stretch,
+    /// Refuse the target and keep flying the running plan.
+    Refuse,
+}
+
+/// Speed and acceleration limits of a UAV's setpoints.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetpointLimits {
+    /// The limits.
+    pub limits: Limits,
+    /// What to do when a target breaks them.
+    pub policy: LimitPolicy,
+    /// Largest factor a duration may be stretched by.
+    pub max_stretch: f64,
+}
+
+/// Bisection steps when stretching: the arrival is found to 2^-40 of the range.
+const STRETCH_BISECTIONS: usize = 40;
 
 /// The plan being flown.
 #[derive(Debug, Clone)]
 struct Running {
     trajectory: Trajectory,
     round: u32,
+    /// The setpoints' status (on time or stretched).
+    status: u8,
 }
 
 /// Turns targets into plans and plans into setpoints, for one UAV.
@@ -74,6 +119,7 @@ pub struct Tracker {
     running: Option<Running>,
     /// Where the UAV is held when no plan has been received yet.
     hold_m: Option<[f64; 2]>,
+    limits: Option<SetpointLimits>,
 }
 
 impl Tracker {
@@ -86,7 +132,20 @@ impl Tracker {
             world: None,
             running: None,
             hold_m: None,
+            limits: None,
         }
+    }
+
+    /// Enforces `limits` on every new plan.
+    pub fn with_limits(mut self, limits: SetpointLimits) -> Self {
+        self.limits = Some(limits);
+        self
+    }
+
+    /// The arrival time of the running plan (later than the target's when it
+    /// was stretched).
+    pub fn arrival_s(&self) -> Option<f64> {
+        self.running.as_ref().map(|r| r.trajectory.arrival_time_s())
     }
 
     /// A tracker whose setpoints and paths are in the world frame `world`
@@ -147,20 +206,60 @@ impl Tracker {
             }
             None => (vec![0.0, 0.0], vec![0.0, 0.0]),
         };
-        let request = TrajectoryRequest {
-            times_s: vec![now_s, arrival_s],
-            waypoints_m: vec![
-                vec![target.start.x, target.start.y],
-                vec![target.target.x, target.target.y],
-            ],
-            start_velocity_mps: velocity,
-            end_velocity_mps: vec![0.0, 0.0],
+        let plan_to = |arrival: f64| {
+            let request = TrajectoryRequest {
+                times_s: vec![now_s, arrival],
+                waypoints_m: vec![
+                    vec![target.start.x, target.start.y],
+                    vec![target.target.x, target.target.y],
+                ],
+                start_velocity_mps: velocity.clone(),
+                end_velocity_mps: vec![0.0, 0.0],
+            };
+            plan_from_state(&request, &acceleration).map_err(|e| TrackerError::Plan(e.to_string()))
         };
-        let trajectory = plan_from_state(&request, &acceleration)
-            .map_err(|e| TrackerError::Plan(e.to_string()))?;
+        let trajectory = plan_to(arrival_s)?;
+        let (trajectory, status) = match self.limits {
+            None => (trajectory, TrajectorySetpoint::STATUS_ON_TIME),
+            Some(l) => {
+                let report = trajectory.check_limits(&l.limits);
+                if report.is_within() {
+                    (trajectory, TrajectorySetpoint::STATUS_ON_TIME)
+                } else if l.policy == LimitPolicy::Refuse {
+                    return Err(beyond(&report, arrival_s, "refused at the predefined time"));
+                } else {
+                    // The earliest arrival within the limits, by bisection between
+                    // the predefined time (too early) and the longest stretch.
+                    let duration = arrival_s - now_s;
+                    let latest = now_s + duration * l.max_stretch;
+                    let longest = plan_to(latest)?;
+                    let report = longest.check_limits(&l.limits);
+                    if !report.is_within() {
+                        return Err(beyond(
+                            &report,
+                            latest,
+                            "not within the limits even stretched",
+                        ));
+                    }
+                    let (mut early, mut late, mut best) = (arrival_s, latest, longest);
+                    for _ in 0..STRETCH_BISECTIONS {
+                        let mid = 0.5 * (early + late);
+                        let t = plan_to(mid)?;
+                        if t.check_limits(&l.limits).is_within() {
+                            late = mid;
+                            best = t;
+                        } else {
+                            early = mid;
+                        }
+                    }
+                    (best, TrajectorySetpoint::STATUS_STRETCHED)
+                }
+            }
+        };
         self.running = Some(Running {
             trajectory,
             round: target.round,
+            status,
         });
         self.hold_m = Some([target.target.x, target.target.y]);
         Ok(())
@@ -191,6 +290,7 @@ impl Tracker {
             velocity: v3(velocity),
             acceleration: v3(acceleration),
             jerk: v3(jerk),
+            status: r.status,
         })
     }
 
@@ -218,5 +318,20 @@ impl Tracker {
                 })
                 .collect(),
         })
+    }
+}
+
+fn beyond(report: &LimitReport, arrival_s: f64, policy: &'static str) -> TrackerError {
+    let (quantity, check) = if report.speed.is_within() {
+        ("acceleration", report.acceleration)
+    } else {
+        ("speed", report.speed)
+    };
+    TrackerError::BeyondLimits {
+        quantity,
+        worst: check.worst.value,
+        limit: check.limit,
+        arrival_s,
+        policy,
     }
 }

@@ -9,11 +9,12 @@
 
 use crate::config::{ConfigError, ParamReader, PACKAGE_PARAMETERS};
 use crate::frames::{WorldFrame, FRAMES};
-use crate::nodes::tracker::Tracker;
+use crate::nodes::tracker::{LimitPolicy, SetpointLimits, Tracker};
 use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
+use crate::trajectory::Limits;
 use crate::wire::{EndpointTarget, Path, Time, TrajectorySetpoint};
 use crate::UavId;
 use futures::StreamExt;
@@ -30,6 +31,8 @@ pub struct TrajectoryParams {
     pub frame_id: String,
     /// Where the formation frame is in the world (used when `frame_id` is `world`).
     pub world: WorldFrame,
+    /// Speed and acceleration limits (`None`: not enforced).
+    pub limits: Option<SetpointLimits>,
 }
 
 impl TrajectoryParams {
@@ -40,12 +43,33 @@ impl TrajectoryParams {
         let setpoint_rate_hz = r.double("setpoint_rate_hz", 50.0, 0.1, 1000.0)?;
         let frame_id = r.choice("frame_id", "formation", FRAMES)?;
         let world = WorldFrame::from_params(&mut r)?;
+        // 0 leaves a limit off; both off (the default) enforces none.
+        let max_speed_mps = r.double("limits.max_speed_mps", 0.0, 0.0, 1000.0)?;
+        let max_acceleration_mps2 = r.double("limits.max_acceleration_mps2", 0.0, 0.0, 1000.0)?;
+        let policy = match r
+            .choice("limits.policy", "stretch", &["stretch", "refuse"])?
+            .as_str()
+        {
+            "refuse" => LimitPolicy::Refuse,
+            _ => LimitPolicy::Stretch,
+        };
+        let max_stretch = r.double("limits.max_stretch", 4.0, 1.0, 100.0)?;
+        let off = |v: f64| if v == 0.0 { f64::INFINITY } else { v };
+        let limits = (max_speed_mps > 0.0 || max_acceleration_mps2 > 0.0).then(|| SetpointLimits {
+            limits: Limits {
+                max_speed_mps: off(max_speed_mps),
+                max_acceleration_mps2: off(max_acceleration_mps2),
+            },
+            policy,
+            max_stretch,
+        });
         r.finish_sharing(PACKAGE_PARAMETERS)?;
         Ok(Self {
             uav_id,
             setpoint_rate_hz,
             frame_id,
             world,
+            limits,
         })
     }
 
@@ -72,6 +96,30 @@ impl TrajectoryParams {
             ParamValue::DoubleArray(w.velocity_mps.to_vec()),
         );
         m.insert("world.epoch_s".into(), ParamValue::Double(w.epoch_s));
+        let l = self.limits;
+        let shown = |v: f64| if v.is_finite() { v } else { 0.0 };
+        m.insert(
+            "limits.max_speed_mps".into(),
+            ParamValue::Double(l.map_or(0.0, |l| shown(l.limits.max_speed_mps))),
+        );
+        m.insert(
+            "limits.max_acceleration_mps2".into(),
+            ParamValue::Double(l.map_or(0.0, |l| shown(l.limits.max_acceleration_mps2))),
+        );
+        m.insert(
+            "limits.policy".into(),
+            ParamValue::String(
+                match l.map_or(LimitPolicy::Stretch, |l| l.policy) {
+                    LimitPolicy::Stretch => "stretch",
+                    LimitPolicy::Refuse => "refuse",
+                }
+                .into(),
+            ),
+        );
+        m.insert(
+            "limits.max_stretch".into(),
+            ParamValue::Double(l.map_or(4.0, |l| l.max_stretch)),
+        );
         m
     }
 }
@@ -119,6 +167,9 @@ pub async fn run_until(
     } else {
         Tracker::new(params.uav_id, &params.frame_id)
     };
+    if let Some(l) = params.limits {
+        tracker = tracker.with_limits(l);
+    }
     let mut target_stream = Box::pin(targets.async_stream());
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / params.setpoint_rate_hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -136,7 +187,27 @@ pub async fn run_until(
                         .and_then(|()| tracker.on_target(&target, now).map_err(|e| e.to_string()));
                     match outcome {
                         Ok(()) => {
-                            ros.log(LogLevel::Debug, &format!("round {}: planned to ({:.3}, {:.3})", target.round, target.target.x, target.target.y));
+                            // The new plan's first setpoint goes out now, not at the
+                            // next tick (up to a period later); the stream keeps its
+                            // rate from here.
+                            let planned = now_s();
+                            if let Some(sp) = tracker.setpoint(planned, stamp(planned)) {
+                                let _ = setpoints.publish(sp);
+                            }
+                            tick.reset();
+                            ros.log(LogLevel::Debug, &format!(
+                                "round {}: planned to ({:.3}, {:.3}) in {:.3} ms",
+                                target.round, target.target.x, target.target.y, (planned - now) * 1e3
+                            ));
+                            if let Some(arrival) = tracker.arrival_s() {
+                                let asked = target.arrival_time.as_secs_f64();
+                                if arrival > asked {
+                                    ros.log(LogLevel::Warn, &format!(
+                                        "round {}: stretched {:.3} s past the predefined arrival to stay within the limits",
+                                        target.round, arrival - asked
+                                    ));
+                                }
+                            }
                             if let Some(path) = tracker.path(10.0, stamp(now)) {
                                 if let Err(e) = paths.publish(path) {
                                     ros.log(LogLevel::Warn, &format!("planned_path not published: {e:?}"));

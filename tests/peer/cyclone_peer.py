@@ -206,6 +206,7 @@ class TrajectorySetpoint(IdlStruct, typename="formation_keeping::msg::dds_::Traj
     velocity: Vector3
     acceleration: Vector3
     jerk: Vector3
+    status: uint8
 
 
 @final

@@ -1,0 +1,652 @@
+//! End-to-end figures over DDS: the node executables as separate release
+//! processes on loopback (one fake formation, one leader, a follower and a
+//! trajectory node per UAV, the demo's parameters), measured by a probe
+//! participant:
+//!
+//! - latency from a bearing measurement's publication (its stamp) to the first
+//!   setpoint of the plan it led to, split by stage: bearings transport and
+//!   waiting for the cluster's other receivers (target stamp - bearings stamp),
+//!   the follower's computation (pooled estimate, fix, Monte Carlo; its debug
+//!   log), target transport (the rest), planning (the trajectory node's debug
+//!   log) and setpoint transport (probe receipt - setpoint stamp);
+//! - the setpoint stream's jitter at 50 Hz (receipt intervals against 20 ms);
+//! - each node's CPU and resident memory (from /proc);
+//! - a sweep over formation sizes, to see where 50 Hz cannot be sustained.
+//!
+//! Runs inside a private network namespace (loopback only, its own pids), like
+//! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
+//! [--sweep 1,2,5,10,20] [--rounds N] [--out FILE]` prints the figures and
+//! writes them as Markdown (default `target/benchmarks_dds.md`).
+
+use formation_keeping::ros::{dds, qos};
+use formation_keeping::ros_args::discovery_from_env;
+use formation_keeping::wire::{BearingMeasurement, EndpointTarget, TrajectorySetpoint, WireType};
+use futures::stream::{select_all, BoxStream};
+use futures::StreamExt;
+use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+const INSIDE: &str = "FORMATION_KEEPING_PRIVATE_NETNS";
+const DOMAIN: u16 = 61;
+const ROUND_PERIOD_S: f64 = 1.5;
+const SETPOINT_RATE_HZ: f64 = 50.0;
+
+fn now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// Re-runs this benchmark in a private network and pid namespace; false inside.
+fn reexec_in_namespace() -> bool {
+    if std::env::var_os(INSIDE).is_some() {
+        return false;
+    }
+    let exe = std::env::current_exe().expect("the bench knows its path");
+    let script = "ip link set lo up && ip link set lo multicast on && \
+                  ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
+    let status = Command::new("unshare")
+        // --mount-proc: /proc shows this namespace's pids, for CPU and memory.
+        .args(["-n", "-p", "-f", "--mount-proc", "--", "sh", "-c", script])
+        .arg(&exe)
+        .args(std::env::args().skip(1))
+        .env(INSIDE, "1")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .status()
+        .expect("unshare runs (root is needed for a private network namespace)");
+    std::process::exit(status.code().unwrap_or(1));
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Debug)]
+enum Kind {
+    Fake,
+    Leader,
+    Follower,
+    Trajectory,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Fake => "fake_formation_node",
+            Kind::Leader => "leader_assignment_node",
+            Kind::Follower => "follower_node",
+            Kind::Trajectory => "trajectory_node",
+        }
+    }
+}
+
+struct Proc {
+    kind: Kind,
+    child: Child,
+    started_s: f64,
+}
+
+/// Debug-log figures: (uav, round) -> milliseconds.
+type LogTimes = Arc<Mutex<BTreeMap<(u16, u32), f64>>>;
+
+/// Reads "round R: ... in X ms" lines of a node's stderr.
+fn watch_log(child: &mut Child, uav: u16, marker: &'static str, into: LogTimes) {
+    let Some(stderr) = child.stderr.take() else {
+        return;
+    };
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let Some(rest) = line.split("round ").nth(1) else {
+                continue;
+            };
+            if !line.contains(marker) {
+                continue;
+            }
+            let round: Option<u32> = rest.split(':').next().and_then(|r| r.parse().ok());
+            let ms: Option<f64> = line
+                .split(" in ")
+                .nth(1)
+                .and_then(|r| r.split(" ms").next())
+                .and_then(|v| v.parse().ok());
+            if let (Some(r), Some(ms)) = (round, ms) {
+                if let Ok(mut m) = into.lock() {
+                    m.insert((uav, r), ms);
+                }
+            }
+        }
+    });
+}
+
+fn cpu_and_rss(pid: u32) -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after = stat.rsplit(')').next()?;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    // Fields 14 and 15 (utime, stime) are the 12th and 13th after the name.
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss_kb: f64 = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some((ticks / 100.0, rss_kb / 1024.0))
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[k.min(sorted.len() - 1)]
+}
+
+fn sorted(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+#[derive(Default)]
+struct Report {
+    clusters: usize,
+    uavs: usize,
+    processes: usize,
+    rounds: u32,
+    /// Per (UAV, round) with a setpoint: end-to-end and stage latencies, ms.
+    total_ms: Vec<f64>,
+    bearings_ms: Vec<f64>,
+    compute_ms: Vec<f64>,
+    target_ms: Vec<f64>,
+    planning_ms: Vec<f64>,
+    setpoint_ms: Vec<f64>,
+    /// |interval - 20 ms| between setpoints of one plan, ms.
+    jitter_ms: Vec<f64>,
+    /// Setpoints received per UAV per second while streaming.
+    rate_hz: Vec<f64>,
+    /// Receivers that answered / receivers asked, over the measured rounds.
+    answered: usize,
+    asked: usize,
+    /// Per node kind: (CPU %, RSS MiB) of each process.
+    usage: BTreeMap<Kind, Vec<(f64, f64)>>,
+}
+
+fn args_value(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1).cloned())
+}
+
+fn list(name: &str, default: &[usize]) -> Vec<usize> {
+    args_value(name)
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| default.to_vec())
+}
+
+fn run(clusters: usize, rounds: u32) -> Report {
+    let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml");
+    let common = |own: &[String]| -> Vec<String> {
+        let mut v: Vec<String> = ["--ros-args", "--params-file", params, "-p"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        v.push(format!("formation.clusters:={clusters}"));
+        // 0.1 deg bearings: the Monte Carlo target draws all its samples.
+        for p in [
+            "simulation.bearing_noise_deg:=0.1",
+            "bearing_noise_deg:=0.1",
+        ] {
+            v.push("-p".into());
+            v.push(p.into());
+        }
+        v.extend(own.iter().cloned());
+        v
+    };
+    let spawn = |kind: Kind, args: Vec<String>| -> Proc {
+        let exe = match kind {
+            Kind::Fake => env!("CARGO_BIN_EXE_fake_formation_node"),
+            Kind::Leader => env!("CARGO_BIN_EXE_leader_assignment_node"),
+            Kind::Follower => env!("CARGO_BIN_EXE_follower_node"),
+            Kind::Trajectory => env!("CARGO_BIN_EXE_trajectory_node"),
+        };
+        let child = Command::new(exe)
+            .args(&args)
+            .env("ROS_DOMAIN_ID", DOMAIN.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("the node executables are built with the bench");
+        Proc {
+            kind,
+            child,
+            started_s: now_s(),
+        }
+    };
+    // Table A1's cluster per cluster: FY00/FY01 anchors, FY02..FY09 fly; cluster
+    // c numbers its UAVs from 10 c.
+    let config = formation_keeping::config::PlanConfig::from_params(&{
+        let mut m = formation_keeping::params::ParamMap::new();
+        formation_keeping::params::read_params_yaml(
+            formation_keeping::config::TABLE_A1_YAML,
+            "table_a1",
+            "/bench",
+            &mut m,
+        )
+        .expect("Table A1 parses");
+        m.insert(
+            "formation.clusters".into(),
+            formation_keeping::params::ParamValue::Integer(clusters as i64),
+        );
+        m
+    })
+    .expect("the configuration is valid");
+    let formation = config.formation.build().expect("the formation builds");
+    let mut flying: Vec<u16> = Vec::new();
+    for c in &formation.clusters {
+        for s in c.members() {
+            if !c.is_anchor(s.id) {
+                flying.push(s.id);
+            }
+        }
+    }
+    let compute: LogTimes = Arc::default();
+    let planning: LogTimes = Arc::default();
+    let mut procs = vec![spawn(Kind::Fake, common(&[]))];
+    for &id in &flying {
+        let own = |extra: &[&str]| -> Vec<String> {
+            let mut v = vec![
+                "-r".to_string(),
+                format!("__ns:=/fy{id:02}"),
+                "-p".into(),
+                format!("uav_id:={id}"),
+            ];
+            v.extend(extra.iter().map(|s| s.to_string()));
+            v.extend(["--log-level".to_string(), "debug".to_string()]);
+            v
+        };
+        let mut f = spawn(
+            Kind::Follower,
+            common(&own(&["-p", "trajectory_duration_s:=0.8"])),
+        );
+        watch_log(&mut f.child, id, "answered", compute.clone());
+        procs.push(f);
+        let mut t = spawn(
+            Kind::Trajectory,
+            common(&own(&[
+                "-p",
+                &format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}"),
+            ])),
+        );
+        watch_log(&mut t.child, id, "planned", planning.clone());
+        procs.push(t);
+    }
+    procs.push(spawn(
+        Kind::Leader,
+        common(&["-p".into(), format!("round_period_s:={ROUND_PERIOD_S}")]),
+    ));
+
+    let runtime = tokio::runtime::Runtime::new().expect("a runtime");
+    let duration_s = ROUND_PERIOD_S * (rounds as f64 + 2.0) + 2.0;
+    // (uav, round) -> bearings stamp; target stamp; first setpoint (stamp, receipt).
+    let (bearings, targets, firsts, intervals, counts, answered_rounds) = runtime.block_on(async {
+        let discovery = discovery_from_env(Some("LOCALHOST"), None).expect("discovery");
+        let (ctx, _) = dds::create_context(DOMAIN, &discovery).expect("a DDS context");
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/", "bench_probe").expect("name"),
+                NodeOptions::new(),
+            )
+            .expect("a node");
+        let mut bearing_subs = Vec::new();
+        let mut target_subs = Vec::new();
+        let mut setpoint_subs = Vec::new();
+        for &id in &flying {
+            let ns = format!("/fy{id:02}");
+            let topic = |node: &mut ros2_client::Node, name: &str, t: MessageTypeName, q| {
+                node.create_topic(&Name::new(&ns, name).expect("name"), t, q)
+                    .expect("a topic")
+            };
+            let b = topic(
+                &mut node,
+                "bearings",
+                MessageTypeName::new(BearingMeasurement::PACKAGE, BearingMeasurement::NAME),
+                &qos::BEARINGS,
+            );
+            let t = topic(
+                &mut node,
+                "target",
+                MessageTypeName::new(EndpointTarget::PACKAGE, EndpointTarget::NAME),
+                &qos::TARGET,
+            );
+            let s = topic(
+                &mut node,
+                "setpoint",
+                MessageTypeName::new(TrajectorySetpoint::PACKAGE, TrajectorySetpoint::NAME),
+                &qos::SETPOINT,
+            );
+            bearing_subs.push(
+                node.create_subscription::<BearingMeasurement>(&b, None)
+                    .expect("a reader"),
+            );
+            target_subs.push(
+                node.create_subscription::<EndpointTarget>(&t, None)
+                    .expect("a reader"),
+            );
+            setpoint_subs.push(
+                node.create_subscription::<TrajectorySetpoint>(&s, None)
+                    .expect("a reader"),
+            );
+        }
+        tokio::spawn(node.spinner().expect("a spinner").spin());
+        enum In {
+            B(BearingMeasurement),
+            T(EndpointTarget),
+            S(TrajectorySetpoint),
+        }
+        let mut streams: Vec<BoxStream<'_, In>> = Vec::new();
+        for s in &bearing_subs {
+            streams.push(
+                s.async_stream()
+                    .filter_map(|r| async move { r.ok().map(|(m, _)| In::B(m)) })
+                    .boxed(),
+            );
+        }
+        for s in &target_subs {
+            streams.push(
+                s.async_stream()
+                    .filter_map(|r| async move { r.ok().map(|(m, _)| In::T(m)) })
+                    .boxed(),
+            );
+        }
+        for s in &setpoint_subs {
+            streams.push(
+                s.async_stream()
+                    .filter_map(|r| async move { r.ok().map(|(m, _)| In::S(m)) })
+                    .boxed(),
+            );
+        }
+        let mut inputs = select_all(streams);
+        let mut bearings: BTreeMap<(u16, u32), f64> = BTreeMap::new();
+        let mut targets: BTreeMap<(u16, u32), f64> = BTreeMap::new();
+        let mut firsts: BTreeMap<(u16, u32), (f64, f64)> = BTreeMap::new();
+        let mut last: BTreeMap<u16, (u32, f64)> = BTreeMap::new();
+        let mut intervals: Vec<f64> = Vec::new();
+        let mut counts: BTreeMap<u16, (usize, f64, f64)> = BTreeMap::new();
+        let mut answered_rounds: BTreeMap<u32, (usize, usize)> = BTreeMap::new();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(duration_s);
+        loop {
+            let next = tokio::time::timeout_at(deadline, inputs.next()).await;
+            let Ok(Some(input)) = next else { break };
+            let at = now_s();
+            match input {
+                In::B(m) => {
+                    bearings.insert((m.receiver_id, m.round), m.header.stamp.as_secs_f64());
+                    answered_rounds.entry(m.round).or_default().0 += 1;
+                }
+                In::T(t) => {
+                    targets.insert((t.uav_id, t.round), t.header.stamp.as_secs_f64());
+                    answered_rounds.entry(t.round).or_default().1 += 1;
+                }
+                In::S(s) => {
+                    let c = counts.entry(s.uav_id).or_insert((0, at, at));
+                    c.0 += 1;
+                    c.2 = at;
+                    firsts
+                        .entry((s.uav_id, s.round))
+                        .or_insert((s.header.stamp.as_secs_f64(), at));
+                    if let Some((round, prev)) = last.get(&s.uav_id) {
+                        if *round == s.round {
+                            intervals.push(((at - prev) * 1e3 - 1e3 / SETPOINT_RATE_HZ).abs());
+                        }
+                    }
+                    last.insert(s.uav_id, (s.round, at));
+                }
+            }
+        }
+        (
+            bearings,
+            targets,
+            firsts,
+            intervals,
+            counts,
+            answered_rounds,
+        )
+    });
+    let mut report = Report {
+        clusters,
+        uavs: formation.clusters.iter().map(|c| c.members().count()).sum(),
+        processes: procs.len(),
+        rounds,
+        ..Report::default()
+    };
+    let end_s = now_s();
+    for p in &procs {
+        if let Some((cpu_s, rss)) = cpu_and_rss(p.child.id()) {
+            report
+                .usage
+                .entry(p.kind)
+                .or_default()
+                .push((100.0 * cpu_s / (end_s - p.started_s), rss));
+        }
+    }
+    for p in &mut procs {
+        let _ = Command::new("kill")
+            .args(["-TERM", &p.child.id().to_string()])
+            .status();
+    }
+    for p in &mut procs {
+        let _ = p.child.wait();
+    }
+    let compute = compute.lock().map(|m| m.clone()).unwrap_or_default();
+    let planning = planning.lock().map(|m| m.clone()).unwrap_or_default();
+    for (&(uav, round), &b_stamp) in &bearings {
+        // Round 1 includes discovery; it is not a steady-state figure.
+        if round < 2 {
+            continue;
+        }
+        let (Some(&t_stamp), Some(&(s_stamp, s_at))) =
+            (targets.get(&(uav, round)), firsts.get(&(uav, round)))
+        else {
+            continue;
+        };
+        let c = compute.get(&(uav, round)).copied().unwrap_or(f64::NAN);
+        let p = planning.get(&(uav, round)).copied().unwrap_or(f64::NAN);
+        report.total_ms.push((s_at - b_stamp) * 1e3);
+        report.bearings_ms.push((t_stamp - b_stamp) * 1e3);
+        report.compute_ms.push(c);
+        report.target_ms.push((s_stamp - t_stamp) * 1e3 - c - p);
+        report.planning_ms.push(p);
+        report.setpoint_ms.push((s_at - s_stamp) * 1e3);
+    }
+    for (round, (asked, answered)) in &answered_rounds {
+        if *round >= 2 && *round <= rounds {
+            report.asked += asked;
+            report.answered += answered;
+        }
+    }
+    report.jitter_ms = intervals;
+    report.rate_hz = counts
+        .values()
+        .filter(|(n, a, b)| *n > 1 && b > a)
+        .map(|(n, a, b)| (*n as f64 - 1.0) / (b - a))
+        .collect();
+    report
+}
+
+fn line(name: &str, v: &[f64]) -> String {
+    let v = sorted(v.iter().copied().filter(|x| x.is_finite()).collect());
+    format!(
+        "| {name} | {:.3} | {:.3} | {:.3} | {} |",
+        percentile(&v, 0.5),
+        percentile(&v, 0.99),
+        v.last().copied().unwrap_or(f64::NAN),
+        v.len()
+    )
+}
+
+fn markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### {} cluster(s), {} UAVs, {} processes, rounds 2..{} measured\n",
+        r.clusters, r.uavs, r.processes, r.rounds
+    );
+    let _ = writeln!(s, "| latency, ms | p50 | p99 | max | samples |");
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "bearings published -> first setpoint of the new plan received",
+            &r.total_ms
+        )
+    );
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "  bearings transport and waiting for the cluster's receivers",
+            &r.bearings_ms
+        )
+    );
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "  follower: pooled estimate, fix and Monte Carlo target",
+            &r.compute_ms
+        )
+    );
+    let _ = writeln!(s, "{}", line("  target transport", &r.target_ms));
+    let _ = writeln!(s, "{}", line("  trajectory planning", &r.planning_ms));
+    let _ = writeln!(s, "{}", line("  setpoint transport", &r.setpoint_ms));
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "setpoint jitter at 50 Hz, abs(interval - 20 ms)",
+            &r.jitter_ms
+        )
+    );
+    let rates = sorted(r.rate_hz.clone());
+    let _ = writeln!(
+        s,
+        "\nSetpoints received per UAV: median {:.2} Hz, lowest {:.2} Hz. Receivers that published a target: {} of {} asked.\n",
+        percentile(&rates, 0.5),
+        rates.first().copied().unwrap_or(f64::NAN),
+        r.answered,
+        r.asked
+    );
+    let _ = writeln!(
+        s,
+        "| node | processes | CPU % mean | CPU % max | RSS MiB mean | RSS MiB max |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for (kind, v) in &r.usage {
+        let n = v.len() as f64;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            kind.name(),
+            v.len(),
+            v.iter().map(|x| x.0).sum::<f64>() / n,
+            v.iter().map(|x| x.0).fold(0.0, f64::max),
+            v.iter().map(|x| x.1).sum::<f64>() / n,
+            v.iter().map(|x| x.1).fold(0.0, f64::max),
+        );
+    }
+    let total_cpu: f64 = r.usage.values().flatten().map(|x| x.0).sum();
+    let total_rss: f64 = r.usage.values().flatten().map(|x| x.1).sum();
+    let _ = writeln!(
+        s,
+        "\nAll nodes together: {total_cpu:.0} % CPU (of 200 % on 2 cores), {total_rss:.0} MiB resident.\n"
+    );
+    s
+}
+
+fn sustained(r: &Report) -> bool {
+    let rates = sorted(r.rate_hz.clone());
+    let jitter = sorted(r.jitter_ms.clone());
+    rates
+        .first()
+        .is_some_and(|&lo| lo >= 0.95 * SETPOINT_RATE_HZ)
+        && percentile(&jitter, 0.99) <= 2.0
+        && r.asked > 0
+        && r.answered == r.asked
+}
+
+fn main() {
+    if reexec_in_namespace() {
+        return;
+    }
+    let rounds: u32 = args_value("--rounds")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    let out = args_value("--out").unwrap_or_else(|| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/target/benchmarks_dds.md").to_string()
+    });
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "## Over DDS: separate processes on loopback\n\n\
+         `cargo bench --bench pipeline` (benches/pipeline.rs): release node executables, \
+         one process per node, the demo's parameters (round every {ROUND_PERIOD_S} s, \
+         trajectories of 0.8 s, setpoints at {SETPOINT_RATE_HZ} Hz, 1000 Monte Carlo samples, \
+         Table A1 clusters with 0.1 deg bearing noise), inside a private network namespace. A probe \
+         participant subscribes every bearings, target and setpoint topic. Latency runs \
+         from a bearing measurement's stamp (when the fake formation published it) to the \
+         probe's receipt of the first setpoint of the plan it led to.\n"
+    );
+    for clusters in list("--clusters", &[1, 10]) {
+        let r = run(clusters, rounds);
+        let text = markdown(&r);
+        print!("{text}");
+        md.push_str(&text);
+    }
+    let sweep = list("--sweep", &[1, 2, 5, 10, 20]);
+    if !sweep.is_empty() {
+        let _ = writeln!(
+            md,
+            "### Scale: formations the 2-core machine sustains\n\n\
+             Sustained means every UAV receives at least 95 % of 50 Hz, the jitter p99 is \
+             at most 2 ms, and every receiver answers every round.\n\n\
+             | clusters | UAVs | processes | latency p50 / p99, ms | jitter p99, ms | lowest setpoint rate, Hz | answered | CPU % (all) | RSS MiB (all) | sustained |\n\
+             |---|---|---|---|---|---|---|---|---|---|"
+        );
+        for clusters in sweep {
+            let r = run(clusters, rounds.min(5));
+            let total = sorted(r.total_ms.clone());
+            let jitter = sorted(r.jitter_ms.clone());
+            let rates = sorted(r.rate_hz.clone());
+            let cpu: f64 = r.usage.values().flatten().map(|x| x.0).sum();
+            let rss: f64 = r.usage.values().flatten().map(|x| x.1).sum();
+            let row = format!(
+                "| {} | {} | {} | {:.2} / {:.2} | {:.2} | {:.1} | {} / {} | {:.0} | {:.0} | {} |",
+                r.clusters,
+                r.uavs,
+                r.processes,
+                percentile(&total, 0.5),
+                percentile(&total, 0.99),
+                percentile(&jitter, 0.99),
+                rates.first().copied().unwrap_or(f64::NAN),
+                r.answered,
+                r.asked,
+                cpu,
+                rss,
+                if sustained(&r) { "yes" } else { "no" }
+            );
+            println!("{row}");
+            let _ = writeln!(md, "{row}");
+        }
+        md.push('\n');
+    }
+    if let Err(e) = std::fs::write(&out, &md) {
+        eprintln!("cannot write {out}: {e}");
+        std::process::exit(1);
+    }
+    println!("written to {out}");
+}
