@@ -16,7 +16,7 @@
 //! This module knows nothing about rounds, messages or time.
 
 use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
-use crate::geometry::{to_polar, wrap_angle_deg, wrap_angle_rad, Polar};
+use crate::geometry::{to_polar, wrap_angle_rad, Polar};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -315,6 +315,10 @@ pub fn endpoint_target(
     choose_target(problem, &set)
 }
 
+/// The compass search stops refining at this step: ten micrometres, far below
+/// anything a UAV flies (and below the 0.1 mm of the paper's figures).
+pub const MIN_SEARCH_STEP_M: f64 = 1e-5;
+
 /// Chooses the target that minimises the sample mean of the paper's objective
 /// subject to the constraints holding with the required probability.
 ///
@@ -337,37 +341,37 @@ pub fn choose_target(
         });
     }
     let slot = to_polar(problem.slot_m);
-    let theta_slot_deg = slot.theta_rad.to_degrees();
+    // The slot's direction: angular deviations are measured from it directly
+    // (atan2 of cross and dot products), which needs no wrapping.
+    let s_hat = problem.slot_m / slot.rho_m;
     // Each sample's deviation before the move, scaled by the correction coefficients:
-    // the bounds its deviation after the move must respect.
+    // the bounds its deviation after the move must respect (radians).
     let bounds: Vec<(f64, f64)> = set
         .offsets_m
         .iter()
         .map(|e| {
-            let before = to_polar(problem.fix_m + e);
-            (
-                problem.k1 * (before.rho_m - slot.rho_m).abs(),
-                problem.k2 * wrap_angle_deg(before.theta_rad.to_degrees() - theta_slot_deg).abs(),
-            )
+            let (dr, dt) = deviation(problem.fix_m + e, s_hat, slot.rho_m);
+            (problem.k1 * dr, problem.k2 * dt)
         })
         .collect();
     let evaluate = |candidate: Polar| -> Score {
         let t = candidate.to_cartesian();
-        let mut cost = 0.0;
+        let mut radial_sum = 0.0;
+        let mut angular_sum_rad = 0.0;
         let mut held = 0usize;
         for (e, &(rho_bound, theta_bound)) in set.offsets_m.iter().zip(&bounds) {
-            let after = to_polar(t + e);
-            let dr = (after.rho_m - slot.rho_m).abs();
-            let dt = wrap_angle_deg(after.theta_rad.to_degrees() - theta_slot_deg).abs();
-            cost += problem.distance_weight * dr + problem.angle_weight * dt;
-            if dr <= rho_bound && dt <= theta_bound {
-                held += 1;
-            }
+            let (dr, dt) = deviation(t + e, s_hat, slot.rho_m);
+            radial_sum += dr;
+            angular_sum_rad += dt;
+            held += usize::from(dr <= rho_bound && dt <= theta_bound);
         }
         let n = set.offsets_m.len() as f64;
         let probability = held as f64 / n;
         Score {
-            cost: cost / n,
+            // The paper's objective: metres and degrees.
+            cost: (problem.distance_weight * radial_sum
+                + problem.angle_weight * angular_sum_rad.to_degrees())
+                / n,
             probability,
             feasible: probability >= problem.constraint_probability,
         }
@@ -391,16 +395,26 @@ pub fn choose_target(
         .iter()
         .map(|e| e.norm())
         .fold(0.0_f64, f64::max);
-    // Steps from the sample spread down to far below anything a UAV can fly.
-    let mut step_m = spread_m.max(1e-9 * slot.rho_m);
-    let min_step_m = 1e-10 * slot.rho_m.max(1.0);
+    // Steps from the RMS sample offset (the start is the linearised optimum, so
+    // the optimum is within a few of those, and a step that improves is taken
+    // again before it is halved) down to MIN_SEARCH_STEP_M.
+    let rms_m = (set.offsets_m.iter().map(|e| e.norm_squared()).sum::<f64>()
+        / set.offsets_m.len() as f64)
+        .sqrt();
+    let mut step_m = rms_m.max(1e-9 * slot.rho_m);
+    let min_step_m = MIN_SEARCH_STEP_M.max(1e-10 * slot.rho_m);
     // The cap only guards against a pathological plateau; a search halves its step
     // about 40 times and moves a few times per step.
     let mut evaluations_left = 4 * 4096;
+    const DIRECTIONS: [(f64, f64); 4] = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)];
+    let mut first_direction = 0usize;
     while step_m > min_step_m && spread_m > 0.0 && evaluations_left > 0 {
         evaluations_left -= 4;
+        // First improvement: the first direction that improves is taken (and
+        // tried first again), so a moving search costs fewer evaluations.
         let mut improved = false;
-        for (dr, dt) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+        for k in 0..4 {
+            let (dr, dt) = DIRECTIONS[(first_direction + k) % 4];
             let candidate = Polar {
                 rho_m: best.rho_m + dr * step_m,
                 theta_rad: best.theta_rad + dt * step_m / slot.rho_m,
@@ -410,6 +424,8 @@ pub fn choose_target(
                 best = candidate;
                 best_score = score;
                 improved = true;
+                first_direction = (first_direction + k) % 4;
+                break;
             }
         }
         if !improved {
@@ -511,6 +527,36 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
     Ok(())
 }
 
+/// `(|rho - rho_slot|, |theta - theta_slot|)` of the point `p`, metres and
+/// radians, with `s_hat` the slot's unit direction. The angle is
+/// `atan2(s_hat x p, s_hat . p)`; near the slot's direction (|x| <= 1/8, the
+/// common case by far) the arctangent is its odd Taylor polynomial to x^17,
+/// whose remainder (< x^19 / 19) is below the rounding of the result.
+#[inline]
+fn deviation(p: Vector2<f64>, s_hat: Vector2<f64>, rho_slot_m: f64) -> (f64, f64) {
+    let r2 = p.x * p.x + p.y * p.y;
+    let rho = if r2.is_finite() {
+        r2.sqrt()
+    } else {
+        p.x.hypot(p.y)
+    };
+    let along = s_hat.x * p.x + s_hat.y * p.y;
+    let across = s_hat.x * p.y - s_hat.y * p.x;
+    let angle = if along > 0.0 && across.abs() <= 0.125 * along {
+        let x = across / along;
+        let x2 = x * x;
+        // Horner in x^2: 1 - x^2/3 + x^4/5 - ... + x^16/17.
+        let mut q = 1.0 / 17.0;
+        for k in [15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0] {
+            q = 1.0 / k - x2 * q;
+        }
+        x * (1.0 - x2 * q)
+    } else {
+        across.atan2(along)
+    };
+    ((rho - rho_slot_m).abs(), angle.abs())
+}
+
 fn median(values: &mut [f64]) -> f64 {
     if values.is_empty() {
         return 0.0;
@@ -532,4 +578,35 @@ fn cholesky_psd(c: &Matrix2<f64>) -> Matrix2<f64> {
     let l10 = if l00 > 0.0 { c[(1, 0)] / l00 } else { 0.0 };
     let l11 = (c[(1, 1)] - l10 * l10).max(0.0).sqrt();
     Matrix2::new(l00, 0.0, l10, l11)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::wrap_angle_deg;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The fast deviation equals polar coordinates and wrapped angles, in
+        /// the series region and out of it (any direction, any radius).
+        #[test]
+        fn deviation_matches_polar_coordinates(
+            slot_deg in -180.0f64..180.0,
+            rho_slot in 1.0f64..1000.0,
+            along in -2000.0f64..2000.0,
+            across in -2000.0f64..2000.0,
+            small in -0.2f64..0.2,
+        ) {
+            let s_hat = Vector2::new(slot_deg.to_radians().cos(), slot_deg.to_radians().sin());
+            let n_hat = Vector2::new(-s_hat.y, s_hat.x);
+            for p in [s_hat * along + n_hat * across, s_hat * along.abs() + n_hat * (small * along.abs())] {
+                let (dr, dt) = deviation(p, s_hat, rho_slot);
+                let polar = to_polar(p);
+                let want_dr = (polar.rho_m - rho_slot).abs();
+                let want_dt = wrap_angle_deg(polar.theta_rad.to_degrees() - slot_deg).abs().to_radians();
+                prop_assert!((dr - want_dr).abs() <= 1e-12 * (1.0 + polar.rho_m));
+                prop_assert!((dt - want_dt).abs() <= 1e-12, "{dt} vs {want_dt} at {p:?}");
+            }
+        }
+    }
 }
