@@ -69,6 +69,7 @@ enum Kind {
     Leader,
     Follower,
     Trajectory,
+    Composed,
 }
 
 impl Kind {
@@ -78,6 +79,7 @@ impl Kind {
             Kind::Leader => "leader_assignment_node",
             Kind::Follower => "follower_node",
             Kind::Trajectory => "trajectory_node",
+            Kind::Composed => "uav_nodes (follower + trajectory)",
         }
     }
 }
@@ -91,8 +93,8 @@ struct Proc {
 /// Debug-log figures: (uav, round) -> milliseconds.
 type LogTimes = Arc<Mutex<BTreeMap<(u16, u32), f64>>>;
 
-/// Reads "round R: ... in X ms" lines of a node's stderr.
-fn watch_log(child: &mut Child, uav: u16, marker: &'static str, into: LogTimes) {
+/// Reads "round R: ... <marker> ... in X ms" lines of a node's stderr.
+fn watch_log(child: &mut Child, uav: u16, watched: Vec<(&'static str, LogTimes)>) {
     let Some(stderr) = child.stderr.take() else {
         return;
     };
@@ -101,9 +103,9 @@ fn watch_log(child: &mut Child, uav: u16, marker: &'static str, into: LogTimes) 
             let Some(rest) = line.split("round ").nth(1) else {
                 continue;
             };
-            if !line.contains(marker) {
+            let Some((_, into)) = watched.iter().find(|(m, _)| line.contains(m)) else {
                 continue;
-            }
+            };
             let round: Option<u32> = rest.split(':').next().and_then(|r| r.parse().ok());
             let ms: Option<f64> = line
                 .split(" in ")
@@ -154,6 +156,7 @@ struct Report {
     clusters: usize,
     uavs: usize,
     processes: usize,
+    composed: bool,
     rounds: u32,
     /// Per (UAV, round) with a setpoint: end-to-end and stage latencies, ms.
     total_ms: Vec<f64>,
@@ -186,7 +189,7 @@ fn list(name: &str, default: &[usize]) -> Vec<usize> {
         .unwrap_or_else(|| default.to_vec())
 }
 
-fn run(clusters: usize, rounds: u32) -> Report {
+fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
     let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml");
     let common = |own: &[String]| -> Vec<String> {
         let mut v: Vec<String> = ["--ros-args", "--params-file", params, "-p"]
@@ -211,6 +214,7 @@ fn run(clusters: usize, rounds: u32) -> Report {
             Kind::Leader => env!("CARGO_BIN_EXE_leader_assignment_node"),
             Kind::Follower => env!("CARGO_BIN_EXE_follower_node"),
             Kind::Trajectory => env!("CARGO_BIN_EXE_trajectory_node"),
+            Kind::Composed => env!("CARGO_BIN_EXE_uav_nodes"),
         };
         let child = Command::new(exe)
             .args(&args)
@@ -268,20 +272,26 @@ fn run(clusters: usize, rounds: u32) -> Report {
             v.extend(["--log-level".to_string(), "debug".to_string()]);
             v
         };
-        let mut f = spawn(
-            Kind::Follower,
-            common(&own(&["-p", "trajectory_duration_s:=0.8"])),
-        );
-        watch_log(&mut f.child, id, "answered", compute.clone());
+        let follower_args = ["-p", "trajectory_duration_s:=0.8"];
+        let rate = format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}");
+        if composed {
+            let mut u = spawn(
+                Kind::Composed,
+                common(&own(&[follower_args[0], follower_args[1], "-p", &rate])),
+            );
+            watch_log(
+                &mut u.child,
+                id,
+                vec![("answered", compute.clone()), ("planned", planning.clone())],
+            );
+            procs.push(u);
+            continue;
+        }
+        let mut f = spawn(Kind::Follower, common(&own(&follower_args)));
+        watch_log(&mut f.child, id, vec![("answered", compute.clone())]);
         procs.push(f);
-        let mut t = spawn(
-            Kind::Trajectory,
-            common(&own(&[
-                "-p",
-                &format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}"),
-            ])),
-        );
-        watch_log(&mut t.child, id, "planned", planning.clone());
+        let mut t = spawn(Kind::Trajectory, common(&own(&["-p", &rate])));
+        watch_log(&mut t.child, id, vec![("planned", planning.clone())]);
         procs.push(t);
     }
     procs.push(spawn(
@@ -420,6 +430,7 @@ fn run(clusters: usize, rounds: u32) -> Report {
         clusters,
         uavs: formation.clusters.iter().map(|c| c.members().count()).sum(),
         processes: procs.len(),
+        composed,
         rounds,
         ..Report::default()
     };
@@ -492,8 +503,16 @@ fn markdown(r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "### {} cluster(s), {} UAVs, {} processes, rounds 2..{} measured\n",
-        r.clusters, r.uavs, r.processes, r.rounds
+        "### {} cluster(s), {} UAVs, {} processes ({}), rounds 2..{} measured\n",
+        r.clusters,
+        r.uavs,
+        r.processes,
+        if r.composed {
+            "each UAV's follower and trajectory node composed in one uav_nodes process"
+        } else {
+            "one per node"
+        },
+        r.rounds
     );
     let _ = writeln!(s, "| latency, ms | p50 | p99 | max | samples |");
     let _ = writeln!(s, "|---|---|---|---|---|");
@@ -568,6 +587,12 @@ fn markdown(r: &Report) -> String {
     s
 }
 
+/// Whether one process per node would exceed the RTPS participant limit (120
+/// per domain and host; the probe is one more).
+fn needs_composition(clusters: usize) -> bool {
+    2 + 2 * 8 * clusters + 1 > 120
+}
+
 fn sustained(r: &Report) -> bool {
     let rates = sorted(r.rate_hz.clone());
     let jitter = sorted(r.jitter_ms.clone());
@@ -602,7 +627,9 @@ fn main() {
          probe's receipt of the first setpoint of the plan it led to.\n"
     );
     for clusters in list("--clusters", &[1, 10]) {
-        let r = run(clusters, rounds);
+        // Two participants per UAV fit the RTPS limit of 120 per host only for
+        // small formations; beyond, each UAV's nodes share one process.
+        let r = run(clusters, rounds, needs_composition(clusters));
         let text = markdown(&r);
         print!("{text}");
         md.push_str(&text);
@@ -618,7 +645,7 @@ fn main() {
              |---|---|---|---|---|---|---|---|---|---|"
         );
         for clusters in sweep {
-            let r = run(clusters, rounds.min(5));
+            let r = run(clusters, rounds.min(5), needs_composition(clusters));
             let total = sorted(r.total_ms.clone());
             let jitter = sorted(r.jitter_ms.clone());
             let rates = sorted(r.rate_hz.clone());

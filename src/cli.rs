@@ -772,6 +772,10 @@ pub fn run_demo(
     let domain_id =
         crate::ros_args::domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())
             .map_err(|e| CliError::Input(e.to_string()))?;
+    // One DDS participant for every node of the demo, as nodes composed in one
+    // ROS 2 process share one: RTPS allows at most 120 per domain and host.
+    let (context, _) = crate::ros::dds::create_context(domain_id, &discovery)
+        .map_err(|e| CliError::Input(e.to_string()))?;
     let setup = |node: &str,
                  namespace: &str,
                  extra: &[(&str, ParamValue)]|
@@ -795,6 +799,7 @@ pub fn run_demo(
             args,
             domain_id,
             discovery: discovery.clone(),
+            context: Some(context.clone()),
         })
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()

@@ -3,7 +3,8 @@
 //! in its /fyNN namespace, all from the same parameter file), converges on Table
 //! A1 over DDS, and under 0.1 deg noise it flies, round by round, the formation
 //! `formation plan` computes for the same parameters and seed. The noise-free run
-//! flies its setpoints in a travelling world frame. The figures come
+//! flies its setpoints in a travelling world frame; in the noisy one, half the
+//! UAVs run their follower and trajectory node composed in one process. The figures come
 //! from the fake formation's `/formation/truth` topic. Runs in a private network
 //! namespace.
 
@@ -36,11 +37,13 @@ fn spawn(exe: &str, args: &[String]) -> Child {
 }
 
 /// Runs the 20 processes with `extra` parameters for every node (and
-/// `trajectory_extra` for the trajectory nodes) until the truth of round `rounds`
+/// `trajectory_extra` for the trajectory nodes; `composed`: the odd UAVs run
+/// their two nodes in one `uav_nodes` process) until the truth of round `rounds`
 /// (or `stop_below_m`) is seen; returns the truths by round.
 fn run_system(
     extra: &[&str],
     trajectory_extra: &[&str],
+    composed: bool,
     rounds: u32,
     stop_below_m: f64,
 ) -> Vec<FormationTruth> {
@@ -58,6 +61,25 @@ fn run_system(
     for id in 1..=9u16 {
         let ns = format!("__ns:=/fy{id:02}");
         let uav = format!("uav_id:={id}");
+        // Composed: the UAV's two nodes in one uav_nodes process, one participant.
+        if composed && id % 2 == 1 {
+            children.push(spawn(
+                env!("CARGO_BIN_EXE_uav_nodes"),
+                &ros(&[
+                    "-r",
+                    &ns,
+                    "-p",
+                    &uav,
+                    "-p",
+                    "trajectory_duration_s:=0.8",
+                    "-p",
+                    "pool_timeout_s:=0.6",
+                    "-p",
+                    "setpoint_rate_hz:=50.0",
+                ]),
+            ));
+            continue;
+        }
         // Each UAV arrives well within the 1.5 s round; nothing is lost here, so
         // a follower may wait long for a slow peer's bearings on a loaded machine.
         children.push(spawn(
@@ -158,7 +180,7 @@ fn separate_node_processes_converge_like_formation_plan() {
         "world.velocity_mps:=[4.0, -3.0, 0.5]",
         epoch.as_str(),
     ];
-    let truths = run_system(&world, &["frame_id:=world"], 16, 1e-6);
+    let truths = run_system(&world, &["frame_id:=world"], false, 16, 1e-6);
     let errors: Vec<(u32, f64)> = truths
         .iter()
         .map(|t| (t.round, t.max_position_error))
@@ -191,6 +213,7 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
             "simulation.seed:=3",
         ],
         &[],
+        true,
         rounds + 1,
         0.0,
     );

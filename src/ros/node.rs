@@ -37,7 +37,7 @@ pub enum StartError {
 }
 
 /// Everything read from the command line and the environment.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct NodeSetup {
     /// Parsed `--ros-args`.
     pub args: NodeArgs,
@@ -45,6 +45,22 @@ pub struct NodeSetup {
     pub domain_id: u16,
     /// `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_STATIC_PEERS`.
     pub discovery: Discovery,
+    /// A DDS context (participant) to share with other nodes of this process,
+    /// as ROS 2 composes nodes in one process; `None` creates one for the node.
+    /// RTPS numbers at most 120 participants per domain and host, so many nodes
+    /// on one machine must share.
+    pub context: Option<Context>,
+}
+
+impl std::fmt::Debug for NodeSetup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NodeSetup")
+            .field("args", &self.args)
+            .field("domain_id", &self.domain_id)
+            .field("discovery", &self.discovery)
+            .field("shared_context", &self.context.is_some())
+            .finish()
+    }
 }
 
 impl NodeSetup {
@@ -62,6 +78,7 @@ impl NodeSetup {
             args,
             domain_id,
             discovery,
+            context: None,
         })
     }
 }
@@ -80,8 +97,10 @@ impl RosNode {
     /// Creates the context and the node, declaring `parameters` (the validated,
     /// defaulted values) so that `ros2 param list/get` shows them.
     pub fn start(setup: &NodeSetup, parameters: &ParamMap) -> Result<Self, StartError> {
-        let (context, ContextNotes { warnings, .. }) =
-            create_context(setup.domain_id, &setup.discovery)?;
+        let (context, ContextNotes { warnings, .. }) = match &setup.context {
+            Some(shared) => (shared.clone(), ContextNotes::default()),
+            None => create_context(setup.domain_id, &setup.discovery)?,
+        };
         let mut options = NodeOptions::new()
             .enable_rosout(setup.args.rosout_logs)
             .start_parameter_services(true);

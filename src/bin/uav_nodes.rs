@@ -1,0 +1,71 @@
+//! `uav_nodes`: one UAV's `follower_node` and `trajectory_node` composed in one
+//! process on one DDS participant, as a ROS 2 component container composes
+//! nodes. RTPS numbers at most 120 participants per domain and host, so a
+//! formation of more than about 55 UAVs on one machine runs this instead of two
+//! processes per UAV. Takes the two nodes' parameters (`uav_id` and the rest) in
+//! one `--ros-args`; the nodes keep their own names.
+
+use formation_keeping::nodes::{follower_node, trajectory_node};
+use formation_keeping::ros::dds::create_context;
+use formation_keeping::ros::node::{shutdown_signal, NodeSetup};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let setup = |name: &str| NodeSetup::from_env(&argv, name);
+    let (mut follower, mut trajectory) = match (setup("follower_node"), setup("trajectory_node")) {
+        (Ok(f), Ok(t)) => (f, t),
+        (Err(e), _) | (_, Err(e)) => {
+            eprintln!("uav_nodes: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let context = match create_context(follower.domain_id, &follower.discovery) {
+        Ok((c, notes)) => {
+            for w in notes.warnings {
+                eprintln!("uav_nodes: {w}");
+            }
+            c
+        }
+        Err(e) => {
+            eprintln!("uav_nodes: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    follower.context = Some(context.clone());
+    trajectory.context = Some(context);
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("uav_nodes: cannot start the async runtime: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let outcome = runtime.block_on(async {
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let stop = |rx: tokio::sync::watch::Receiver<bool>| async move {
+            let mut rx = rx;
+            let _ = rx.wait_for(|v| *v).await;
+        };
+        tokio::spawn(async move {
+            shutdown_signal().await;
+            let _ = stop_tx.send(true);
+        });
+        // The first node that cannot start stops the process.
+        tokio::try_join!(
+            follower_node::run_until(follower, stop(stop_rx.clone())),
+            trajectory_node::run_until(trajectory, stop(stop_rx)),
+        )
+    });
+    match outcome {
+        Ok(((), ())) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("uav_nodes: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
