@@ -138,6 +138,20 @@ fn cpu_and_rss(pid: u32) -> Option<(f64, f64)> {
     Some((ticks / 100.0, rss_kb / 1024.0))
 }
 
+/// RustDDS refuses a new reader while its discovery channel is full (many
+/// readers created at once): wait a moment and try again.
+fn retry<T, E: std::fmt::Debug>(mut make: impl FnMut() -> Result<T, E>) -> T {
+    let mut last = None;
+    for _ in 0..200 {
+        match make() {
+            Ok(v) => return v,
+            Err(e) => last = Some(e),
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    panic!("cannot create a reader: {last:?}");
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
@@ -338,18 +352,15 @@ fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
                 MessageTypeName::new(TrajectorySetpoint::PACKAGE, TrajectorySetpoint::NAME),
                 &qos::SETPOINT,
             );
-            bearing_subs.push(
+            bearing_subs.push(retry(|| {
                 node.create_subscription::<BearingMeasurement>(&b, None)
-                    .expect("a reader"),
-            );
-            target_subs.push(
+            }));
+            target_subs.push(retry(|| {
                 node.create_subscription::<EndpointTarget>(&t, None)
-                    .expect("a reader"),
-            );
-            setpoint_subs.push(
+            }));
+            setpoint_subs.push(retry(|| {
                 node.create_subscription::<TrajectorySetpoint>(&s, None)
-                    .expect("a reader"),
-            );
+            }));
         }
         tokio::spawn(node.spinner().expect("a spinner").spin());
         enum In {
@@ -449,7 +460,21 @@ fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
             .args(["-TERM", &p.child.id().to_string()])
             .status();
     }
+    // A node stuck in RustDDS (its discovery channel full under load) ignores
+    // SIGTERM: after 5 s it is killed.
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
     for p in &mut procs {
+        while matches!(p.child.try_wait(), Ok(None)) && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if matches!(p.child.try_wait(), Ok(None)) {
+            eprintln!(
+                "{} (pid {}) did not stop on SIGTERM: killed",
+                p.kind.name(),
+                p.child.id()
+            );
+            let _ = p.child.kill();
+        }
         let _ = p.child.wait();
     }
     let compute = compute.lock().map(|m| m.clone()).unwrap_or_default();
@@ -634,7 +659,7 @@ fn main() {
         print!("{text}");
         md.push_str(&text);
     }
-    let sweep = list("--sweep", &[1, 2, 5, 10, 20]);
+    let sweep = list("--sweep", &[1, 2, 3]);
     if !sweep.is_empty() {
         let _ = writeln!(
             md,
