@@ -17,13 +17,26 @@ use thiserror::Error;
 /// A UAV number (FY00 is 0, FY01 is 1, ...). `u16` is the wire type.
 pub type UavId = u16;
 
+/// `angle % turn`, bit for bit, without the `fmod` call when `|angle| < turn`
+/// (the remainder is then `angle` itself, exactly, signed zero included).
+/// Nearly every angle wrapped here is already within one turn, and `fmod` was
+/// a seventh of the Monte Carlo target's instructions (docs/benchmarks.md).
+#[inline]
+fn remainder_of_turn(angle: f64, turn: f64) -> f64 {
+    if angle.abs() < turn {
+        angle
+    } else {
+        angle % turn
+    }
+}
+
 /// Wraps an angle to (-pi, pi].
 ///
 /// Angle differences are always wrapped before taking absolute values: a UAV
 /// at 359.9 deg whose slot is at 0 deg is 0.1 deg off, not 359.9.
 pub fn wrap_angle_rad(angle_rad: f64) -> f64 {
     let two_pi = 2.0 * PI;
-    let mut a = angle_rad % two_pi;
+    let mut a = remainder_of_turn(angle_rad, two_pi);
     if a <= -PI {
         a += two_pi;
     } else if a > PI {
@@ -34,7 +47,7 @@ pub fn wrap_angle_rad(angle_rad: f64) -> f64 {
 
 /// Wraps an angle to (-180, 180] degrees.
 pub fn wrap_angle_deg(angle_deg: f64) -> f64 {
-    let mut a = angle_deg % 360.0;
+    let mut a = remainder_of_turn(angle_deg, 360.0);
     if a <= -180.0 {
         a += 360.0;
     } else if a > 180.0 {
@@ -45,7 +58,7 @@ pub fn wrap_angle_deg(angle_deg: f64) -> f64 {
 
 /// Normalises an angle to [0, 360) degrees, the range messages use for polar angles.
 pub fn normalize_deg(angle_deg: f64) -> f64 {
-    let a = angle_deg % 360.0;
+    let a = remainder_of_turn(angle_deg, 360.0);
     let a = if a < 0.0 { a + 360.0 } else { a };
     // -1e-17 % 360 + 360 rounds to 360.0 exactly; keep the half-open range.
     if a >= 360.0 {
@@ -527,6 +540,32 @@ pub fn table_a1_positions_m() -> Vec<Vector2<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn remainder_of_turn_is_the_float_remainder_bit_for_bit() {
+        let turns = [2.0 * PI, 360.0];
+        for turn in turns {
+            let mut edges = vec![0.0, -0.0, turn, -turn, f64::INFINITY, f64::NEG_INFINITY];
+            for k in -3..=3 {
+                let x = f64::from(k) * turn;
+                edges.extend([
+                    x,
+                    x * (1.0 + f64::EPSILON),
+                    x * (1.0 - f64::EPSILON),
+                    x + 0.5 * turn,
+                ]);
+            }
+            let sweep = (-4000..=4000).map(|i| f64::from(i) * turn * 1.37e-3);
+            for x in edges.into_iter().chain(sweep) {
+                assert_eq!(
+                    remainder_of_turn(x, turn).to_bits(),
+                    (x % turn).to_bits(),
+                    "{x}"
+                );
+            }
+            assert!(remainder_of_turn(f64::NAN, turn).is_nan());
+        }
+    }
 
     #[test]
     fn wraps_into_half_open_ranges() {
