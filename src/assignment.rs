@@ -515,6 +515,10 @@ struct Solver<'p> {
     /// `bounds[k * (m + 1) + p]`: three cheapest transmitters for candidate
     /// `k` among capable positions `>= p`.
     bounds: Option<Vec<Smallest>>,
+    /// Per ring index `j`: the ring indices `j` may not listen to (behind the
+    /// centre). Fixed by the problem, so found once here rather than on every
+    /// listen-set search (which is where the solver spends its time).
+    excluded: Vec<Vec<usize>>,
 }
 
 impl<'p> Solver<'p> {
@@ -532,6 +536,19 @@ impl<'p> Solver<'p> {
             .iter()
             .map(|u| required_ring_transmitters(u.deviation, problem.strong_deviation_threshold))
             .collect();
+        let excluded = (0..n)
+            .map(|j| match &problem.behind_centre {
+                None => (0..n).filter(|&a| is_behind_centre(a, j, n)).collect(),
+                Some(pairs) => {
+                    let receiver = problem.ring[j].id;
+                    pairs
+                        .iter()
+                        .filter(|(r, _)| *r == receiver)
+                        .filter_map(|(_, t)| problem.ring.iter().position(|u| u.id == *t))
+                        .collect()
+                }
+            })
+            .collect();
         let mut solver = Self {
             problem,
             n,
@@ -541,6 +558,7 @@ impl<'p> Solver<'p> {
             need,
             costs: None,
             bounds: None,
+            excluded,
         };
         solver.costs = n
             .checked_mul(n)
@@ -638,24 +656,11 @@ impl<'p> Solver<'p> {
         let mut best = None;
         let mut chosen = [0usize; 3];
         let need = self.need[j];
-        let excluded: Vec<usize> = match &self.problem.behind_centre {
-            None => (0..self.n)
-                .filter(|&a| is_behind_centre(a, j, self.n))
-                .collect(),
-            Some(pairs) => {
-                let receiver = self.problem.ring[j].id;
-                pairs
-                    .iter()
-                    .filter(|(r, _)| *r == receiver)
-                    .filter_map(|(_, t)| self.problem.ring.iter().position(|u| u.id == *t))
-                    .collect()
-            }
-        };
         let rules = Rules {
             j,
             n: self.n,
             exclude_mirror_pairs: self.problem.exclude_mirror_pairs,
-            excluded,
+            excluded: self.excluded.get(j).map_or(&[], Vec::as_slice),
         };
         choose(members, need, &rules, 0, &mut chosen, 0, 0.0, &mut best);
         best
@@ -901,7 +906,7 @@ struct Walk {
 }
 
 /// The admissibility rules of one receiver's listen set.
-struct Rules {
+struct Rules<'s> {
     /// Receiver ring index.
     j: usize,
     /// Ring size.
@@ -909,7 +914,7 @@ struct Rules {
     /// Whether mirror pairs are excluded.
     exclude_mirror_pairs: bool,
     /// Ring indices this receiver may not listen to (behind the centre).
-    excluded: Vec<usize>,
+    excluded: &'s [usize],
 }
 
 /// Depth-first search for the cheapest admissible `need`-subset of `members`
@@ -919,7 +924,7 @@ struct Rules {
 fn choose(
     members: &[Member],
     need: usize,
-    rules: &Rules,
+    rules: &Rules<'_>,
     start: usize,
     chosen: &mut [usize; 3],
     depth: usize,
