@@ -395,8 +395,12 @@ pub fn is_behind_centre(a: usize, j: usize, n: usize) -> bool {
 
 /// [`is_mirror_pair`] for indices already below `n`, with `n` a ring size
 /// (at most 65 535 distinct ids, so no overflow): the solver's inner loop.
+/// Both sums are below `2n`, so one conditional subtraction reduces them
+/// modulo `n` instead of two integer divisions (a few per cent of a 9-ring
+/// solve, measured; docs/benchmarks.md, "Profile").
 fn is_mirror_in_ring(a: usize, b: usize, j: usize, n: usize) -> bool {
-    a != b && (a + b) % n == (2 * j) % n
+    let reduce = |x: usize| if x >= n { x - n } else { x };
+    a != b && reduce(a + b) == reduce(2 * j)
 }
 
 /// Ring transmitters a receiver with this deviation listens to: 3 if
@@ -992,5 +996,27 @@ fn choose(
             partial + members[i].cost,
             best,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_inner_loop_mirror_test_agrees_with_the_public_one() {
+        for n in 3..=14 {
+            for j in 0..n {
+                for a in 0..n {
+                    for b in 0..n {
+                        assert_eq!(
+                            is_mirror_in_ring(a, b, j, n),
+                            is_mirror_pair(a, b, j, n),
+                            "a {a} b {b} j {j} n {n}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }
