@@ -79,7 +79,9 @@ def main():
     w("")
     w(f"- CPU: {machine['cpu']} ({machine['cores']} cores online); pinned with `{machine['pin']}`")
     w(f"- {machine['rustc']}; Python {scipy['python']}, NumPy {scipy['numpy']}, SciPy {scipy['scipy']}")
-    w(f"- Date: {machine['date']}; load average before the run: {machine['load']}")
+    w(f"- Date: {machine['date']}; load average (1, 5, 15 min) before the benches: "
+      f"{machine['load']}, after: {machine.get('load_after', 'unknown')}. A 1-minute load")
+    w("  above about 1 means something else shared the 2 cores: figures are then high.")
     w(f"- Command: `{machine['command']}`")
     w(f"- Criterion: `{machine['criterion_args']}`")
     w("")
@@ -189,8 +191,8 @@ def main():
     w("")
     w("The exact search's worst case is every transmitter set of size K = 3")
     w("(C(n, 3) ~ n^3/6) times every receiver's listen-set search (n), about n^4;")
-    w("the branch and bound prunes part of it. Measured exponents between the ring")
-    w("sizes are in the table (a ring of 9 is dominated by fixed costs).")
+    w("the branch and bound prunes part of it, and how much depends on the ring and")
+    w("its deviations. The table gives the measured exponents between ring sizes.")
     fits = [n for n in (9, 30, 100) if (m(f"assign_ring/{n}") or math.inf) <= 20e6]
     w(f"Within one 50 Hz period (20 ms): rings of {', '.join(map(str, fits)) or 'none'}.")
     w("")

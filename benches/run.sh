@@ -46,6 +46,7 @@ echo "== criterion benches${PIN:+ (pinned: ${PIN[*]})}"
 # Old estimates of renamed benches must not reach the report.
 rm -rf "$TARGET/criterion"
 "${PIN[@]}" cargo bench --locked "${bench_flags[@]}" -- "${CRITERION_ARGS[@]}"
+load_after="$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo unknown)"
 
 echo "== SciPy reference (venv in $TARGET/bench-venv)"
 VENV="$TARGET/bench-venv"
@@ -60,7 +61,7 @@ fi
 
 echo "== docs/benchmarks.md"
 machine="$TARGET/bench_machine.json"
-CPU="$cpu" CORES="$cores" RUSTC="$rustc_version" LOAD="$load" \
+CPU="$cpu" CORES="$cores" RUSTC="$rustc_version" LOAD="$load" LOAD_AFTER="$load_after" \
     PIN_TEXT="${PIN[*]:-not pinned (no taskset)}" \
     CRITERION_TEXT="${CRITERION_ARGS[*]}" \
     python3 - "$machine" <<'EOF'
@@ -70,6 +71,7 @@ json.dump({
     "cores": os.environ["CORES"],
     "rustc": os.environ["RUSTC"],
     "load": os.environ["LOAD"],
+    "load_after": os.environ["LOAD_AFTER"],
     "pin": os.environ["PIN_TEXT"],
     "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
     "command": "bash benches/run.sh",
