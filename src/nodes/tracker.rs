@@ -8,7 +8,9 @@
 //! ROS clock), never read here.
 
 use crate::frames::WorldFrame;
-use crate::trajectory::{plan_from_state, LimitReport, Limits, Trajectory, TrajectoryRequest};
+use crate::trajectory::{
+    plan_from_state, LimitReport, Limits, State, Trajectory, TrajectoryRequest,
+};
 use crate::wire::{
     EndpointTarget, Header, Path, Point, Pose, PoseStamped, Time, TrajectorySetpoint, Vector3,
 };
@@ -120,6 +122,8 @@ pub struct Tracker {
     /// Where the UAV is held when no plan has been received yet.
     hold_m: Option<[f64; 2]>,
     limits: Option<SetpointLimits>,
+    /// Reused for every setpoint: sampling allocates nothing.
+    scratch: State,
 }
 
 impl Tracker {
@@ -133,6 +137,7 @@ impl Tracker {
             running: None,
             hold_m: None,
             limits: None,
+            scratch: State::zeros(2),
         }
     }
 
@@ -266,9 +271,10 @@ impl Tracker {
     }
 
     /// The setpoint at `now_s`, or `None` before the first target.
-    pub fn setpoint(&self, now_s: f64, stamp: Time) -> Option<TrajectorySetpoint> {
+    pub fn setpoint(&mut self, now_s: f64, stamp: Time) -> Option<TrajectorySetpoint> {
         let r = self.running.as_ref()?;
-        let s = r.trajectory.state_at(now_s);
+        r.trajectory.evaluate_into(now_s, &mut self.scratch);
+        let s = &self.scratch;
         let v3 = |v: [f64; 3]| Vector3::new(v[0], v[1], v[2]);
         let d = |v: &[f64]| [v[0], v[1], 0.0];
         let (velocity, acceleration, jerk) = match &self.world {
