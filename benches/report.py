@@ -105,7 +105,7 @@ def main():
         ("trajectory", "plan, 1 segment from a moving state (the tracker's)", "trajectory_plan_tracker_1_segment", None),
         ("trajectory", "one setpoint, `evaluate_into`, 1-segment plan", "trajectory_sample/evaluate_into_1seg", 50),
         ("trajectory", "one setpoint, `evaluate_into`, 1,000 segments", "trajectory_sample/evaluate_into_1000seg", 50),
-        ("trajectory", "one setpoint, `state_at` (allocates), 1-segment plan", "trajectory_sample/state_at_1seg", 50),
+        ("trajectory", "one setpoint, `state_at` (allocates; not on the tracker's path)", "trajectory_sample/state_at_1seg", None),
         ("cooperative", "round 1: `plan_round` + `add_round`, 10 UAVs", "cooperative/round_1", 1e6),
         ("cooperative", "steady state: round 65, window of 64 full (folds one)", "cooperative/round_65_full_window", 1e6),
     ]
@@ -116,8 +116,8 @@ def main():
     w("")
     w("`info`: no goal of its own. The angle form is the contest's measurement; the")
     w("nodes use signed bearings. The tracker plans one segment per new target and")
-    w("samples it with `state_at`, which allocates the returned `State`;")
-    w("`evaluate_into` writes into a reused one. The Monte Carlo goal is set for the")
+    w("samples it with `evaluate_into` into a reused `State`; `state_at` allocates")
+    w("the `State` it returns. The Monte Carlo goal is set for the")
     w("Gaussian source the nodes use; the re-solving source is the paper's scheme.")
     w("Run-to-run spread on this shared 2-core VM is about ±5%.")
     w("")

@@ -4,7 +4,8 @@
 # SciPy in a venv under the target directory and times the same fixes with
 # it, then renders the report (benches/report.py).
 #
-#   bash benches/run.sh                 # everything, about five minutes
+#   bash benches/run.sh                 # everything, about ten minutes
+#   SKIP_DDS=1 bash benches/run.sh      # the library benches only
 #   CARGO_TARGET_DIR=/elsewhere bash benches/run.sh
 #
 # Not part of .ci/run: CI builds the benches (clippy --all-targets) but never
@@ -58,6 +59,17 @@ if ! "$VENV/bin/python" -c 'import numpy, scipy' >/dev/null 2>&1; then
     "$VENV/bin/python" -m pip install --quiet numpy scipy
 fi
 "${PIN[@]}" "$VENV/bin/python" benches/scipy_fix.py "$TARGET/fix_inputs.json" "$TARGET/scipy_fix.json"
+
+if [ "${SKIP_DDS:-0}" != 1 ]; then
+    # Over DDS, separate processes in a private network namespace (needs root
+    # for unshare), then the demo's scale; SKIP_DDS=1 keeps the last figures.
+    echo "== DDS end to end (benches/pipeline.rs), about four minutes"
+    cargo bench --locked --bench pipeline -- --out "$TARGET/benchmarks_dds.md"
+    echo "== demo scale"
+    bash benches/demo_scale.sh "$TARGET/release/formation" > "$TARGET/demo_scale.md"
+    cat "$TARGET/benchmarks_dds.md" "$TARGET/demo_scale.md" benches/dds_notes.md \
+        > docs/benchmarks_dds.md
+fi
 
 echo "== docs/benchmarks.md"
 machine="$TARGET/bench_machine.json"
