@@ -542,3 +542,182 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
     );
     eprintln!("the peer read every type in {:?}", started.elapsed());
 }
+
+/// Test idea: an independent DDS peer (Cyclone, written from the .msg files)
+/// sends a follower hostile input before a good round: assignments with a
+/// plan naming its receiver as its own transmitter, mismatched lengths, a NaN
+/// position and a million transmitter ids; bearings with NaN and infinity, a
+/// duplicated and an unknown transmitter, another receiver's number, the
+/// receiver as its own transmitter, a round from the past and one from the far
+/// future; and bytes that are no BearingMeasurement at all. The follower logs a
+/// specific reason for every one, keeps running, and answers the good round
+/// with the exact fix.
+#[test]
+fn an_independent_dds_peer_cannot_knock_over_a_follower() {
+    let _ = peer_python();
+    if !netns::enter("an_independent_dds_peer_cannot_knock_over_a_follower") {
+        return;
+    }
+    const DOMAIN: u16 = 33;
+    let mut follower = Command::new(env!("CARGO_BIN_EXE_follower_node"))
+        .args([
+            "--ros-args",
+            "-r",
+            "__ns:=/fy03",
+            "-p",
+            "uav_id:=3",
+            "-p",
+            "pooled:=false",
+        ])
+        .env("ROS_DOMAIN_ID", DOMAIN.to_string())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (rho, theta) = (112.0_f64, 80.21_f64.to_radians());
+    let me = (rho * theta.cos(), rho * theta.sin());
+    let ids = [0u16, 1, 2, 5];
+    let bearings = BearingMeasurement {
+        receiver_id: 3,
+        round: 1,
+        bearing_stddev: 0.0,
+        bearings: ids
+            .iter()
+            .map(|&id| {
+                let (x, y) = slot(id);
+                Bearing {
+                    transmitter_id: id,
+                    bearing: wrap((y - me.1).atan2(x - me.0) - 0.3),
+                }
+            })
+            .collect(),
+        ..BearingMeasurement::default()
+    };
+    let assignment = LeaderAssignment {
+        round: 1,
+        transmitter_ids: ids.to_vec(),
+        transmitter_positions: ids
+            .iter()
+            .map(|&i| Point::new(slot(i).0, slot(i).1, 0.0))
+            .collect(),
+        plans: vec![ListenPlan {
+            receiver_id: 3,
+            transmitter_ids: ids.to_vec(),
+        }],
+        distance_weight: 0.9438,
+        angle_weight: 0.0562,
+        ..LeaderAssignment::default()
+    };
+    let json = |v: &dyn erased::Json| v.to_json();
+    let mut own_transmitter = assignment.clone();
+    own_transmitter.plans[0].transmitter_ids.push(3);
+    let mut short = assignment.clone();
+    short.transmitter_positions.pop();
+    let mut nan_position = json(&assignment);
+    nan_position["transmitter_positions"][1]["x"] = serde_json::json!("nan");
+    let bad_bearing = |f: &dyn Fn(&mut BearingMeasurement)| {
+        let mut b = bearings.clone();
+        f(&mut b);
+        json(&b)
+    };
+    let mut nan = json(&bearings);
+    nan["bearings"][1]["bearing"] = serde_json::json!("nan");
+    let mut inf = json(&bearings);
+    inf["bearings"][2]["bearing"] = serde_json::json!("inf");
+    let bad_bearings = vec![
+        nan,
+        inf,
+        bad_bearing(&|b| b.bearings[1].transmitter_id = 0),
+        bad_bearing(&|b| b.bearings[3].transmitter_id = 77),
+        bad_bearing(&|b| b.receiver_id = 4),
+        bad_bearing(&|b| b.bearings[2].transmitter_id = 3),
+        bad_bearing(&|b| b.round = 0),
+        bad_bearing(&|b| b.round = 4_000_000_000),
+    ];
+    let round = serde_json::json!({
+        "assignment": json(&assignment),
+        "bearings": json(&bearings),
+        "bad_assignments": [json(&own_transmitter), json(&short), nan_position],
+        "oversized_assignment": 1_000_000,
+        "bad_bearings": bad_bearings,
+        "garbage_bearings": true,
+    })
+    .to_string();
+    let out = peer(
+        DOMAIN,
+        &[
+            "publish-round",
+            &round,
+            "rt/formation/fixes",
+            "formation_keeping/msg/PositionFix",
+            "1",
+            PEER_TIMEOUT_S,
+        ],
+    )
+    .wait_with_output()
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    Command::new("kill")
+        .args(["-TERM", &follower.id().to_string()])
+        .status()
+        .unwrap();
+    let status = follower.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(follower.stderr.as_mut().unwrap(), &mut err).unwrap();
+    eprintln!("--- follower_node stderr\n{err}---");
+    eprintln!(
+        "--- peer stderr\n{}---",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        status.success(),
+        "follower_node kept running and stopped cleanly"
+    );
+    let samples = echoed(&out);
+    let fix: PositionFix = decoded(&samples, "rt/formation/fixes");
+    assert_eq!(
+        (fix.status, fix.round),
+        (PositionFix::STATUS_OK, 1),
+        "{}",
+        fix.message
+    );
+    assert!((fix.position.x - me.0).abs() < 1e-6 && (fix.position.y - me.1).abs() < 1e-6);
+    let refused: Vec<&str> = err.lines().filter(|l| l.contains("refused")).collect();
+    for reason in [
+        "refers to receiver_id itself",
+        "transmitter_positions has 3 entries but transmitter_ids has 4",
+        "transmitter_positions[1].x = NaN",
+        "transmitter_ids has 1000000 entries",
+        "bearings[1].bearing = NaN",
+        "bearings[2].bearing = inf",
+        "duplicate of",
+        "FY77 is not in this UAV's cluster",
+        "bearings for FY04 received by FY03",
+        "is stale",
+        "too far ahead",
+        "undecodable",
+    ] {
+        assert!(
+            refused.iter().any(|l| l.contains(reason)),
+            "no refusal saying '{reason}' in:\n{}",
+            refused.join("\n")
+        );
+    }
+    assert!(
+        refused.len() >= 13,
+        "{} refusals:\n{}",
+        refused.len(),
+        refused.join("\n")
+    );
+}
+
+/// JSON of the wire types, as the peer reads them.
+mod erased {
+    pub trait Json {
+        fn to_json(&self) -> serde_json::Value;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn to_json(&self) -> serde_json::Value {
+            serde_json::to_value(self).unwrap()
+        }
+    }
+}

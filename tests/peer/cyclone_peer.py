@@ -25,6 +25,12 @@ Modes (`ROS_DOMAIN_ID` picks the domain; `CYCLONEDDS_URI` defaults to loopback o
       bearings writer on rt/fyNN/bearings (NN = receiver_id) and every echo
       reader are matched, publishes the bearings, then echoes as above.
 
+  publish-round also takes, in ROUND_JSON, optional hostile input sent before
+  the good messages: "bad_assignments" and "bad_bearings" (lists of samples),
+  "oversized_assignment" (N: an assignment of round 1 with N transmitter ids)
+  and "garbage_bearings" (true: bytes that are no BearingMeasurement, written
+  under its type name from a second participant).
+
 TYPE is a ROS interface name such as formation_keeping/msg/PositionFix.
 Diagnostics go to stderr.
 """
@@ -222,6 +228,13 @@ class FormationTruth(IdlStruct, typename="formation_keeping::msg::dds_::Formatio
     max_position_error: float64
 
 
+@final
+@dataclass
+class Garbage(IdlStruct, typename="formation_keeping::msg::dds_::BearingMeasurement_"):
+    """Not a BearingMeasurement: three bytes under its type name."""
+    junk: sequence[uint8]
+
+
 TYPES = {
     "formation_keeping/msg/BearingMeasurement": BearingMeasurement,
     "formation_keeping/msg/LeaderAssignment": LeaderAssignment,
@@ -400,8 +413,9 @@ def main(argv) -> int:
         return echo(peer, readers, start + timeout)
 
     round_json = json.loads(argv[2])
-    if set(round_json) != {"assignment", "bearings"}:
-        raise SystemExit("ROUND_JSON must have exactly the keys assignment and bearings")
+    hostile = {"bad_assignments", "bad_bearings", "oversized_assignment", "garbage_bearings"}
+    if not {"assignment", "bearings"} <= set(round_json) <= {"assignment", "bearings"} | hostile:
+        raise SystemExit(f"ROUND_JSON must have the keys assignment and bearings, and optionally {sorted(hostile)}")
     specs, timeout = parse_echo(argv[3:]) if len(argv) > 3 else ([], 10.0)
     deadline = start + timeout
     assignment = from_json(LeaderAssignment, round_json["assignment"], "assignment")
@@ -410,6 +424,14 @@ def main(argv) -> int:
     leaders = peer.writer("rt/formation/leaders", "formation_keeping/msg/LeaderAssignment")
     bearings_topic = f"rt/fy{bearings.receiver_id:02d}/bearings"
     bearing_writer = peer.writer(bearings_topic, "formation_keeping/msg/BearingMeasurement")
+    for i, bad in enumerate(round_json.get("bad_assignments", [])):
+        leaders.write(from_json(LeaderAssignment, bad, f"bad_assignments[{i}]"))
+    oversized = round_json.get("oversized_assignment")
+    if oversized:
+        big = from_json(LeaderAssignment, round_json["assignment"], "assignment")
+        big.transmitter_ids = [i % 65535 for i in range(oversized)]
+        leaders.write(big)
+        log(f"an assignment with {oversized} transmitter ids published")
     leaders.write(assignment)
     log("assignment published")
     endpoints = [f"writer {bearings_topic}"] + [f"reader {t}" for _, t, _, _ in readers]
@@ -418,6 +440,22 @@ def main(argv) -> int:
         return 1
     # A match seen here may not yet be seen by the other side: let discovery settle.
     time.sleep(0.5)
+    if round_json.get("garbage_bearings"):
+        # A second participant: one participant cannot have two types on a topic.
+        other = DomainParticipant(peer.domain_id)
+        garbage_topic = Topic(other, bearings_topic, Garbage, qos=qos_for(bearings_topic))
+        garbage_matched = {}
+        garbage = DataWriter(other, garbage_topic, qos=qos_for(bearings_topic),
+                             listener=Listener(on_publication_matched=lambda _e, st: garbage_matched.update(n=st.current_count)))
+        while garbage_matched.get("n", 0) == 0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.5)
+        garbage.write(Garbage(junk=[1, 2, 3]))
+        log("garbage published")
+    for i, bad in enumerate(round_json.get("bad_bearings", [])):
+        bearing_writer.write(from_json(BearingMeasurement, bad, f"bad_bearings[{i}]"))
+    if round_json.get("bad_bearings"):
+        log(f"{len(round_json['bad_bearings'])} bad bearings published")
     bearing_writer.write(bearings)
     log(f"bearings published on {bearings_topic}")
     return echo(peer, readers, deadline)
