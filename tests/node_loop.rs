@@ -183,3 +183,28 @@ fn with_30_percent_of_the_bearings_lost_the_nodes_still_replay_formation_plan() 
     );
     assert!(rms(&nodes, 20) < 0.3, "still converges: {:?}", nodes.last());
 }
+
+#[test]
+fn a_restarted_leader_goes_on_from_the_rounds_the_uavs_flew() {
+    let config = config(0.0, 0);
+    let mut leader = Leader::new(config.clone(), 0.0, "formation").unwrap();
+    // Transient-local targets of the previous leader's rounds arrive first.
+    for (uav, round) in [(3u16, 6u32), (4, 7), (5, 7)] {
+        let t = formation_keeping::wire::EndpointTarget {
+            uav_id: uav,
+            round,
+            samples: 1,
+            ..Default::default()
+        };
+        leader.on_target(&t).unwrap();
+    }
+    let a = leader.next_round(100.0).unwrap();
+    assert_eq!(
+        a[0].round, 9,
+        "after round 7, skipping 8 (maybe published, unanswered)"
+    );
+    assert_eq!(leader.next_round(101.5).unwrap()[0].round, 10);
+    // A leader that starts with nothing to resume numbers from 1.
+    let mut fresh = Leader::new(config, 0.0, "formation").unwrap();
+    assert_eq!(fresh.next_round(0.0).unwrap()[0].round, 1);
+}

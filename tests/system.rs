@@ -44,6 +44,7 @@ fn run_system(
     extra: &[&str],
     trajectory_extra: &[&str],
     composed: bool,
+    restart_leader_after: Option<u32>,
     rounds: u32,
     stop_below_m: f64,
 ) -> Vec<FormationTruth> {
@@ -101,10 +102,12 @@ fn run_system(
         }
         children.push(spawn(env!("CARGO_BIN_EXE_trajectory_node"), &ros(&own)));
     }
+    let leader_args = ros(&["-p", "round_period_s:=1.5"]);
     children.push(spawn(
         env!("CARGO_BIN_EXE_leader_assignment_node"),
-        &ros(&["-p", "round_period_s:=1.5"]),
+        &leader_args,
     ));
+    let mut restarted = false;
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let truths = runtime.block_on(async {
         let discovery = discovery_from_env(Some("LOCALHOST"), None).unwrap();
@@ -138,6 +141,14 @@ fn run_system(
                     continue;
                 }
                 let done = t.round >= rounds || t.max_position_error <= stop_below_m;
+                if restart_leader_after == Some(t.round) && !restarted {
+                    // Killed without warning (SIGKILL), started again at once.
+                    let leader = children.last_mut().unwrap();
+                    let _ = leader.kill();
+                    let _ = leader.wait();
+                    *leader = spawn(env!("CARGO_BIN_EXE_leader_assignment_node"), &leader_args);
+                    restarted = true;
+                }
                 truths.push(t);
                 if done {
                     break;
@@ -180,7 +191,7 @@ fn separate_node_processes_converge_like_formation_plan() {
         "world.velocity_mps:=[4.0, -3.0, 0.5]",
         epoch.as_str(),
     ];
-    let truths = run_system(&world, &["frame_id:=world"], false, 16, 1e-6);
+    let truths = run_system(&world, &["frame_id:=world"], false, None, 16, 1e-6);
     let errors: Vec<(u32, f64)> = truths
         .iter()
         .map(|t| (t.round, t.max_position_error))
@@ -214,6 +225,7 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
         ],
         &[],
         true,
+        None,
         rounds + 1,
         0.0,
     );
@@ -247,5 +259,32 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
     assert!(
         compared >= rounds as usize - 1,
         "rounds compared: {compared} of {truths:?}"
+    );
+}
+
+#[test]
+fn a_leader_killed_and_restarted_goes_on_without_reusing_a_round() {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !netns::enter("a_leader_killed_and_restarted_goes_on_without_reusing_a_round") {
+        return;
+    }
+    // Killed once round 1's bearings are out: round 2 comes from the new leader.
+    let truths = run_system(&[], &[], false, Some(1), 16, 1e-6);
+    let rounds: Vec<(u32, f64)> = truths
+        .iter()
+        .map(|t| (t.round, t.max_position_error))
+        .collect();
+    println!("rounds and max error seen: {rounds:?}");
+    assert!(
+        rounds.windows(2).all(|w| w[1].0 > w[0].0),
+        "round numbers only grow: {rounds:?}"
+    );
+    assert!(
+        rounds.iter().any(|&(r, _)| r >= 3),
+        "the new leader went on after the old one's round 1: {rounds:?}"
+    );
+    assert!(
+        truths.last().unwrap().max_position_error <= 1e-6,
+        "and the formation converged: {rounds:?}"
     );
 }

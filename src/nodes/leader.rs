@@ -69,6 +69,9 @@ pub struct Leader {
     /// Displacements of the open round, applied after its bearings.
     pending_moves: BTreeMap<UavId, Vector2<f64>>,
     noise_free: bool,
+    /// The newest round seen in the UAVs' targets before this leader planned
+    /// any: a restarted leader goes on from there, never reusing a number.
+    resume_after: u32,
 }
 
 impl Leader {
@@ -105,6 +108,7 @@ impl Leader {
             applied: BTreeSet::new(),
             pending_moves: BTreeMap::new(),
             noise_free: bearing_stddev_rad == 0.0,
+            resume_after: 0,
         })
     }
 
@@ -167,6 +171,14 @@ impl Leader {
         t.validate()
             .map_err(|e| LeaderError::Invalid(e.to_string()))?;
         let ci = self.cluster_index(t.uav_id)?;
+        if self.round == 0 {
+            // Before this leader's first round, a target is from a round another
+            // (an earlier run of this) leader planned, already flown: resume the
+            // numbering after it; its displacement is history this estimator,
+            // starting from the slots, never saw.
+            self.resume_after = self.resume_after.max(t.round);
+            return Ok(());
+        }
         if !self.applied.insert((t.uav_id, t.round)) {
             return Ok(());
         }
@@ -215,7 +227,12 @@ impl Leader {
                     message: e.to_string(),
                 })?;
         }
-        self.round += 1;
+        if self.round == 0 && self.resume_after > 0 {
+            // One number is skipped: the previous leader may have published a
+            // round that no target answered yet.
+            self.round = self.resume_after.saturating_add(1);
+        }
+        self.round = self.round.saturating_add(1);
         let stamp = Time::from_secs_f64(now_s).unwrap_or_default();
         let mut out = Vec::with_capacity(self.clusters.len());
         for state in &self.clusters {
