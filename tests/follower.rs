@@ -328,3 +328,32 @@ fn pooled_followers_refuse_what_does_not_belong_to_the_cluster() {
     t.target.x = f64::NAN;
     assert!(matches!(f.on_target(&t), Err(FollowerError::Invalid(_))));
 }
+
+#[test]
+fn a_restarted_follower_takes_earlier_rounds_targets_as_history() {
+    let mut f = pooled(10.0);
+    let moved = |uav: u16, round: u32| formation_keeping::wire::EndpointTarget {
+        uav_id: uav,
+        round,
+        samples: 1,
+        target: Point::new(5.0, 0.0, 0.0),
+        ..Default::default()
+    };
+    // Transient-local targets of a running formation, before any assignment:
+    // history, neither applied nor refused (not even as far ahead).
+    assert_eq!(f.on_target(&moved(4, 41)), Ok(()));
+    f.on_assignment(pooled_assignment(42), 0.0).unwrap();
+    assert_eq!(f.on_target(&moved(5, 41)), Ok(()));
+    // The assigned round pools the UAVs where the estimator believes them (at
+    // their slots), untouched by the history: the noise-free round is exact.
+    assert!(f.on_bearings(bearings_of(3, 42), 0.0).is_err());
+    let out = f.on_bearings(bearings_of(4, 42), 0.0).unwrap().unwrap();
+    assert_eq!(
+        out.fix.status,
+        PositionFix::STATUS_OK,
+        "{}",
+        out.fix.message
+    );
+    // Moves of the rounds it pools are taken.
+    assert_eq!(f.on_target(&moved(4, 42)), Ok(()));
+}

@@ -45,6 +45,7 @@ fn run_system(
     trajectory_extra: &[&str],
     composed: bool,
     restart_leader_after: Option<u32>,
+    restart_follower_after: Option<u32>,
     rounds: u32,
     stop_below_m: f64,
 ) -> Vec<FormationTruth> {
@@ -59,6 +60,7 @@ fn run_system(
         v
     };
     let mut children = vec![spawn(env!("CARGO_BIN_EXE_fake_formation_node"), &ros(&[]))];
+    let mut fy03_follower: Option<(usize, Vec<String>)> = None;
     for id in 1..=9u16 {
         let ns = format!("__ns:=/fy{id:02}");
         let uav = format!("uav_id:={id}");
@@ -83,19 +85,20 @@ fn run_system(
         }
         // Each UAV arrives well within the 1.5 s round; nothing is lost here, so
         // a follower may wait long for a slow peer's bearings on a loaded machine.
-        children.push(spawn(
-            env!("CARGO_BIN_EXE_follower_node"),
-            &ros(&[
-                "-r",
-                &ns,
-                "-p",
-                &uav,
-                "-p",
-                "trajectory_duration_s:=0.8",
-                "-p",
-                "pool_timeout_s:=0.6",
-            ]),
-        ));
+        let args = ros(&[
+            "-r",
+            &ns,
+            "-p",
+            &uav,
+            "-p",
+            "trajectory_duration_s:=0.8",
+            "-p",
+            "pool_timeout_s:=0.6",
+        ]);
+        children.push(spawn(env!("CARGO_BIN_EXE_follower_node"), &args));
+        if id == 3 {
+            fy03_follower = Some((children.len() - 1, args));
+        }
         let mut own = vec!["-r", &ns, "-p", &uav, "-p", "setpoint_rate_hz:=50.0"];
         for p in trajectory_extra {
             own.extend(["-p", p]);
@@ -141,6 +144,14 @@ fn run_system(
                     continue;
                 }
                 let done = t.round >= rounds || t.max_position_error <= stop_below_m;
+                if restart_follower_after == Some(t.round) && !restarted {
+                    if let Some((k, args)) = &fy03_follower {
+                        let _ = children[*k].kill();
+                        let _ = children[*k].wait();
+                        children[*k] = spawn(env!("CARGO_BIN_EXE_follower_node"), args);
+                        restarted = true;
+                    }
+                }
                 if restart_leader_after == Some(t.round) && !restarted {
                     // Killed without warning (SIGKILL), started again at once.
                     let leader = children.last_mut().unwrap();
@@ -191,7 +202,7 @@ fn separate_node_processes_converge_like_formation_plan() {
         "world.velocity_mps:=[4.0, -3.0, 0.5]",
         epoch.as_str(),
     ];
-    let truths = run_system(&world, &["frame_id:=world"], false, None, 16, 1e-6);
+    let truths = run_system(&world, &["frame_id:=world"], false, None, None, 16, 1e-6);
     let errors: Vec<(u32, f64)> = truths
         .iter()
         .map(|t| (t.round, t.max_position_error))
@@ -225,6 +236,7 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
         ],
         &[],
         true,
+        None,
         None,
         rounds + 1,
         0.0,
@@ -269,7 +281,7 @@ fn a_leader_killed_and_restarted_goes_on_without_reusing_a_round() {
         return;
     }
     // Killed once round 1's bearings are out: round 2 comes from the new leader.
-    let truths = run_system(&[], &[], false, Some(1), 16, 1e-6);
+    let truths = run_system(&[], &[], false, Some(1), None, 16, 1e-6);
     let rounds: Vec<(u32, f64)> = truths
         .iter()
         .map(|t| (t.round, t.max_position_error))
@@ -286,5 +298,27 @@ fn a_leader_killed_and_restarted_goes_on_without_reusing_a_round() {
     assert!(
         truths.last().unwrap().max_position_error <= 1e-6,
         "and the formation converged: {rounds:?}"
+    );
+}
+
+#[test]
+fn a_follower_killed_and_restarted_rejoins_the_formation() {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !netns::enter("a_follower_killed_and_restarted_rejoins_the_formation") {
+        return;
+    }
+    // FY03's follower is killed (SIGKILL) once round 1's bearings are out and
+    // started again: it takes the current round from the transient-local
+    // assignment, the earlier targets as history, and pools from then on.
+    let truths = run_system(&[], &[], false, None, Some(1), 16, 1e-6);
+    let rounds: Vec<(u32, f64)> = truths
+        .iter()
+        .map(|t| (t.round, t.max_position_error))
+        .collect();
+    println!("rounds and max error seen: {rounds:?}");
+    assert!(rounds.windows(2).all(|w| w[1].0 > w[0].0), "{rounds:?}");
+    assert!(
+        truths.last().unwrap().max_position_error <= 1e-6,
+        "the formation converged, FY03 included: {rounds:?}"
     );
 }

@@ -200,6 +200,8 @@ pub struct Follower {
     first_arrived_s: Option<(u32, f64)>,
     last_answered: Option<u32>,
     pool: Option<Pool>,
+    /// The round of the first assignment taken.
+    first_round: Option<u32>,
 }
 
 impl Follower {
@@ -244,6 +246,7 @@ impl Follower {
             first_arrived_s: None,
             last_answered: None,
             pool: None,
+            first_round: None,
         })
     }
 
@@ -288,6 +291,7 @@ impl Follower {
                 });
             }
         }
+        self.first_round.get_or_insert(assignment.round);
         self.assignment = Some(assignment);
         self.try_answer(now_s, false)
     }
@@ -372,6 +376,14 @@ impl Follower {
                 "FY{:02} is an anchor and does not move",
                 t.uav_id
             )));
+        }
+        // A follower (re)started in a running formation first hears the
+        // transient-local targets of rounds flown before it: history its
+        // estimator, starting from the slots, never saw. Moves count from the
+        // first round it was assigned.
+        let first = self.first_round.unwrap_or(u32::MAX);
+        if self.pool.as_ref().is_none_or(|p| p.pooled_round == 0) && t.round < first {
+            return Ok(());
         }
         let current = self.current_round();
         if t.round > current.saturating_add(ROUNDS_AHEAD_KEPT) {
