@@ -716,3 +716,103 @@ pub fn plan_round(
         weights: w,
     })
 }
+
+/// Rounds for which a displacement is remembered, so that its echo (a
+/// transient-local target heard again) counts once.
+pub const MOVES_REMEMBERED_ROUNDS: u32 = 8;
+
+/// A cluster's estimator fed in the order things happened: the bearings of a
+/// round, then the displacements flown after them. Displacements may arrive
+/// before their round is pooled (they wait) or after (they apply at once), and
+/// each (UAV, round) counts once. The leader and every pooling follower keep
+/// one per cluster.
+#[derive(Debug, Clone)]
+pub struct PooledCluster {
+    estimator: ClusterEstimator,
+    /// Last round pooled (0 before the first).
+    pooled_round: u32,
+    /// Displacements of rounds not pooled yet, by (round, UAV).
+    pending: std::collections::BTreeMap<(u32, UavId), Vector2<f64>>,
+    /// (UAV, round) of the displacements taken, for the last rounds.
+    taken: std::collections::BTreeSet<(UavId, u32)>,
+}
+
+impl PooledCluster {
+    /// Starts with `estimator` and nothing pooled.
+    pub fn new(estimator: ClusterEstimator) -> Self {
+        Self {
+            estimator,
+            pooled_round: 0,
+            pending: Default::default(),
+            taken: Default::default(),
+        }
+    }
+
+    /// The estimator.
+    pub fn estimator(&self) -> &ClusterEstimator {
+        &self.estimator
+    }
+
+    /// The last round pooled (0 before the first).
+    pub fn pooled_round(&self) -> u32 {
+        self.pooled_round
+    }
+
+    /// Replaces the estimator before the first round is pooled (to weight the
+    /// bearings by a noise level learnt from the first measurement).
+    pub fn restart(&mut self, estimator: ClusterEstimator) {
+        if self.pooled_round == 0 {
+            self.estimator = estimator;
+        }
+    }
+
+    /// `uav` flew `delta_m` after its bearings of `round`.
+    pub fn on_move(
+        &mut self,
+        uav: UavId,
+        round: u32,
+        delta_m: Vector2<f64>,
+    ) -> Result<(), EstimatorError> {
+        if !self.taken.insert((uav, round)) {
+            return Ok(());
+        }
+        if round <= self.pooled_round {
+            self.estimator.apply_motion(uav, delta_m)
+        } else {
+            *self
+                .pending
+                .entry((round, uav))
+                .or_insert_with(Vector2::zeros) += delta_m;
+            Ok(())
+        }
+    }
+
+    /// Pools round `round`: the waiting displacements of earlier rounds, its
+    /// bearings (none: nothing to add), then its own waiting displacements.
+    pub fn pool(
+        &mut self,
+        round: u32,
+        bearings: &[ReceiverBearings],
+    ) -> Result<(), EstimatorError> {
+        self.apply_pending_before(round)?;
+        if !bearings.is_empty() {
+            self.estimator.add_round(bearings)?;
+        }
+        self.pooled_round = round;
+        self.apply_pending_before(round.saturating_add(1))?;
+        let oldest = round.saturating_sub(MOVES_REMEMBERED_ROUNDS);
+        self.taken.retain(|&(_, r)| r >= oldest);
+        Ok(())
+    }
+
+    fn apply_pending_before(&mut self, round: u32) -> Result<(), EstimatorError> {
+        while let Some((&(r, uav), &delta)) = self.pending.first_key_value() {
+            if r >= round {
+                break;
+            }
+            self.pending.remove(&(r, uav));
+            self.estimator.apply_motion(uav, delta)?;
+        }
+        Ok(())
+    }
+}

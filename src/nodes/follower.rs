@@ -22,7 +22,7 @@
 //! published, and the displacements the UAVs flew. Time and randomness are
 //! arguments.
 
-use crate::cooperative::{ClusterEstimator, EstimatorConfig, ReceiverBearings};
+use crate::cooperative::{ClusterEstimator, EstimatorConfig, PooledCluster, ReceiverBearings};
 use crate::fix::{solve, Bearing, Fix, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{Cluster, UavId};
 use crate::monte_carlo::{endpoint_target, SampleSource, TargetProblem};
@@ -31,7 +31,7 @@ use crate::wire::{
     self, BearingMeasurement, EndpointTarget, Header, LeaderAssignment, Point, PositionFix, Time,
 };
 use nalgebra::{Matrix2, Vector2};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use thiserror::Error;
 
 /// Rounds ahead of the current assignment whose bearings or targets are kept;
@@ -170,19 +170,6 @@ pub struct FollowerOutput {
     pub target: Option<EndpointTarget>,
 }
 
-/// The pooled estimator and the bookkeeping that keeps bearings and motion in
-/// the order they happened.
-#[derive(Debug, Clone)]
-struct Pool {
-    estimator: ClusterEstimator,
-    /// Last round added to the estimator (0 before the first).
-    pooled_round: u32,
-    /// Displacements of rounds not pooled yet, applied after their bearings.
-    pending_moves: BTreeMap<(u32, UavId), Vector2<f64>>,
-    /// (UAV, round) of every displacement taken, so echoes count once.
-    applied: BTreeSet<(UavId, u32)>,
-}
-
 /// One UAV's follower state.
 #[derive(Debug, Clone)]
 pub struct Follower {
@@ -199,7 +186,7 @@ pub struct Follower {
     /// When the first bearings of a waiting round arrived.
     first_arrived_s: Option<(u32, f64)>,
     last_answered: Option<u32>,
-    pool: Option<Pool>,
+    pool: Option<PooledCluster>,
     /// The round of the first assignment taken.
     first_round: Option<u32>,
 }
@@ -382,7 +369,7 @@ impl Follower {
         // estimator, starting from the slots, never saw. Moves count from the
         // first round it was assigned.
         let first = self.first_round.unwrap_or(u32::MAX);
-        if self.pool.as_ref().is_none_or(|p| p.pooled_round == 0) && t.round < first {
+        if self.pool.as_ref().is_none_or(|p| p.pooled_round() == 0) && t.round < first {
             return Ok(());
         }
         let current = self.current_round();
@@ -393,21 +380,9 @@ impl Follower {
             });
         }
         let delta = Vector2::new(t.target.x - t.start.x, t.target.y - t.start.y);
-        let pool = self.pool_mut()?;
-        if !pool.applied.insert((t.uav_id, t.round)) {
-            return Ok(());
-        }
-        if t.round <= pool.pooled_round {
-            pool.estimator
-                .apply_motion(t.uav_id, delta)
-                .map_err(|e| FollowerError::Estimator(e.to_string()))
-        } else {
-            *pool
-                .pending_moves
-                .entry((t.round, t.uav_id))
-                .or_insert_with(Vector2::zeros) += delta;
-            Ok(())
-        }
+        self.pool_mut()?
+            .on_move(t.uav_id, t.round, delta)
+            .map_err(|e| FollowerError::Estimator(e.to_string()))
     }
 
     /// Answers a waiting round once `pool_timeout_s` has passed since its first
@@ -425,7 +400,7 @@ impl Follower {
         }
     }
 
-    fn pool_mut(&mut self) -> Result<&mut Pool, FollowerError> {
+    fn pool_mut(&mut self) -> Result<&mut PooledCluster, FollowerError> {
         if self.pool.is_none() {
             let estimator = ClusterEstimator::new(
                 &self.cluster,
@@ -436,12 +411,7 @@ impl Follower {
                 },
             )
             .map_err(|e| FollowerError::Estimator(e.to_string()))?;
-            self.pool = Some(Pool {
-                estimator,
-                pooled_round: 0,
-                pending_moves: BTreeMap::new(),
-                applied: BTreeSet::new(),
-            });
+            self.pool = Some(PooledCluster::new(estimator));
         }
         self.pool
             .as_mut()
@@ -683,10 +653,8 @@ impl Follower {
                 self.believed_m = Vector2::new(t.target.x, t.target.y);
                 let delta = self.believed_m - position_m;
                 if let Some(pool) = self.pool.as_mut() {
-                    if pool.applied.insert((me, round)) {
-                        if let Err(e) = pool.estimator.apply_motion(me, delta) {
-                            fix.message = format!("{}; own move: {e}", fix.message);
-                        }
+                    if let Err(e) = pool.on_move(me, round, delta) {
+                        fix.message = format!("{}; own move: {e}", fix.message);
                     }
                 }
                 FollowerOutput {
@@ -715,30 +683,20 @@ impl Follower {
         let cluster = self.cluster.clone();
         let settings = self.settings.clone();
         let pool = self.pool_mut()?;
-        if pool.pooled_round == 0 {
+        if pool.pooled_round() == 0 {
             // The estimator weights bearings by the sensor's stated noise.
-            pool.estimator = ClusterEstimator::new(
-                &cluster,
-                EstimatorConfig {
-                    initial_stddev_m: settings.initial_stddev_m,
-                    bearing_stddev_rad,
-                    window_rounds: settings.window_rounds,
-                    ..EstimatorConfig::default()
-                },
-            )
-            .map_err(est_err)?;
-        }
-        // Moves of earlier rounds whose bearings were never pooled here.
-        let earlier: Vec<(u32, UavId)> = pool
-            .pending_moves
-            .keys()
-            .copied()
-            .filter(|&(r, _)| r < round)
-            .collect();
-        for key in earlier {
-            if let Some(delta) = pool.pending_moves.remove(&key) {
-                pool.estimator.apply_motion(key.1, delta).map_err(est_err)?;
-            }
+            pool.restart(
+                ClusterEstimator::new(
+                    &cluster,
+                    EstimatorConfig {
+                        initial_stddev_m: settings.initial_stddev_m,
+                        bearing_stddev_rad,
+                        window_rounds: settings.window_rounds,
+                        ..EstimatorConfig::default()
+                    },
+                )
+                .map_err(est_err)?,
+            );
         }
         let bearings: Vec<ReceiverBearings> = heard
             .iter()
@@ -752,24 +710,10 @@ impl Follower {
                     .collect(),
             })
             .collect();
-        pool.estimator.add_round(&bearings).map_err(est_err)?;
-        pool.pooled_round = round;
-        let estimate = pool.estimator.estimate(me).map_err(est_err)?;
-        // Moves of this round that arrived before its pooling: after it.
-        let now: Vec<(u32, UavId)> = pool
-            .pending_moves
-            .keys()
-            .copied()
-            .filter(|&(r, _)| r <= round)
-            .collect();
-        for key in now {
-            if let Some(delta) = pool.pending_moves.remove(&key) {
-                pool.estimator.apply_motion(key.1, delta).map_err(est_err)?;
-            }
-        }
-        let oldest = round.saturating_sub(2 * ROUNDS_AHEAD_KEPT);
-        pool.applied.retain(|&(_, r)| r >= oldest);
-        Ok(estimate)
+        // Other UAVs' moves of this round, applied after its bearings, leave this
+        // UAV's estimate as it is.
+        pool.pool(round, &bearings).map_err(est_err)?;
+        pool.estimator().estimate(me).map_err(est_err)
     }
 
     /// Own mode: the fix from the own bearings, fused with the previous estimate.

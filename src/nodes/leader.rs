@@ -9,13 +9,14 @@
 //! the order they happened. Time is an argument.
 
 use crate::config::PlanConfig;
-use crate::cooperative::{plan_round, ClusterEstimator, EstimatorConfig, ReceiverBearings};
+use crate::cooperative::{
+    plan_round, ClusterEstimator, EstimatorConfig, PooledCluster, ReceiverBearings,
+};
 use crate::geometry::{Cluster, UavId};
 use crate::wire::{
     BearingMeasurement, EndpointTarget, Header, LeaderAssignment, ListenPlan, Point, Time,
 };
 use nalgebra::{Matrix2, Vector2};
-use std::collections::{BTreeMap, BTreeSet};
 use thiserror::Error;
 
 /// Why a message was not used; counted and logged, never fatal.
@@ -55,7 +56,9 @@ pub enum LeaderError {
 
 struct ClusterState {
     cluster: Cluster,
-    estimator: ClusterEstimator,
+    /// The estimator, fed bearings then moves in order.
+    pool: PooledCluster,
+    /// Bearings of the open round.
     bearings: Vec<ReceiverBearings>,
 }
 
@@ -65,9 +68,6 @@ pub struct Leader {
     frame_id: String,
     clusters: Vec<ClusterState>,
     round: u32,
-    applied: BTreeSet<(UavId, u32)>,
-    /// Displacements of the open round, applied after its bearings.
-    pending_moves: BTreeMap<UavId, Vector2<f64>>,
     noise_free: bool,
     /// The newest round seen in the UAVs' targets before this leader planned
     /// any: a restarted leader goes on from there, never reusing a number.
@@ -95,7 +95,9 @@ impl Leader {
             .map(|c| {
                 Ok(ClusterState {
                     cluster: c.clone(),
-                    estimator: ClusterEstimator::new(c, ec).map_err(|e| e.to_string())?,
+                    pool: PooledCluster::new(
+                        ClusterEstimator::new(c, ec).map_err(|e| e.to_string())?,
+                    ),
                     bearings: Vec::new(),
                 })
             })
@@ -105,8 +107,6 @@ impl Leader {
             frame_id: frame_id.to_owned(),
             clusters,
             round: 0,
-            applied: BTreeSet::new(),
-            pending_moves: BTreeMap::new(),
             noise_free: bearing_stddev_rad == 0.0,
             resume_after: 0,
         })
@@ -179,26 +179,15 @@ impl Leader {
             self.resume_after = self.resume_after.max(t.round);
             return Ok(());
         }
-        if !self.applied.insert((t.uav_id, t.round)) {
-            return Ok(());
-        }
         let delta = Vector2::new(t.target.x - t.start.x, t.target.y - t.start.y);
-        if t.round == self.round {
-            // Its bearings are not in the estimator yet: apply after them.
-            *self
-                .pending_moves
-                .entry(t.uav_id)
-                .or_insert_with(Vector2::zeros) += delta;
-            Ok(())
-        } else {
-            self.clusters[ci]
-                .estimator
-                .apply_motion(t.uav_id, delta)
-                .map_err(|e| LeaderError::Cluster {
-                    cluster_id: self.clusters[ci].cluster.cluster_id,
-                    message: e.to_string(),
-                })
-        }
+        let state = &mut self.clusters[ci];
+        state
+            .pool
+            .on_move(t.uav_id, t.round, delta)
+            .map_err(|e| LeaderError::Cluster {
+                cluster_id: state.cluster.cluster_id,
+                message: e.to_string(),
+            })
     }
 
     /// Closes the open round (pooling its bearings, then its moves) and plans the
@@ -206,22 +195,9 @@ impl Leader {
     pub fn next_round(&mut self, now_s: f64) -> Result<Vec<LeaderAssignment>, LeaderError> {
         for state in &mut self.clusters {
             let bearings = std::mem::take(&mut state.bearings);
-            if !bearings.is_empty() {
-                state
-                    .estimator
-                    .add_round(&bearings)
-                    .map_err(|e| LeaderError::Cluster {
-                        cluster_id: state.cluster.cluster_id,
-                        message: e.to_string(),
-                    })?;
-            }
-        }
-        for (uav, delta) in std::mem::take(&mut self.pending_moves) {
-            let ci = self.cluster_index(uav)?;
-            let state = &mut self.clusters[ci];
             state
-                .estimator
-                .apply_motion(uav, delta)
+                .pool
+                .pool(self.round, &bearings)
                 .map_err(|e| LeaderError::Cluster {
                     cluster_id: state.cluster.cluster_id,
                     message: e.to_string(),
@@ -243,7 +219,7 @@ impl Leader {
             let known: Vec<(Vector2<f64>, Matrix2<f64>)> = state
                 .cluster
                 .members()
-                .map(|s| state.estimator.estimate(s.id))
+                .map(|s| state.pool.estimator().estimate(s.id))
                 .collect::<Result<_, _>>()
                 .map_err(|e| cluster_error(e.to_string()))?;
             let plan = plan_round(&state.cluster, &known, &self.config.assignment)
@@ -254,7 +230,8 @@ impl Leader {
                 .iter()
                 .map(|&id| {
                     state
-                        .estimator
+                        .pool
+                        .estimator()
                         .estimate(id)
                         .map(|(x, _)| Point::from(x))
                         .map_err(|e| cluster_error(e.to_string()))
@@ -291,7 +268,8 @@ impl Leader {
                         .iter()
                         .map(|&id| {
                             state
-                                .estimator
+                                .pool
+                                .estimator()
                                 .estimate(id)
                                 .map(|(_, p)| crate::wire::matrix2_to_row_major(&p))
                                 .map_err(|e| cluster_error(e.to_string()))
