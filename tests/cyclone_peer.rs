@@ -166,17 +166,11 @@ fn slot(i: u16) -> (f64, f64) {
     (100.0 * a.cos(), 100.0 * a.sin())
 }
 
-#[test]
-fn an_independent_dds_peer_drives_a_follower() {
-    let _ = peer_python();
-    if !netns::enter("an_independent_dds_peer_drives_a_follower") {
-        return;
-    }
-    const DOMAIN: u16 = 31;
-    let started = Instant::now();
-    let mut follower = Command::new(env!("CARGO_BIN_EXE_follower_node"))
-        // The peer is its only receiver: the follower fixes itself from its own
-        // bearings (the pooled mode is tested with the whole system).
+/// A `follower_node` for FY03 in `/fy03` that fixes itself from its own
+/// bearings: the peer is its only receiver (pooling is tested with the whole
+/// system).
+fn fy03_follower(domain: u16) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_follower_node"))
         .args([
             "--ros-args",
             "-r",
@@ -186,10 +180,23 @@ fn an_independent_dds_peer_drives_a_follower() {
             "-p",
             "pooled:=false",
         ])
-        .env("ROS_DOMAIN_ID", DOMAIN.to_string())
+        .env("ROS_DOMAIN_ID", domain.to_string())
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap();
+        .unwrap()
+}
+
+/// Round 1 for FY03: its true position, heading, transmitters, the bearings it
+/// measures and the assignment.
+struct Fy03Round {
+    me: (f64, f64),
+    heading: f64,
+    ids: [u16; 4],
+    bearings: BearingMeasurement,
+    assignment: LeaderAssignment,
+}
+
+fn fy03_round() -> Fy03Round {
     // FY03 truly at Table A1's (112 m, 80.21°), heading 0.3 rad.
     let (rho, theta) = (112.0_f64, 80.21_f64.to_radians());
     let me = (rho * theta.cos(), rho * theta.sin());
@@ -226,6 +233,31 @@ fn an_independent_dds_peer_drives_a_follower() {
         angle_weight: 0.0562,
         ..LeaderAssignment::default()
     };
+    Fy03Round {
+        me,
+        heading,
+        ids,
+        bearings,
+        assignment,
+    }
+}
+
+#[test]
+fn an_independent_dds_peer_drives_a_follower() {
+    let _ = peer_python();
+    if !netns::enter("an_independent_dds_peer_drives_a_follower") {
+        return;
+    }
+    const DOMAIN: u16 = 31;
+    let started = Instant::now();
+    let mut follower = fy03_follower(DOMAIN);
+    let Fy03Round {
+        me,
+        heading,
+        ids,
+        bearings,
+        assignment,
+    } = fy03_round();
     let round = serde_json::json!({ "assignment": assignment, "bearings": bearings }).to_string();
     let out = peer(
         DOMAIN,
@@ -559,54 +591,13 @@ fn an_independent_dds_peer_cannot_knock_over_a_follower() {
         return;
     }
     const DOMAIN: u16 = 33;
-    let mut follower = Command::new(env!("CARGO_BIN_EXE_follower_node"))
-        .args([
-            "--ros-args",
-            "-r",
-            "__ns:=/fy03",
-            "-p",
-            "uav_id:=3",
-            "-p",
-            "pooled:=false",
-        ])
-        .env("ROS_DOMAIN_ID", DOMAIN.to_string())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let (rho, theta) = (112.0_f64, 80.21_f64.to_radians());
-    let me = (rho * theta.cos(), rho * theta.sin());
-    let ids = [0u16, 1, 2, 5];
-    let bearings = BearingMeasurement {
-        receiver_id: 3,
-        round: 1,
-        bearing_stddev: 0.0,
-        bearings: ids
-            .iter()
-            .map(|&id| {
-                let (x, y) = slot(id);
-                Bearing {
-                    transmitter_id: id,
-                    bearing: wrap((y - me.1).atan2(x - me.0) - 0.3),
-                }
-            })
-            .collect(),
-        ..BearingMeasurement::default()
-    };
-    let assignment = LeaderAssignment {
-        round: 1,
-        transmitter_ids: ids.to_vec(),
-        transmitter_positions: ids
-            .iter()
-            .map(|&i| Point::new(slot(i).0, slot(i).1, 0.0))
-            .collect(),
-        plans: vec![ListenPlan {
-            receiver_id: 3,
-            transmitter_ids: ids.to_vec(),
-        }],
-        distance_weight: 0.9438,
-        angle_weight: 0.0562,
-        ..LeaderAssignment::default()
-    };
+    let mut follower = fy03_follower(DOMAIN);
+    let Fy03Round {
+        me,
+        bearings,
+        assignment,
+        ..
+    } = fy03_round();
     let json = |v: &dyn erased::Json| v.to_json();
     let mut own_transmitter = assignment.clone();
     own_transmitter.plans[0].transmitter_ids.push(3);
