@@ -33,8 +33,7 @@ pub struct FakeFormation {
     offset_m: BTreeMap<UavId, Vector2<f64>>,
     /// Where each receiver truly was when it measured, per (UAV, round).
     measured_at: BTreeMap<(UavId, u32), Vector2<f64>>,
-    sigma_rad: f64,
-    seed: u64,
+    /// The plan: seed, noise and losses of the draws.
     config: PlanConfig,
     frame_id: String,
     /// Where the formation frame is, for setpoints published in `world`.
@@ -62,8 +61,6 @@ impl FakeFormation {
             truth_m,
             offset_m,
             measured_at: BTreeMap::new(),
-            sigma_rad: config.simulation.bearing_noise_deg.to_radians(),
-            seed: config.simulation.seed,
             config: config.clone(),
             frame_id: frame_id.to_owned(),
             world: WorldFrame::default(),
@@ -123,6 +120,8 @@ impl FakeFormation {
     /// The bearings every receiver of `a` measures now (true positions, a random
     /// heading per receiver and round, Gaussian noise).
     pub fn measure(&mut self, a: &LeaderAssignment, now_s: f64) -> Vec<BearingMeasurement> {
+        let seed = self.config.simulation.seed;
+        let sigma_rad = self.config.simulation.bearing_noise_deg.to_radians();
         let mut out = Vec::with_capacity(a.plans.len());
         // Fixes of rounds long past will not come: keep the memory bounded.
         let oldest = a.round.saturating_sub(MEASUREMENTS_KEPT_ROUNDS);
@@ -138,9 +137,9 @@ impl FakeFormation {
             // The same streams as `formation plan` (simulation::draw_rng), so a run
             // of the nodes replays the offline plan on the same seed.
             let round = a.round as usize;
-            let heading: f64 = draw_rng(self.seed, round, plan.receiver_id, Draw::Heading)
+            let heading: f64 = draw_rng(seed, round, plan.receiver_id, Draw::Heading)
                 .random_range(-std::f64::consts::PI..std::f64::consts::PI);
-            let mut rng = draw_rng(self.seed, round, plan.receiver_id, Draw::BearingNoise);
+            let mut rng = draw_rng(seed, round, plan.receiver_id, Draw::BearingNoise);
             let bearings = plan
                 .transmitter_ids
                 .iter()
@@ -150,7 +149,7 @@ impl FakeFormation {
                     let noise: f64 = StandardNormal.sample(&mut rng);
                     Some(Bearing {
                         transmitter_id: t,
-                        bearing: wrap_angle_rad(d.y.atan2(d.x) - heading + self.sigma_rad * noise),
+                        bearing: wrap_angle_rad(d.y.atan2(d.x) - heading + sigma_rad * noise),
                     })
                 })
                 .collect();
@@ -163,7 +162,7 @@ impl FakeFormation {
                 receiver_id: plan.receiver_id,
                 round: a.round,
                 bearings,
-                bearing_stddev: self.sigma_rad,
+                bearing_stddev: sigma_rad,
             });
         }
         out
