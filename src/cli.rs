@@ -720,7 +720,7 @@ impl Default for DemoOptions {
 
 /// `formation demo`: the whole system over real DDS on loopback, in this
 /// process: the fake formation, the leader, and a follower and a trajectory node
-/// per ring UAV, each its own DDS participant restricted to 127.0.0.1. Prints a
+/// per ring UAV, all on one DDS participant restricted to 127.0.0.1. Prints a
 /// line per round and a summary; returns whether the formation converged.
 pub fn run_demo(
     config_text: Option<(&str, &str)>,
