@@ -91,6 +91,7 @@ use nalgebra::{DMatrix, Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::geometry::{atan2_fast, sin_cos_fast};
 use crate::UavId;
 
 /// The danger circle's diameter, as a multiple of the farthest transmitter's
@@ -120,6 +121,11 @@ const TRUSTED_STEP: f64 = 1e-6;
 /// Relative tolerance for "two candidate positions (or transmitter
 /// positions) are mirror images", added to three standard deviations.
 const MIRROR_RELATIVE_TOLERANCE: f64 = 1e-6;
+
+/// Transmitter lists up to this length (a round has 3 to 4; the contest's
+/// largest, 10) are solved without allocating their lookup table or the
+/// solver's evaluations.
+const STACK_NODES: usize = 10;
 
 pub use crate::geometry::wrap_angle_rad;
 
@@ -634,7 +640,7 @@ pub fn cramer_rao_bound(
     let core = Core::new(&nodes, None, &opts);
     let p = [receiver_m.x, receiver_m.y];
     let mut ev = vec![NodeEval::default(); nodes.len()];
-    core.evaluate(p, 0.0, &mut ev, &mut [])
+    core.evaluate(p, Heading::ZERO, &mut ev, &mut [])
         .map_err(|e| core.eval_error(e, p))?;
     let mut comps = [CompSums::default()];
     let unit = core.linearise(&ev, &mut comps, true);
@@ -674,13 +680,16 @@ fn insufficient_bearings(n: usize) -> FixError {
     }
 }
 
-/// Transmitters validated once, with a sorted id table for lookups.
-struct TransmitterIndex {
+/// Transmitters validated once, with a sorted id table for lookups in lists
+/// longer than [`STACK_NODES`]; shorter ones (every round's) are searched in
+/// place, without the table's allocation.
+struct TransmitterIndex<'t> {
+    transmitters: &'t [Transmitter],
     sorted: Vec<(UavId, usize)>,
 }
 
-impl TransmitterIndex {
-    fn new(transmitters: &[Transmitter]) -> Result<Self, FixError> {
+impl<'t> TransmitterIndex<'t> {
+    fn new(transmitters: &'t [Transmitter]) -> Result<Self, FixError> {
         for t in transmitters {
             let id = t.id;
             let c = &t.covariance_m2;
@@ -705,7 +714,14 @@ impl TransmitterIndex {
             if (xy - yx).abs() > 1e-9 * scale {
                 return Err(InputError::AsymmetricCovariance { id, xy, yx }.into());
             }
-            let (lo, hi) = sym_eigenvalues(xx, 0.5 * (xy + yx), yy);
+            // Non-negative diagonal and determinant: positive semi-definite
+            // without the eigenvalues (every exact transmitter, nearly every
+            // estimated one); the eigenvalues judge the rest.
+            let b = 0.5 * (xy + yx);
+            if xx >= 0.0 && yy >= 0.0 && (b * b).is_finite() && xx * yy >= b * b {
+                continue;
+            }
+            let (lo, hi) = sym_eigenvalues(xx, b, yy);
             if lo < -1e-9 * hi.abs() || lo.is_nan() {
                 return Err(InputError::NotPositiveSemidefinite {
                     id,
@@ -713,6 +729,22 @@ impl TransmitterIndex {
                 }
                 .into());
             }
+        }
+        if transmitters.len() <= STACK_NODES {
+            // The smallest repeated id, as the sorted table reports it.
+            let repeated = transmitters
+                .iter()
+                .enumerate()
+                .filter(|(i, t)| transmitters[..*i].iter().any(|u| u.id == t.id))
+                .map(|(_, t)| t.id)
+                .min();
+            if let Some(id) = repeated {
+                return Err(InputError::RepeatedTransmitter { id }.into());
+            }
+            return Ok(Self {
+                transmitters,
+                sorted: Vec::new(),
+            });
         }
         let mut sorted: Vec<(UavId, usize)> = transmitters
             .iter()
@@ -723,10 +755,16 @@ impl TransmitterIndex {
         if let Some(w) = sorted.windows(2).find(|w| w[0].0 == w[1].0) {
             return Err(InputError::RepeatedTransmitter { id: w[0].0 }.into());
         }
-        Ok(Self { sorted })
+        Ok(Self {
+            transmitters,
+            sorted,
+        })
     }
 
     fn find(&self, id: UavId) -> Option<usize> {
+        if self.sorted.is_empty() {
+            return self.transmitters.iter().position(|t| t.id == id);
+        }
         self.sorted
             .binary_search_by_key(&id, |&(i, _)| i)
             .ok()
@@ -735,7 +773,7 @@ impl TransmitterIndex {
     }
 
     fn len(&self) -> usize {
-        self.sorted.len()
+        self.transmitters.len()
     }
 
     fn resolve(
@@ -772,18 +810,48 @@ struct Node {
     q: [f64; 2],
     /// Symmetrised covariance: xx, xy, yy.
     cov: [f64; 3],
-    /// Signed bearing (unused for angles).
-    beta: f64,
+    /// `(cos, sin)` of the signed bearing (unused for angles): the
+    /// residuals and the heading are taken from unit vectors, not angles.
+    beta_dir: [f64; 2],
 }
 
 impl Node {
     fn from_transmitter(t: &Transmitter, beta: f64) -> Self {
         let c = &t.covariance_m2;
+        let (sin, cos) = beta.sin_cos();
         Self {
             id: t.id,
             q: [t.position_m.x, t.position_m.y],
             cov: [c[(0, 0)], 0.5 * (c[(0, 1)] + c[(1, 0)]), c[(1, 1)]],
-            beta,
+            beta_dir: [cos, sin],
+        }
+    }
+}
+
+/// The receiver's heading, radians, with its cosine and sine.
+#[derive(Debug, Clone, Copy)]
+struct Heading {
+    rad: f64,
+    cos: f64,
+    sin: f64,
+}
+
+impl Heading {
+    const ZERO: Heading = Heading {
+        rad: 0.0,
+        cos: 1.0,
+        sin: 0.0,
+    };
+
+    /// The heading turned by `eta`: the angle wrapped, its cosine and sine by
+    /// the angle-sum formulas ([`sin_cos_fast`] of the step, small near the
+    /// solution), accurate to a few ulp.
+    fn turned(self, eta: f64) -> Self {
+        let (s, c) = sin_cos_fast(eta);
+        Self {
+            rad: wrap_angle_rad(self.rad + eta),
+            cos: self.cos * c - self.sin * s,
+            sin: self.sin * c + self.cos * s,
         }
     }
 }
@@ -889,7 +957,7 @@ struct Template {
 impl Template {
     fn from_bearings(
         bearings: &[Bearing],
-        index: &TransmitterIndex,
+        index: &TransmitterIndex<'_>,
         receiver: Option<UavId>,
     ) -> Result<Self, FixError> {
         let mut refs = Vec::with_capacity(bearings.len());
@@ -935,7 +1003,7 @@ impl Template {
 
     fn from_angles(
         angles: &[Angle],
-        index: &TransmitterIndex,
+        index: &TransmitterIndex<'_>,
         receiver: Option<UavId>,
     ) -> Result<Self, FixError> {
         let mut node_of: BTreeMap<Source, usize> = BTreeMap::new();
@@ -1257,13 +1325,20 @@ impl<'a> Core<'a> {
 
     /// Evaluates every node at `(p, psi)`: derivative, weight, residual.
     /// `t` receives the signed angle residuals (angles only).
+    ///
+    /// A signed bearing's residual `wrap(beta - phi + psi)` is the angle from
+    /// the transmitter's direction `d` to the measured one rotated by the
+    /// heading, `m = (cos(beta + psi), sin(beta + psi))`: `atan2(d x m, d . m)`,
+    /// with no wrap, and near the solution (every residual under 7 deg) no
+    /// `atan2` call either ([`atan2_fast`]).
     fn evaluate(
         &self,
         p: [f64; 2],
-        psi: f64,
+        psi: Heading,
         ev: &mut [NodeEval],
         t: &mut [f64],
     ) -> Result<(), EvalFail> {
+        let signed = self.graph.is_none();
         for (node, e) in self.nodes.iter().zip(ev.iter_mut()) {
             let dx = node.q[0] - p[0];
             let dy = node.q[1] - p[1];
@@ -1291,13 +1366,16 @@ impl<'a> Core<'a> {
             };
             e.g = g;
             e.w = 1.0 / var.max(self.floor2);
-            e.phi = dy.atan2(dx);
             e.range_m = range;
-            e.u = if self.graph.is_none() {
-                wrap_angle_rad(node.beta - e.phi + psi)
+            if signed {
+                let [cb, sb] = node.beta_dir;
+                let mx = cb * psi.cos - sb * psi.sin;
+                let my = sb * psi.cos + cb * psi.sin;
+                e.u = atan2_fast(dx * my - dy * mx, dx * mx + dy * my);
             } else {
-                0.0
-            };
+                e.phi = dy.atan2(dx);
+                e.u = 0.0;
+            }
             if !(g[0].is_finite() && g[1].is_finite() && e.u.is_finite()) {
                 return Err(EvalFail::NonFinite);
             }
@@ -1386,20 +1464,32 @@ impl<'a> Core<'a> {
     }
 
     /// Circular mean of `phi_a(p) - beta_a`: the heading that best explains
-    /// the bearings from `p`.
-    fn initial_heading(&self, ev: &[NodeEval]) -> f64 {
-        let (s, c) = self
-            .nodes
-            .iter()
-            .zip(ev)
-            .fold((0.0, 0.0), |(s, c), (n, e)| {
-                let d = e.phi - n.beta;
-                (s + d.sin(), c + d.cos())
-            });
-        if s == 0.0 && c == 0.0 {
-            0.0
+    /// the bearings from `p`. The sum of the unit vectors of the differences is
+    /// taken as `d_a / |d_a|` times `conj(e^(i beta_a))`, without trigonometry.
+    /// Transmitters too close to `p` are skipped: [`Core::evaluate`] refuses
+    /// them next.
+    fn initial_heading(&self, p: [f64; 2]) -> Heading {
+        let (mut s, mut c) = (0.0, 0.0);
+        for n in self.nodes {
+            let dx = n.q[0] - p[0];
+            let dy = n.q[1] - p[1];
+            let range = norm2(dx, dy);
+            if !(range.is_finite() && range >= self.opts.min_range_m && range > 0.0) {
+                continue;
+            }
+            let [cb, sb] = n.beta_dir;
+            s += (dy * cb - dx * sb) / range;
+            c += (dx * cb + dy * sb) / range;
+        }
+        let h = norm2(s, c);
+        if h > 0.0 && h.is_finite() {
+            Heading {
+                rad: s.atan2(c),
+                cos: c / h,
+                sin: s / h,
+            }
         } else {
-            s.atan2(c)
+            Heading::ZERO
         }
     }
 
@@ -1477,7 +1567,17 @@ impl<'a> Core<'a> {
         let n = self.nodes.len();
         let m = self.n_angles();
         let signed = self.graph.is_none();
-        let mut evs = vec![NodeEval::default(); 2 * n];
+        // Up to STACK_NODES transmitters (every fix a round makes) the
+        // evaluations live on the stack: no allocation per solve.
+        let mut on_stack = [NodeEval::default(); 2 * STACK_NODES];
+        let mut on_heap = Vec::new();
+        let evs: &mut [NodeEval] = match on_stack.get_mut(..2 * n) {
+            Some(evs) => evs,
+            None => {
+                on_heap.resize(2 * n, NodeEval::default());
+                &mut on_heap
+            }
+        };
         let (mut cur, mut trial) = evs.split_at_mut(n);
         let mut ts = vec![0.0; 2 * m];
         let (mut t_cur, mut t_trial) = ts.split_at_mut(m);
@@ -1492,15 +1592,13 @@ impl<'a> Core<'a> {
         };
 
         let mut p = prior;
-        let mut psi = 0.0;
+        let mut psi = if signed {
+            self.initial_heading(p)
+        } else {
+            Heading::ZERO
+        };
         self.evaluate(p, psi, cur, t_cur)
             .map_err(|e| self.eval_error(e, p))?;
-        if signed {
-            psi = self.initial_heading(cur);
-            for (node, e) in self.nodes.iter().zip(cur.iter_mut()) {
-                e.u = wrap_angle_rad(node.beta - e.phi + psi);
-            }
-        }
 
         let tol_heading = self.opts.step_tolerance * PI;
         let mut lambda: f64 = 0.0;
@@ -1548,7 +1646,7 @@ impl<'a> Core<'a> {
             };
             let eta = if signed { lin.heading_step(d) } else { 0.0 };
             let pt = [p[0] + d[0], p[1] + d[1]];
-            let psit = wrap_angle_rad(psi + eta);
+            let psit = if signed { psi.turned(eta) } else { psi };
             // Near the solution the cost is dominated by rounding in the
             // residuals (1e-16 rad on residuals of 1e-4 rad is 1e-12 of the
             // cost), so a cost test would reject good steps at random; an
@@ -1634,7 +1732,7 @@ impl<'a> Core<'a> {
                 .sum();
             (ss / m.max(1) as f64).sqrt()
         };
-        let heading = signed.then(|| wrap_angle_rad(psi + eta));
+        let heading = signed.then(|| wrap_angle_rad(psi.rad + eta));
         let chi_square = lin.qr.rss;
         let finite = position_m.iter().all(|v| v.is_finite())
             && heading.is_none_or(f64::is_finite)

@@ -30,6 +30,54 @@ fn remainder_of_turn(angle: f64, turn: f64) -> f64 {
     }
 }
 
+/// `atan2(y, x)`, the angle of the vector `(x, y)`, faster for small angles:
+/// when `x > 0` and `|y| <= x / 8` (the residual of a bearing near its
+/// prediction, a sample near its slot's direction) the arctangent of `y / x`
+/// is its odd Taylor polynomial to t^17, whose remainder (< t^19 / 19 <
+/// 6e-18 t) is below the rounding of the result; elsewhere it is `atan2`.
+/// Within a few ulp of `y.atan2(x)` everywhere (a property test checks it).
+#[inline]
+pub fn atan2_fast(y: f64, x: f64) -> f64 {
+    if x > 0.0 && y.abs() <= 0.125 * x {
+        let t = y / x;
+        let t2 = t * t;
+        // Horner in t^2: 1 - t^2/3 + t^4/5 - ... + t^16/17.
+        let mut q = 1.0 / 17.0;
+        for k in [15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0] {
+            q = 1.0 / k - t2 * q;
+        }
+        t * (1.0 - t2 * q)
+    } else {
+        y.atan2(x)
+    }
+}
+
+/// `x.sin_cos()`, faster for small angles: for `|x| <= 1/8` (a heading
+/// step of the passive fix) the Taylor polynomials to x^11 and x^12, whose
+/// remainders (< x^13 / 13! and x^14 / 14!, below 1e-21 relative) are below
+/// the rounding of the results; elsewhere `sin_cos`. Within a few ulp of
+/// `x.sin_cos()` (a property test checks it).
+#[inline]
+pub fn sin_cos_fast(x: f64) -> (f64, f64) {
+    if x.abs() <= 0.125 {
+        let x2 = x * x;
+        // Horner in x^2: sin = x (1 - x^2/3! + ... - x^10/11!),
+        // cos = 1 - x^2/2! + ... + x^12/12!.
+        let mut s = -1.0 / 39_916_800.0;
+        for k in [362_880.0, -5_040.0, 120.0, -6.0] {
+            s = 1.0 / k + x2 * s;
+        }
+        let sin = x + x * x2 * s;
+        let mut c = 1.0 / 479_001_600.0;
+        for k in [-3_628_800.0, 40_320.0, -720.0, 24.0, -2.0] {
+            c = 1.0 / k + x2 * c;
+        }
+        (sin, 1.0 + x2 * c)
+    } else {
+        x.sin_cos()
+    }
+}
+
 /// Wraps an angle to (-pi, pi].
 ///
 /// Angle differences are always wrapped before taking absolute values: a UAV
@@ -540,6 +588,52 @@ pub fn table_a1_positions_m() -> Vec<Vector2<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The fast arctangent is atan2 to a few ulp, in the series region
+        /// (|y| <= x / 8) and out of it, on every scale.
+        #[test]
+        fn atan2_fast_is_atan2(
+            x in -1e6f64..1e6,
+            y in -1e6f64..1e6,
+            t in -0.125f64..=0.125,
+            scale_exp in -200i32..200,
+        ) {
+            let scale = 2f64.powi(scale_exp);
+            for (yy, xx) in [(y, x), (t * x.abs(), x.abs()), (t * scale, scale), (y * scale, x * scale)] {
+                let want = yy.atan2(xx);
+                let got = atan2_fast(yy, xx);
+                proptest::prop_assert!(
+                    (got - want).abs() <= 4.0 * f64::EPSILON * want.abs() + f64::MIN_POSITIVE,
+                    "atan2_fast({yy}, {xx}) = {got}, atan2 = {want}"
+                );
+            }
+        }
+    }
+
+    proptest::proptest! {
+        /// The fast sine and cosine are `sin_cos` to a few ulp, in the series
+        /// region and out of it.
+        #[test]
+        fn sin_cos_fast_is_sin_cos(x in -10.0f64..10.0, t in -0.125f64..=0.125, e in -300i32..-3) {
+            for a in [x, t, 2f64.powi(e), -(2f64.powi(e))] {
+                let (s, c) = sin_cos_fast(a);
+                let (ws, wc) = a.sin_cos();
+                proptest::prop_assert!((s - ws).abs() <= 2.0 * f64::EPSILON * ws.abs() + f64::MIN_POSITIVE, "sin {a}: {s} vs {ws}");
+                proptest::prop_assert!((c - wc).abs() <= 2.0 * f64::EPSILON, "cos {a}: {c} vs {wc}");
+            }
+        }
+    }
+
+    #[test]
+    fn atan2_fast_edges() {
+        assert_eq!(atan2_fast(0.0, 1.0), 0.0);
+        assert_eq!(atan2_fast(1.0, 8.0), 1.0f64.atan2(8.0));
+        assert!(atan2_fast(f64::NAN, 1.0).is_nan());
+        assert!(atan2_fast(1.0, f64::NAN).is_nan());
+        assert_eq!(atan2_fast(1.0, f64::INFINITY), 0.0);
+        assert_eq!(atan2_fast(0.0, -1.0), PI);
+    }
 
     #[test]
     fn remainder_of_turn_is_the_float_remainder_bit_for_bit() {

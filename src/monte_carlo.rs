@@ -16,7 +16,7 @@
 //! This module knows nothing about rounds, messages or time.
 
 use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
-use crate::geometry::{to_polar, wrap_angle_rad, Polar};
+use crate::geometry::{atan2_fast, to_polar, wrap_angle_rad, Polar};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -542,18 +542,7 @@ fn deviation(p: Vector2<f64>, s_hat: Vector2<f64>, rho_slot_m: f64) -> (f64, f64
     };
     let along = s_hat.x * p.x + s_hat.y * p.y;
     let across = s_hat.x * p.y - s_hat.y * p.x;
-    let angle = if along > 0.0 && across.abs() <= 0.125 * along {
-        let x = across / along;
-        let x2 = x * x;
-        // Horner in x^2: 1 - x^2/3 + x^4/5 - ... + x^16/17.
-        let mut q = 1.0 / 17.0;
-        for k in [15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0] {
-            q = 1.0 / k - x2 * q;
-        }
-        x * (1.0 - x2 * q)
-    } else {
-        across.atan2(along)
-    };
+    let angle = atan2_fast(across, along);
     ((rho - rho_slot_m).abs(), angle.abs())
 }
 

@@ -552,6 +552,42 @@ fn cramer_rao_bound_equals_the_equal_weight_formula() {
 // Statuses
 // ---------------------------------------------------------------------------
 
+/// Transmitter lists of every length find their transmitters by id, whether
+/// searched in place (up to 10) or through the sorted table (longer): the same
+/// four bearings give the same fix from a list of 4 and of 30 (ids shuffled),
+/// and a repeated id is named (the smallest one) either way.
+#[test]
+fn short_and_long_transmitter_lists_give_the_same_fix() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let p = Vector2::new(3.0, 97.0);
+    let heard_ids: [UavId; 4] = [17, 3, 28, 9];
+    let at = |id: UavId| polar(60.0 + f64::from(id), 12.5 * f64::from(id));
+    let obs = Observation::Bearings(bearings(p, 0.3, &known(&heard_ids, at), 1e-3, &mut rng));
+    let short: Vec<Transmitter> = heard_ids
+        .iter()
+        .map(|&i| Transmitter::exact(i, at(i)))
+        .collect();
+    let mut long: Vec<Transmitter> = (0..30).map(|i| Transmitter::exact(i, at(i))).collect();
+    long.reverse();
+    long.swap(2, 19);
+    let prior = p + Vector2::new(1.5, -2.0);
+    let a = solve(&request(short.clone(), obs.clone(), prior, 1e-3)).unwrap();
+    let b = solve(&request(long.clone(), obs.clone(), prior, 1e-3)).unwrap();
+    assert!((a.position_m - p).norm() < 0.5, "{:?}", a.position_m);
+    assert_eq!(a.position_m, b.position_m);
+    assert_eq!(a.heading_rad, b.heading_rad);
+    assert_eq!(a.transmitter_ids, heard_ids.to_vec());
+    assert_eq!(b.transmitter_ids, heard_ids.to_vec());
+    // Two ids repeated in each list: the smaller is named.
+    for (mut tx, (a, b), (c, d)) in [(short, (0, 2), (1, 3)), (long, (5, 20), (25, 7))] {
+        tx[b].id = tx[a].id;
+        tx[d].id = tx[c].id;
+        let want = format!("FY{:02} appears more than once", tx[a].id.min(tx[c].id));
+        let err = solve(&request(tx, obs.clone(), prior, 1e-3)).unwrap_err();
+        assert!(err.to_string().contains(&want), "{err} lacks {want:?}");
+    }
+}
+
 #[test]
 fn two_bearings_are_insufficient() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
@@ -716,6 +752,14 @@ fn invalid_inputs_are_rejected_naming_the_offending_value() {
     let mut r = base.clone();
     r.transmitters[4].covariance_m2 = Matrix2::new(1.0, 0.0, 0.0, -0.5);
     cases.push(("non-PSD covariance", r, "-0.5"));
+    // Positive diagonal, negative determinant: eigenvalues 3 and -1.
+    let mut r = base.clone();
+    r.transmitters[4].covariance_m2 = Matrix2::new(1.0, 2.0, 2.0, 1.0);
+    cases.push(("non-PSD covariance, positive diagonal", r, "FY04"));
+    // The same where the determinant's products overflow to infinity.
+    let mut r = base.clone();
+    r.transmitters[4].covariance_m2 = Matrix2::new(1e200, 2e200, 2e200, 1e200);
+    cases.push(("non-PSD covariance, overflowing determinant", r, "FY04"));
     let mut r = base.clone();
     r.transmitters[5].id = 4;
     cases.push(("repeated transmitter", r, "FY04"));
