@@ -5,16 +5,16 @@
 //! private network namespace on loopback.
 
 mod dds_peer;
+mod fy03;
 mod netns;
 mod procs;
 
 use dds_peer::DdsPeer;
 use formation_keeping::geometry::{table_a1_positions_m, Cluster};
 use formation_keeping::ros::qos;
-use formation_keeping::wire::{
-    Bearing, BearingMeasurement, EndpointTarget, LeaderAssignment, ListenPlan, Point, PositionFix,
-};
+use formation_keeping::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment, PositionFix};
 use futures::StreamExt;
+use fy03::{assignment, fy03_bearings, FY03_HEARS};
 use procs::{uav_args, Procs, STOP_GRACE};
 use std::time::Duration;
 
@@ -33,41 +33,11 @@ fn the_follower_fixes_itself_and_targets_its_slot_over_dds() {
         &[("ROS_DOMAIN_ID", "24")],
     );
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
-    let ids = vec![0u16, 1, 2, 5];
     let me = table_a1_positions_m()[3];
-    let good = BearingMeasurement {
-        receiver_id: 3,
-        round: 1,
-        bearing_stddev: 0.0,
-        bearings: ids
-            .iter()
-            .map(|&id| {
-                let d = c.slot(id).unwrap().position_m - me;
-                Bearing {
-                    transmitter_id: id,
-                    bearing: d.y.atan2(d.x),
-                }
-            })
-            .collect(),
-        ..BearingMeasurement::default()
-    };
+    let good = fy03_bearings(&c, 1);
     let mut bad = good.clone();
     bad.bearings[0].bearing = f64::NAN;
-    let assignment = LeaderAssignment {
-        round: 1,
-        transmitter_positions: ids
-            .iter()
-            .map(|&i| Point::from(c.slot(i).unwrap().position_m))
-            .collect(),
-        plans: vec![ListenPlan {
-            receiver_id: 3,
-            transmitter_ids: ids.clone(),
-        }],
-        transmitter_ids: ids,
-        distance_weight: 0.9438,
-        angle_weight: 0.0562,
-        ..LeaderAssignment::default()
-    };
+    let assignment = assignment(&c, 1, 3, &FY03_HEARS);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (fix, target) = runtime.block_on(async {
         let mut peer = DdsPeer::new(24, "tester");
@@ -117,4 +87,80 @@ fn the_follower_fixes_itself_and_targets_its_slot_over_dds() {
         err.contains("refused") && err.contains("NaN"),
         "the bad message is logged with its reason: {err}"
     );
+}
+
+/// Test idea: with two clusters the leader publishes both clusters'
+/// assignments each round; a follower of cluster 0 that starts after both
+/// were published still gets its own cluster's (the transient-local history
+/// keeps one per cluster) and answers the round. With keep last 1 it got only
+/// cluster 1's, published last, and sat the round out. Another reader is
+/// matched before the round is published, as the fake formation and the other
+/// followers are in a running formation: RustDDS 0.15 evicts nothing from a
+/// durable writer's history while no reader is matched (nor before its next
+/// history trim), which would hide the depth.
+#[test]
+fn a_late_follower_gets_its_own_clusters_assignment_of_two() {
+    if !netns::enter("a_late_follower_gets_its_own_clusters_assignment_of_two") {
+        return;
+    }
+    let mut procs = Procs::new("follower_node_two_clusters");
+    let c0 = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let c1 = Cluster::circle(1, 10, 9, 100.0).unwrap();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let (follower, target) = runtime.block_on(async {
+        let mut peer = DdsPeer::new(26, "tester");
+        let mut other = DdsPeer::new(26, "other_reader");
+        let leader_pub =
+            peer.publisher::<LeaderAssignment>("/formation", "leaders", &qos::leaders(2));
+        let _other_sub =
+            other.subscription::<LeaderAssignment>("/formation", "leaders", &qos::leaders(2));
+        let bearing_pub = peer.publisher::<BearingMeasurement>("/fy03", "bearings", &qos::BEARINGS);
+        let target_sub = peer.subscription::<EndpointTarget>("/fy03", "target", &qos::TARGET);
+        peer.spin();
+        other.spin();
+        tokio::time::timeout(
+            Duration::from_secs(10),
+            leader_pub.wait_for_subscription(&peer.node),
+        )
+        .await
+        .expect("the other reader matches the assignments");
+        // As the leader does: cluster 0, then cluster 1; then the follower starts.
+        leader_pub
+            .publish(assignment(&c0, 1, 3, &FY03_HEARS))
+            .unwrap();
+        leader_pub
+            .publish(assignment(&c1, 1, 13, &[10, 11, 12, 15]))
+            .unwrap();
+        // RustDDS trims a writer's history to its depth (of what every matched
+        // reader acknowledged) every 6 s (`cache_cleaning_period`), not at each
+        // write: a follower that joins before that still gets both. Wait past it.
+        tokio::time::sleep(Duration::from_secs(7)).await;
+        let follower = procs.spawn(
+            "fy03 follower",
+            env!("CARGO_BIN_EXE_follower_node"),
+            &uav_args(3, &["pooled:=false", "formation.clusters:=2"]),
+            &[("ROS_DOMAIN_ID", "26")],
+        );
+        tokio::time::timeout(
+            Duration::from_secs(10),
+            bearing_pub.wait_for_subscription(&peer.node),
+        )
+        .await
+        .expect("the follower subscribes to its bearings");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        bearing_pub.publish(fy03_bearings(&c0, 1)).unwrap();
+        let mut target_stream = Box::pin(target_sub.async_stream());
+        let target = tokio::time::timeout(Duration::from_secs(10), target_stream.next())
+            .await
+            .map(|t| t.unwrap().unwrap().0);
+        (follower, target)
+    });
+    let ended = procs.stop_one(follower, STOP_GRACE);
+    let err = procs.log(follower);
+    let target =
+        target.unwrap_or_else(|_| panic!("no target for round 1; the follower's log:\n{err}"));
+    assert!(ended.success(), "{err}");
+    assert_eq!((target.uav_id, target.round), (3, 1));
+    let slot = c0.slot(3).unwrap().position_m;
+    assert!((target.target.x - slot.x).abs() < 1e-9 && (target.target.y - slot.y).abs() < 1e-9);
 }

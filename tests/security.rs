@@ -24,17 +24,17 @@
 //!
 //! Each runs in a private network namespace.
 
+mod fy03;
 mod netns;
 
-use formation_keeping::geometry::{table_a1_positions_m, Cluster};
+use formation_keeping::geometry::Cluster;
 use formation_keeping::ros::aligned::{self, Aligned};
 use formation_keeping::ros::dds;
 use formation_keeping::ros::qos;
 use formation_keeping::ros::security::SecurityPlan;
 use formation_keeping::ros_args::discovery_from_env;
 use formation_keeping::wire::{
-    Bearing, BearingMeasurement, FormationTruth, LeaderAssignment, ListenPlan, Point, PositionFix,
-    WireType,
+    BearingMeasurement, FormationTruth, LeaderAssignment, PositionFix, WireType,
 };
 use futures::StreamExt;
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
@@ -311,40 +311,10 @@ async fn count<T: serde::de::DeserializeOwned + 'static>(
 /// Round `round`'s assignment and FY03's exact bearings of it.
 fn round_messages(round: u32) -> (LeaderAssignment, BearingMeasurement) {
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
-    let ids = vec![0u16, 1, 2, 5];
-    let me = table_a1_positions_m()[3];
-    let bearings = BearingMeasurement {
-        receiver_id: 3,
-        round,
-        bearing_stddev: 0.0,
-        bearings: ids
-            .iter()
-            .map(|&id| {
-                let d = c.slot(id).unwrap().position_m - me;
-                Bearing {
-                    transmitter_id: id,
-                    bearing: d.y.atan2(d.x),
-                }
-            })
-            .collect(),
-        ..BearingMeasurement::default()
-    };
-    let assignment = LeaderAssignment {
-        round,
-        transmitter_positions: ids
-            .iter()
-            .map(|&i| Point::from(c.slot(i).unwrap().position_m))
-            .collect(),
-        plans: vec![ListenPlan {
-            receiver_id: 3,
-            transmitter_ids: ids.clone(),
-        }],
-        transmitter_ids: ids,
-        distance_weight: 0.9438,
-        angle_weight: 0.0562,
-        ..LeaderAssignment::default()
-    };
-    (assignment, bearings)
+    (
+        fy03::assignment(&c, round, 3, &fy03::FY03_HEARS),
+        fy03::fy03_bearings(&c, round),
+    )
 }
 
 /// Publishes round 7 on /formation/leaders and /fy03/bearings every 200 ms,

@@ -42,11 +42,16 @@ pub const KNOWN_TYPES: &[&str] = &[
     "formation_keeping/msg/FormationTruth",
 ];
 
+/// The echo does not know the formation: its reader of `/formation/leaders`
+/// keeps up to this many assignments (one round of 100 clusters), so the
+/// transient-local history a leader sends on matching is shown whole.
+const ECHO_LEADERS_DEPTH: usize = 100;
+
 /// The type and QoS of one of our topics, from its name.
 pub fn topic_type(topic: &str) -> Option<(&'static str, QosProfile)> {
     let last = topic.rsplit('/').next().unwrap_or("");
     Some(match (topic, last) {
-        ("/formation/leaders", _) => (KNOWN_TYPES[0], qos::LEADERS),
+        ("/formation/leaders", _) => (KNOWN_TYPES[0], qos::leaders(ECHO_LEADERS_DEPTH)),
         (_, "bearings") => (KNOWN_TYPES[1], qos::BEARINGS),
         ("/formation/fixes", _) => (KNOWN_TYPES[2], qos::FIXES),
         (_, "target") => (KNOWN_TYPES[3], qos::TARGET),

@@ -41,6 +41,11 @@ pub struct FakeFormation {
 }
 
 impl FakeFormation {
+    /// How many clusters the formation has.
+    pub fn cluster_count(&self) -> usize {
+        self.formation.clusters.len()
+    }
+
     /// The formation of `config` at its initial positions (seeded by its seed).
     pub fn new(config: &PlanConfig, frame_id: &str) -> Result<Self, String> {
         let formation = config.formation.build().map_err(|e| e.to_string())?;

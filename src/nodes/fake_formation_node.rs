@@ -66,7 +66,8 @@ pub async fn run_until(
         .map_err(StartError::Config)?
         .with_world(world);
     let mut ros = RosNode::start(&setup, &ParamMap::new())?;
-    let leaders = ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
+    let leaders = ros
+        .subscribe::<LeaderAssignment>("/formation/leaders", &qos::leaders(fake.cluster_count()))?;
     let fixes = ros.subscribe::<PositionFix>("/formation/fixes", &qos::FIXES)?;
     let truth = ros.publisher::<FormationTruth>("/formation/truth", &qos::TRUTH)?;
     let mut bearing_pubs = BTreeMap::new();

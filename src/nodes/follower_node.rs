@@ -140,8 +140,15 @@ pub async fn run_until(
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<(), StartError> {
     let (params, plan, mut follower) = follower_from_params(&setup.args.params)?;
+    let clusters = plan
+        .formation
+        .build()
+        .map_err(|e| StartError::Config(e.to_string()))?
+        .clusters
+        .len();
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
-    let leaders = ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
+    let leaders =
+        ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::leaders(clusters))?;
     // Its own bearings first, then (pooled) every other member's bearings and
     // targets (the centre and the reference are anchors and never publish
     // targets, which costs nothing).

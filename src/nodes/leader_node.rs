@@ -208,7 +208,10 @@ pub async fn run_until(
     let mut leader = Leader::new(plan, params.bearing_noise_deg.to_radians(), "formation")
         .map_err(StartError::Config)?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
-    let leaders = ros.publisher::<LeaderAssignment>("/formation/leaders", &qos::LEADERS)?;
+    let leaders = ros.publisher::<LeaderAssignment>(
+        "/formation/leaders",
+        &qos::leaders(leader.clusters().count()),
+    )?;
     let viz = match params.viz {
         Some(config) => Some((
             config,

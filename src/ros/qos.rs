@@ -20,9 +20,24 @@ const fn reliable(durability: Durability, depth: usize) -> QosProfile {
         .history(History::KeepLast { depth })
 }
 
-/// `/formation/leaders`: reliable, transient local, keep last 1 — a follower that
-/// starts late (or restarts) gets the current round at once.
-pub const LEADERS: QosProfile = reliable(Durability::TransientLocal, 1);
+/// `/formation/leaders` of a one-cluster formation: [`leaders`]`(1)`.
+pub const LEADERS: QosProfile = leaders(1);
+
+/// `/formation/leaders`: reliable, transient local, keep last one per cluster —
+/// the leader publishes every cluster's assignment each round, so a follower
+/// that starts late (or restarts) gets the current round of its own cluster at
+/// once, and a reader never loses a cluster's assignment to the next one's in
+/// the same burst. With keep last 1, a late joiner of a 2-cluster formation got
+/// only the last-published cluster's assignment (once RustDDS had trimmed the
+/// writer's history, which it does every 6 s) and sat out the round
+/// (tests/follower_node.rs). Depths never make ROS 2 QoS incompatible: a Jazzy
+/// subscriber of any depth matches.
+pub const fn leaders(clusters: usize) -> QosProfile {
+    reliable(
+        Durability::TransientLocal,
+        if clusters > 1 { clusters } else { 1 },
+    )
+}
 
 /// `/fyNN/bearings`: reliable, volatile, keep last 10 — every measurement counts,
 /// but a stale one is of no use to a late joiner.

@@ -365,7 +365,7 @@ TYPES = {
 # ---------------------------------------------------------------------------
 
 TOPIC_QOS = {
-    "leaders": (True, True, 1),
+    "leaders": (True, True, 1),  # keep last one per cluster; the peer plays one cluster
     "bearings": (True, False, 10),
     "fixes": (True, False, 100),
     "target": (True, True, 1),
