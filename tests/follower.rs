@@ -5,7 +5,7 @@
 use formation_keeping::geometry::{table_a1_positions_m, Cluster};
 use formation_keeping::nodes::follower::{Follower, FollowerError, FollowerSettings};
 use formation_keeping::wire::{
-    Bearing, BearingMeasurement, LeaderAssignment, ListenPlan, Point, PositionFix,
+    Bearing, BearingMeasurement, LeaderAssignment, ListenPlan, Point, PositionFix, Time,
 };
 
 fn settings() -> FollowerSettings {
@@ -95,6 +95,47 @@ fn noise_free_bearings_give_the_true_fix_and_the_slot_as_target() {
         (f.believed_m() - slot).norm() < 1e-9,
         "it believes it will be at its target"
     );
+}
+
+/// Test idea: a UAV cut off for some rounds gets them resent in order when it
+/// rejoins. It answers the first (it has not moved since, so those bearings
+/// still show where it is) and flies that target; the later missed rounds'
+/// bearings were measured before that move, so answering them would be a
+/// second move counted from the same start (the other followers add every
+/// target's displacement): they are dropped with the reason. A round measured
+/// after the move is answered again, and unstamped bearings are never judged.
+#[test]
+fn rounds_measured_before_the_last_move_are_not_answered() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut f = Follower::new(settings(), &c).unwrap();
+    let stamped = |round: u32, at_s: f64| {
+        let mut m = bearings(round, 0.0);
+        m.header.stamp = Time::from_secs_f64(at_s).unwrap();
+        m
+    };
+    // Rounds 1 and 2 were measured at 10 s and 11.5 s, delivered at 20 s.
+    assert!(f.on_assignment(assignment(1), 20.0).unwrap().is_none());
+    let out = f.on_bearings(stamped(1, 10.0), 20.0).unwrap().unwrap();
+    assert!(out.target.is_some(), "round 1 is answered and flown");
+    assert!(f.on_assignment(assignment(2), 20.01).unwrap().is_none());
+    assert_eq!(
+        f.on_bearings(stamped(2, 11.5), 20.02),
+        Err(FollowerError::Superseded {
+            round: 2,
+            measured_s: 11.5,
+            moved_s: 20.0
+        })
+    );
+    // Its resend, or the same round's assignment again, is not answered either.
+    assert!(f.on_assignment(assignment(2), 20.03).unwrap().is_none());
+    // Round 3, measured after the move began, is answered.
+    assert!(f.on_assignment(assignment(3), 21.5).unwrap().is_none());
+    let out = f.on_bearings(stamped(3, 21.5), 21.5).unwrap().unwrap();
+    assert_eq!((out.fix.round, out.fix.status), (3, PositionFix::STATUS_OK));
+    // Unstamped bearings (stamp 0) are answered whatever the clock says.
+    assert!(f.on_assignment(assignment(4), 22.0).unwrap().is_none());
+    let out = f.on_bearings(bearings(4, 0.0), 22.0).unwrap().unwrap();
+    assert_eq!(out.fix.round, 4);
 }
 
 #[test]

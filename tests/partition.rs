@@ -41,8 +41,21 @@ use std::time::Duration;
 
 const DOMAIN: u16 = 29;
 const CUT_UAV: u16 = 3;
-/// The link goes down once this round's truth is seen...
-const CUT_AFTER_ROUND: u32 = 1;
+/// The link goes down [`CUT_DELAY`] after this round's truth is seen (round
+/// 0: the start, before the leader's first round)...
+const CUT_AFTER_ROUND: u32 = 0;
+/// ... this long after it, once discovery across the bridge has settled and
+/// before the leader (started [`LEADER_DELAY_S`] after the ground's nodes)
+/// begins. Cutting between rounds matters: the world (the fake formation,
+/// which flies each UAV along the setpoints it receives) is on the ground
+/// host, so a cut after FY03 answered a round but before its setpoints
+/// arrived would also cut its simulated autopilot link, which a real radio
+/// partition leaves alone (the trajectory node flies onboard). FY03 would
+/// then stand still while the others, who heard its target, take the move as
+/// flown (one run showed that: the others ended 1.3 m off).
+const CUT_DELAY: Duration = Duration::from_millis(2500);
+/// Seconds after the ground's other nodes that the leader starts.
+const LEADER_DELAY_S: u32 = 5;
 /// ... and comes back once this one's is.
 const RECONNECT_AFTER_ROUND: u32 = CUT_AFTER_ROUND + 6;
 
@@ -144,6 +157,10 @@ struct Seen {
     receivers: BTreeMap<u32, BTreeSet<u16>>,
     /// Who answered each round (a fix).
     answered: BTreeMap<u32, BTreeSet<u16>>,
+    /// The fixes that arrived while the link was down, by round.
+    answered_while_cut: BTreeMap<u32, BTreeSet<u16>>,
+    /// The cut UAV's fixes, in arrival order.
+    cut_uav_fixes: Vec<PositionFix>,
     /// The round whose truth came right before the cut, and before the reconnection.
     cut_at: Option<u32>,
     reconnected_at: Option<u32>,
@@ -166,11 +183,28 @@ fn watch(stop_below_m: f64, last_round: u32) -> Seen {
         let mut leaders = Box::pin(leaders.async_stream());
         let mut seen = Seen::default();
         let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
+        let mut cut_due: Option<(tokio::time::Instant, u32)> = None;
         loop {
             tokio::select! {
                 _ = tokio::time::sleep_until(deadline) => break,
+                _ = async {
+                    if let Some((due, _)) = cut_due {
+                        tokio::time::sleep_until(due).await;
+                    }
+                }, if cut_due.is_some() => {
+                    if let Some((_, round)) = cut_due.take() {
+                        ip("link set vh03 down");
+                        seen.cut_at = Some(round);
+                    }
+                }
                 Some(Ok((f, _))) = fixes.next() => {
                     seen.answered.entry(f.round).or_default().insert(f.uav_id);
+                    if f.uav_id == CUT_UAV {
+                        seen.cut_uav_fixes.push(f.clone());
+                    }
+                    if seen.cut_at.is_some() && seen.reconnected_at.is_none() {
+                        seen.answered_while_cut.entry(f.round).or_default().insert(f.uav_id);
+                    }
                 }
                 Some(Ok((a, _))) = leaders.next() => {
                     seen.receivers.insert(a.round, a.plans.iter().map(|p| p.receiver_id).collect());
@@ -184,9 +218,8 @@ fn watch(stop_below_m: f64, last_round: u32) -> Seen {
                     let done = seen.reconnected_at.is_some()
                         && (t.max_position_error <= stop_below_m || round >= last_round);
                     seen.truths.push(t);
-                    if round == CUT_AFTER_ROUND && seen.cut_at.is_none() {
-                        ip("link set vh03 down");
-                        seen.cut_at = Some(round);
+                    if round == CUT_AFTER_ROUND && seen.cut_at.is_none() && cut_due.is_none() {
+                        cut_due = Some((tokio::time::Instant::now() + CUT_DELAY, round));
                     }
                     if round == RECONNECT_AFTER_ROUND && seen.cut_at.is_some() && seen.reconnected_at.is_none() {
                         ip("link set vh03 up");
@@ -222,9 +255,9 @@ fn errors_m(t: &FormationTruth) -> BTreeMap<u16, f64> {
 }
 
 #[test]
-#[ignore = "not reliable yet: passed once (converged 5e-11 m two rounds after reconnection); \
-            in other runs FY03 stayed 2.4 to 3.3 m off after rejoining, its own bearings \
-            topic delivering few samples; see docs/reliability.md"]
+#[ignore = "not passing yet: the cut, the others' rounds and FY03's single late answer now \
+            hold, but FY03's pooled estimate after its estimator restart went 3.4e7 m off \
+            (status OK) in two runs; see docs/reliability.md"]
 fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
     if !netns::enter("a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds") {
         return;
@@ -258,11 +291,11 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
     for id in (1..=9u16).filter(|&id| id != CUT_UAV) {
         ground_commands.push(uav_nodes(id, params));
     }
-    // Last, 3 s later, once discovery across the bridge has settled (the
-    // cut UAV's host is up before the ground's).
+    // Last, once discovery across the bridge has settled and FY03 is cut
+    // off (the cut UAV's host is up before the ground's).
     ground_commands.push((
         "leader_assignment_node".to_string(),
-        3,
+        LEADER_DELAY_S,
         ros(
             env!("CARGO_BIN_EXE_leader_assignment_node"),
             &["-p", "round_period_s:=1.5"],
@@ -291,6 +324,12 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
         .collect();
     let answered = |r: u32| seen.answered.get(&r).cloned().unwrap_or_default();
     println!("rounds and max error seen: {rounds:?}");
+    for f in &seen.cut_uav_fixes {
+        println!(
+            "FY03's fix of round {}: status {} at ({:.6}, {:.6}), covariance {:?}: {}",
+            f.round, f.status, f.position.x, f.position.y, f.covariance, f.message
+        );
+    }
     for (r, who) in &seen.answered {
         println!(
             "round {r}: receivers {:?}, answered {who:?}",
@@ -329,9 +368,12 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
             answered(r)
         );
         assert!(
-            !answered(r).contains(&CUT_UAV),
+            !seen
+                .answered_while_cut
+                .get(&r)
+                .is_some_and(|who| who.contains(&CUT_UAV)),
             "round {r}: FY03 was cut off and cannot have answered ({:?})",
-            answered(r)
+            seen.answered_while_cut.get(&r)
         );
     }
     // Without FY03 the others converged while it was cut off; FY03 itself did
@@ -361,6 +403,20 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
             .iter()
             .any(|(&r, who)| r > reconnected_at && who.contains(&CUT_UAV)),
         "FY03 answered a round after the reconnection; its log:\n{fy03_log}"
+    );
+    // The missed rounds resent after the reconnection: it answered at most
+    // the first (it had not moved since), never a later one measured before
+    // that move (the others would count a second move from the same start).
+    let late: Vec<u32> = seen
+        .answered
+        .iter()
+        .filter(|(&r, who)| r <= reconnected_at && who.contains(&CUT_UAV))
+        .map(|(&r, _)| r)
+        .collect();
+    println!("FY03's late answers of missed rounds: {late:?}");
+    assert!(
+        late.len() <= 1,
+        "FY03 answered at most one missed round late: {late:?}; its log:\n{fy03_log}"
     );
     // It knew it had missed rounds the others flew (their bearings of the cut
     // rounds arrived late, refused as stale) and started its estimator afresh.

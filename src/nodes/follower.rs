@@ -96,6 +96,23 @@ pub enum FollowerError {
         /// The round.
         round: u32,
     },
+    /// This UAV's own bearings of the round were measured before it began
+    /// flying its last target: they do not show where it is now, and its
+    /// answer (a fix of where it was, a move from there) would be counted on
+    /// top of the move it is flying. Happens when a UAV that was cut off gets
+    /// the missed rounds resent after it rejoins; the round is dropped.
+    #[error(
+        "round {round} not answered: this UAV's bearings of it were measured at {measured_s:.3} s, \
+         before it began its last move at {moved_s:.3} s (a round missed and resent late)"
+    )]
+    Superseded {
+        /// The round.
+        round: u32,
+        /// When its own bearings were measured (their stamp), seconds.
+        measured_s: f64,
+        /// When this UAV published the target it is flying, seconds.
+        moved_s: f64,
+    },
     /// No assignment of that round has arrived (yet): kept until it does.
     #[error("no assignment of round {0} yet")]
     NoAssignment(u32),
@@ -195,6 +212,8 @@ pub struct Follower {
     /// Rounds after the last pooled one that members' bearings or targets
     /// came from (even refused ones): evidence that those rounds were flown.
     rounds_heard: std::collections::BTreeSet<u32>,
+    /// When the last target (a move) was published, seconds.
+    moved_at_s: Option<f64>,
 }
 
 /// Rounds kept in `Follower::rounds_heard` (memory stays bounded).
@@ -245,6 +264,7 @@ impl Follower {
             first_round: None,
             estimator_restarts: 0,
             rounds_heard: std::collections::BTreeSet::new(),
+            moved_at_s: None,
         })
     }
 
@@ -481,6 +501,23 @@ impl Follower {
                 return Err(FollowerError::Waiting { round, missing });
             }
         }
+        // Bearings measured before the move this UAV is flying (a stamp of
+        // 0 is unset: no check) belong to a round it missed; see
+        // `FollowerError::Superseded`.
+        let measured_s = own.as_ref().map_or(0.0, |m| m.header.stamp.as_secs_f64());
+        if let Some(moved_s) = self
+            .moved_at_s
+            .filter(|&t| measured_s > 0.0 && measured_s < t)
+        {
+            self.inbox.remove(&round);
+            self.last_answered = Some(round);
+            self.first_arrived_s = None;
+            return Err(FollowerError::Superseded {
+                round,
+                measured_s,
+                moved_s,
+            });
+        }
         let heard = self.inbox.remove(&round).unwrap_or_default();
         self.last_answered = Some(round);
         self.first_arrived_s = None;
@@ -498,7 +535,10 @@ impl Follower {
                 }
             }
             match own {
-                Some(own) => Ok(Some(self.answer_pooled(&own, &ordered, &a, now_s))),
+                Some(own) => {
+                    let out = self.answer_pooled(&own, &ordered, &a, now_s);
+                    Ok(Some(self.moving(out, now_s)))
+                }
                 None => {
                     let stddev = ordered.first().map_or(0.0, |m| m.bearing_stddev);
                     self.pool_round(round, stddev, &ordered).map(|_| None)
@@ -506,10 +546,21 @@ impl Follower {
             }
         } else {
             match own {
-                Some(own) => Ok(Some(self.answer(&own, &a, now_s))),
+                Some(own) => {
+                    let out = self.answer(&own, &a, now_s);
+                    Ok(Some(self.moving(out, now_s)))
+                }
                 None => Ok(None),
             }
         }
+    }
+
+    /// Notes when an answer with a target (a move) goes out.
+    fn moving(&mut self, out: FollowerOutput, now_s: f64) -> FollowerOutput {
+        if out.target.is_some() {
+            self.moved_at_s = Some(now_s);
+        }
+        out
     }
 
     /// Notes that a member's message of `round` arrived.
