@@ -25,20 +25,28 @@ fn config(noise_deg: f64, seed: u64) -> PlanConfig {
 /// The nodes' logic; the errors of the true positions after each round. Rounds
 /// whose bearings are partly lost are pooled on the followers' timeout.
 fn run_nodes(config: &PlanConfig, rounds: u32, pooled: bool) -> Vec<FormationErrors> {
-    run_nodes_with_cut(config, rounds, pooled, None)
+    run_nodes_with_cut(config, rounds, pooled, None, false)
 }
 
 /// As `run_nodes`; with `cut = Some((uav, rounds))` that UAV's link is down in
 /// those rounds (as tests/partition.rs does over DDS): its follower hears
 /// nothing (the world still measures its bearings, the others pool them), its
 /// answers and setpoints reach nobody. When the link is back it hears what
-/// transient local redelivers: every member's newest target.
+/// transient local redelivers: every member's newest target; with
+/// `resend_missed`, first what the reliable writers still hold for it, as
+/// RustDDS resends after a partition (tests/partition.rs): every missed
+/// round's assignment and bearings, in order, measured back then.
 fn run_nodes_with_cut(
     config: &PlanConfig,
     rounds: u32,
     pooled: bool,
     cut: Option<(u16, std::ops::RangeInclusive<u32>)>,
+    resend_missed: bool,
 ) -> Vec<FormationErrors> {
+    let mut missed: Vec<(
+        formation_keeping::wire::LeaderAssignment,
+        Vec<formation_keeping::wire::BearingMeasurement>,
+    )> = Vec::new();
     let is_cut = |uav: u16, round: u32| {
         cut.as_ref()
             .is_some_and(|(u, r)| *u == uav && r.contains(&round))
@@ -72,6 +80,40 @@ fn run_nodes_with_cut(
         for a in &assignments {
             if let Some((uav, r)) = &cut {
                 if a.round == r.end() + 1 {
+                    let mut late = Vec::new();
+                    for (old, ms) in missed.drain(..) {
+                        let f = followers.get_mut(uav).unwrap();
+                        if let Ok(Some(out)) = f.on_assignment(old, now) {
+                            late.push(out);
+                        }
+                        for m in ms {
+                            if !pooled && m.receiver_id != *uav {
+                                continue;
+                            }
+                            if let Ok(Some(out)) = f.on_bearings(m, now) {
+                                late.push(out);
+                            }
+                        }
+                    }
+                    for out in late {
+                        fake.on_fix(&out.fix);
+                        let Some(t) = out.target else { continue };
+                        leader.on_target(&t).unwrap();
+                        newest_targets.insert(t.uav_id, t.clone());
+                        for (&id, f) in followers.iter_mut() {
+                            if id != *uav {
+                                let _ = f.on_target(&t);
+                            }
+                        }
+                        // Its arrival time is past: flown if the tracker takes it.
+                        let tracker = trackers.get_mut(&t.uav_id).unwrap();
+                        if tracker.on_target(&t, now).is_ok() {
+                            let end = t.arrival_time.as_secs_f64().max(now) + 1.0;
+                            if let Some(sp) = tracker.setpoint(end, t.arrival_time) {
+                                fake.on_setpoint(&sp);
+                            }
+                        }
+                    }
                     // Back: transient local redelivers the newest targets.
                     let f = followers.get_mut(uav).unwrap();
                     // Before the assignment those far ahead of the UAV's last
@@ -88,7 +130,13 @@ fn run_nodes_with_cut(
                 assert!(f.on_assignment(a.clone(), now).unwrap().is_none());
             }
             let mut outputs = Vec::new();
-            for m in fake.measure(a, now) {
+            let measured = fake.measure(a, now);
+            if let Some((uav, _)) = &cut {
+                if resend_missed && is_cut(*uav, a.round) {
+                    missed.push((a.clone(), measured.clone()));
+                }
+            }
+            for m in measured {
                 leader.on_bearings(&m).unwrap();
                 for (&id, f) in followers.iter_mut() {
                     if (!pooled && id != m.receiver_id) || is_cut(id, a.round) {
@@ -236,7 +284,7 @@ fn a_uav_cut_off_for_five_rounds_rejoins_and_flies_as_well_as_without_the_cut() 
     // ends within 1.6 times of it (1.1 to 1.4).
     for seed in [1u64, 2, 3] {
         let config = config(0.1, seed);
-        let cut = run_nodes_with_cut(&config, 16, true, Some((3, 2..=6)));
+        let cut = run_nodes_with_cut(&config, 16, true, Some((3, 2..=6)), false);
         let whole = run_nodes(&config, 16, true);
         let rms = |e: &[FormationErrors]| -> Vec<f64> {
             e.iter().map(|e| e.rms_position_error_m).collect()
@@ -254,6 +302,26 @@ fn a_uav_cut_off_for_five_rounds_rejoins_and_flies_as_well_as_without_the_cut() 
             tail(&whole)
         );
     }
+}
+
+/// Test idea: as tests/partition.rs over DDS, the cut UAV is resent the
+/// missed rounds (assignments and bearings, measured back then) when it
+/// rejoins. It answers the first and drops the rest (measured before that
+/// move); noise-free, the formation still converges.
+#[test]
+fn a_uav_resent_its_missed_rounds_on_rejoining_still_converges() {
+    let config = config(0.0, 0);
+    let cut = run_nodes_with_cut(&config, 16, true, Some((3, 1..=6)), true);
+    let max: Vec<f64> = cut.iter().map(|e| e.max_position_error_m).collect();
+    println!("max position error after each round: {max:?}");
+    assert!(
+        max.iter().all(|e| e.is_finite() && *e < 20.0),
+        "never flies off: {max:?}"
+    );
+    assert!(
+        *max.last().unwrap() < 1e-6,
+        "converges after rejoining: {max:?}"
+    );
 }
 
 #[test]
