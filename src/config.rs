@@ -404,6 +404,7 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
     "trajectory_duration_s",
     "pooled",
     "pool_timeout_s",
+    "max_answer_delay_s",
     "bearing_noise_deg",
     "seed",
     "use_sim_time",

@@ -67,6 +67,13 @@ fn bearings(round: u32, noise_rad: f64) -> BearingMeasurement {
     }
 }
 
+/// `bearings(round, 0)` measured at `at_s`.
+fn stamped(round: u32, at_s: f64) -> BearingMeasurement {
+    let mut m = bearings(round, 0.0);
+    m.header.stamp = Time::from_secs_f64(at_s).unwrap();
+    m
+}
+
 #[test]
 fn noise_free_bearings_give_the_true_fix_and_the_slot_as_target() {
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
@@ -107,12 +114,15 @@ fn noise_free_bearings_give_the_true_fix_and_the_slot_as_target() {
 #[test]
 fn rounds_measured_before_the_last_move_are_not_answered() {
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
-    let mut f = Follower::new(settings(), &c).unwrap();
-    let stamped = |round: u32, at_s: f64| {
-        let mut m = bearings(round, 0.0);
-        m.header.stamp = Time::from_secs_f64(at_s).unwrap();
-        m
-    };
+    // Late answers allowed: this is the other rule.
+    let mut f = Follower::new(
+        FollowerSettings {
+            max_answer_delay_s: 100.0,
+            ..settings()
+        },
+        &c,
+    )
+    .unwrap();
     // Rounds 1 and 2 were measured at 10 s and 11.5 s, delivered at 20 s.
     assert!(f.on_assignment(assignment(1), 20.0).unwrap().is_none());
     let out = f.on_bearings(stamped(1, 10.0), 20.0).unwrap().unwrap();
@@ -136,6 +146,34 @@ fn rounds_measured_before_the_last_move_are_not_answered() {
     assert!(f.on_assignment(assignment(4), 22.0).unwrap().is_none());
     let out = f.on_bearings(bearings(4, 0.0), 22.0).unwrap().unwrap();
     assert_eq!(out.fix.round, 4);
+}
+
+/// Test idea: a round whose own bearings are older than `pool_timeout_s` +
+/// `max_answer_delay_s` when it could be answered is dropped with the reason
+/// (its flight would run into the rounds after it); one within the limit is
+/// answered, and so are unstamped bearings.
+#[test]
+fn rounds_answered_too_late_are_dropped() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    // pool_timeout_s 0.25 + max_answer_delay_s 1.0: 1.25 s.
+    let mut f = Follower::new(settings(), &c).unwrap();
+    assert!(f.on_assignment(assignment(1), 10.0).unwrap().is_none());
+    assert_eq!(
+        f.on_bearings(stamped(1, 10.0), 11.5),
+        Err(FollowerError::TooLate {
+            round: 1,
+            age_s: 1.5,
+            limit_s: 1.25
+        })
+    );
+    assert!(f.on_assignment(assignment(2), 12.0).unwrap().is_none());
+    let out = f.on_bearings(stamped(2, 12.0), 13.2).unwrap().unwrap();
+    assert_eq!((out.fix.round, out.fix.status), (2, PositionFix::STATUS_OK));
+    let mut late = settings();
+    late.max_answer_delay_s = f64::NAN;
+    assert!(Follower::new(late, &c)
+        .unwrap_err()
+        .contains("max_answer_delay_s = NaN"));
 }
 
 #[test]

@@ -1,9 +1,10 @@
 //! Test idea: a UAV on its own host loses its link to the rest of the formation
 //! for several rounds and gets it back. The other UAVs keep their rounds (every
 //! round numbered, every other receiver answering it), converge without the cut
-//! UAV, and once the link is back the cut UAV rejoins: it takes the current
-//! round from the transient-local assignment, answers again, and the whole
-//! formation converges (Table A1, noise-free, to 1e-6 m as in tests/system.rs).
+//! UAV, and once the link is back the cut UAV rejoins: the reliable writers
+//! resend it the missed rounds, which it drops with the reason (their bearings
+//! are too old to fly on), it answers the next round, and the whole formation
+//! converges (Table A1, noise-free, to 1e-6 m as in tests/system.rs).
 //!
 //! What it models. Inside the test's private network namespace (tests/netns, so
 //! nothing can leave the machine) a bridge `br0` (10.77.0.254/24, the test's own
@@ -19,7 +20,7 @@
 //! Every node runs with `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`: RustDDS then
 //! uses every interface of its namespace (lo and the veth, nothing else exists
 //! there). The cut is `ip link set vh03 down` on the bridge's end of FY03's
-//! veth: FY03's node hears nothing (no assignment, none of the bearings the
+//! veth, before the leader's first round ([`CUT_DELAY`]): FY03's node hears nothing (no assignment, none of the bearings the
 //! fake formation measures for it, no other UAV's target) and nothing it sends
 //! arrives (no fix, no target, no setpoint: the simulated FY03 holds its
 //! position). The cut lasts 6 rounds (9 s, within RustDDS's 50 s participant
@@ -54,6 +55,8 @@ const CUT_AFTER_ROUND: u32 = 0;
 /// then stand still while the others, who heard its target, take the move as
 /// flown (one run showed that: the others ended 1.3 m off).
 const CUT_DELAY: Duration = Duration::from_millis(2500);
+/// A start that shows no truth by then is a discovery stall: tried again once.
+const FIRST_TRUTH_WAIT: Duration = Duration::from_secs(30);
 /// Seconds after the ground's other nodes that the leader starts.
 const LEADER_DELAY_S: u32 = 5;
 /// ... and comes back once this one's is.
@@ -139,6 +142,10 @@ fn uav_nodes(id: u16, params: &str) -> (String, u32, Vec<String>) {
             "trajectory_duration_s:=0.8",
             "-p",
             "pool_timeout_s:=0.6",
+            // 0.6 + 0.05 + 0.8 s of flight < the 1.5 s round: an answer that
+            // comes later would fly into the next round's measurement.
+            "-p",
+            "max_answer_delay_s:=0.05",
             "-p",
             "setpoint_rate_hz:=50.0",
         ]
@@ -183,10 +190,12 @@ fn watch(stop_below_m: f64, last_round: u32) -> Seen {
         let mut leaders = Box::pin(leaders.async_stream());
         let mut seen = Seen::default();
         let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
+        let no_truth_by = tokio::time::Instant::now() + FIRST_TRUTH_WAIT;
         let mut cut_due: Option<(tokio::time::Instant, u32)> = None;
         loop {
             tokio::select! {
                 _ = tokio::time::sleep_until(deadline) => break,
+                _ = tokio::time::sleep_until(no_truth_by), if seen.truths.is_empty() => break,
                 _ = async {
                     if let Some((due, _)) = cut_due {
                         tokio::time::sleep_until(due).await;
@@ -255,9 +264,6 @@ fn errors_m(t: &FormationTruth) -> BTreeMap<u16, f64> {
 }
 
 #[test]
-#[ignore = "not passing yet: the cut, the others' rounds and FY03's single late answer now \
-            hold, but FY03's pooled estimate after its estimator restart went 3.4e7 m off \
-            (status OK) in two runs; see docs/reliability.md"]
 fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
     if !netns::enter("a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds") {
         return;
@@ -301,21 +307,37 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
             &["-p", "round_period_s:=1.5"],
         ),
     ));
-    let uav_host = start_host("10.77.0.3", &[uav_nodes(CUT_UAV, params)], log_dir);
-    connect(&uav_host, "vh03");
-    let ground = start_host("10.77.0.1", &ground_commands, log_dir);
-    connect(&ground, "vh00");
+    // A second attempt only if the first saw no truth at all: the RustDDS 0.15
+    // participant stall at start (docs/reliability.md), not the partition.
+    let mut attempt = 0;
+    let seen = loop {
+        attempt += 1;
+        for end in ["vh03", "vh00"] {
+            // Left by the first attempt's hosts until their namespaces are gone.
+            let _ = Command::new("ip").args(["link", "del", end]).status();
+        }
+        let uav_host = start_host("10.77.0.3", &[uav_nodes(CUT_UAV, params)], log_dir);
+        connect(&uav_host, "vh03");
+        let ground = start_host("10.77.0.1", &ground_commands, log_dir);
+        connect(&ground, "vh00");
 
-    let seen = watch(1e-6, RECONNECT_AFTER_ROUND + 12);
+        let seen = watch(1e-6, RECONNECT_AFTER_ROUND + 12);
 
-    for host in [&uav_host, &ground] {
-        let _ = Command::new("kill")
-            .args(["-TERM", &host.id().to_string()])
-            .status();
-    }
-    for mut host in [uav_host, ground] {
-        let _ = host.wait();
-    }
+        for host in [&uav_host, &ground] {
+            let _ = Command::new("kill")
+                .args(["-TERM", &host.id().to_string()])
+                .status();
+        }
+        for mut host in [uav_host, ground] {
+            let _ = host.wait();
+        }
+        if !seen.truths.is_empty() || attempt == 2 {
+            break seen;
+        }
+        println!(
+            "attempt {attempt}: no truth within {FIRST_TRUTH_WAIT:?}; starting the hosts again"
+        );
+    };
     let fy03_log = std::fs::read_to_string(logs.join("fy03.log")).unwrap_or_default();
     let rounds: Vec<(u32, f64)> = seen
         .truths
@@ -418,11 +440,11 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
         late.len() <= 1,
         "FY03 answered at most one missed round late: {late:?}; its log:\n{fy03_log}"
     );
-    // It knew it had missed rounds the others flew (their bearings of the cut
-    // rounds arrived late, refused as stale) and started its estimator afresh.
+    // The missed rounds it was resent (their bearings measured long before)
+    // were dropped with the reason, not flown into the rounds after them.
     assert!(
-        fy03_log.contains("pooled estimator restarted from the slots"),
-        "FY03 noticed the rounds it missed; its log:\n{fy03_log}"
+        fy03_log.contains("not answered: this UAV's bearings of it are"),
+        "FY03 dropped the missed rounds it was resent; its log:\n{fy03_log}"
     );
     let last = seen.truths.last().unwrap();
     assert!(

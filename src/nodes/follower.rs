@@ -113,6 +113,20 @@ pub enum FollowerError {
         /// When this UAV published the target it is flying, seconds.
         moved_s: f64,
     },
+    /// The round's own bearings are too old to answer: see
+    /// `FollowerSettings::max_answer_delay_s`. The round is dropped.
+    #[error(
+        "round {round} not answered: this UAV's bearings of it are {age_s:.3} s old, more than \
+         pool_timeout_s + max_answer_delay_s = {limit_s:.3} s (a round missed and resent late)"
+    )]
+    TooLate {
+        /// The round.
+        round: u32,
+        /// Seconds since its own bearings were measured.
+        age_s: f64,
+        /// The limit, seconds.
+        limit_s: f64,
+    },
     /// No assignment of that round has arrived (yet): kept until it does.
     #[error("no assignment of round {0} yet")]
     NoAssignment(u32),
@@ -152,6 +166,11 @@ pub struct FollowerSettings {
     pub pooled: bool,
     /// Seconds to wait for the other receivers after the own bearings arrived.
     pub pool_timeout_s: f64,
+    /// A round answered more than `pool_timeout_s` plus this many seconds
+    /// after its own bearings were measured is not answered: its flight would
+    /// overlap the rounds after it, which the other UAVs measure and pool
+    /// as if it had arrived (a UAV resent missed rounds after a partition).
+    pub max_answer_delay_s: f64,
     /// Prior of the pooled estimator about the slots, metres (1-sigma).
     pub initial_stddev_m: f64,
     /// Rounds the pooled estimator solves exactly.
@@ -172,6 +191,7 @@ impl FollowerSettings {
             frame_id: "formation".into(),
             pooled: true,
             pool_timeout_s: 0.25,
+            max_answer_delay_s: 1.0,
             initial_stddev_m: 10.0,
             window_rounds: 64,
         }
@@ -238,6 +258,12 @@ impl Follower {
             return Err(format!(
                 "pool_timeout_s = {} is out of range: allowed [0, inf)",
                 settings.pool_timeout_s
+            ));
+        }
+        if !(settings.max_answer_delay_s.is_finite() && settings.max_answer_delay_s >= 0.0) {
+            return Err(format!(
+                "max_answer_delay_s = {} is out of range: allowed [0, inf)",
+                settings.max_answer_delay_s
             ));
         }
         // Checks the estimator's parameters now rather than at the first round.
@@ -505,6 +531,17 @@ impl Follower {
         // 0 is unset: no check) belong to a round it missed; see
         // `FollowerError::Superseded`.
         let measured_s = own.as_ref().map_or(0.0, |m| m.header.stamp.as_secs_f64());
+        let limit_s = self.settings.pool_timeout_s + self.settings.max_answer_delay_s;
+        if measured_s > 0.0 && now_s - measured_s > limit_s {
+            self.inbox.remove(&round);
+            self.last_answered = Some(round);
+            self.first_arrived_s = None;
+            return Err(FollowerError::TooLate {
+                round,
+                age_s: now_s - measured_s,
+                limit_s,
+            });
+        }
         if let Some(moved_s) = self
             .moved_at_s
             .filter(|&t| measured_s > 0.0 && measured_s < t)

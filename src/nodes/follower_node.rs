@@ -38,6 +38,9 @@ pub struct FollowerParams {
     pub pooled: bool,
     /// Seconds to wait for the other receivers' bearings of a round.
     pub pool_timeout_s: f64,
+    /// Seconds past `pool_timeout_s` after its bearings' measurement that a
+    /// round is still answered.
+    pub max_answer_delay_s: f64,
 }
 
 impl FollowerParams {
@@ -56,6 +59,7 @@ impl FollowerParams {
         let frame_id = r.choice("frame_id", "formation", &["formation"])?;
         let pooled = r.boolean("pooled", true)?;
         let pool_timeout_s = r.double("pool_timeout_s", 0.25, 0.0, 60.0)?;
+        let max_answer_delay_s = r.double("max_answer_delay_s", 1.0, 0.0, 3600.0)?;
         r.finish_sharing(PACKAGE_PARAMETERS)?;
         Ok(Self {
             uav_id,
@@ -64,6 +68,7 @@ impl FollowerParams {
             frame_id,
             pooled,
             pool_timeout_s,
+            max_answer_delay_s,
         })
     }
 
@@ -83,6 +88,10 @@ impl FollowerParams {
         m.insert(
             "pool_timeout_s".into(),
             ParamValue::Double(self.pool_timeout_s),
+        );
+        m.insert(
+            "max_answer_delay_s".into(),
+            ParamValue::Double(self.max_answer_delay_s),
         );
         m.insert("target.k1".into(), ParamValue::Double(plan.target.k1));
         m.insert("target.k2".into(), ParamValue::Double(plan.target.k2));
@@ -122,6 +131,7 @@ pub fn follower_from_params(
         frame_id: params.frame_id.clone(),
         pooled: params.pooled,
         pool_timeout_s: params.pool_timeout_s,
+        max_answer_delay_s: params.max_answer_delay_s,
         initial_stddev_m: plan.estimator.initial_stddev_m,
         window_rounds: plan.estimator.window_rounds,
     };
