@@ -29,6 +29,7 @@
 
 mod dds_peer;
 mod netns;
+mod procs;
 
 use dds_peer::DdsPeer;
 use formation_keeping::config::PlanConfig;
@@ -36,6 +37,7 @@ use formation_keeping::ros::qos;
 use formation_keeping::ros_args::{Discovery, DiscoveryRange};
 use formation_keeping::wire::{FormationTruth, LeaderAssignment, PositionFix};
 use futures::StreamExt;
+use procs::uav_args;
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -126,33 +128,20 @@ fn connect(host: &Child, bridge_end: &str) {
 }
 
 fn uav_nodes(id: u16, params: &str) -> (String, u32, Vec<String>) {
-    (
-        format!("fy{id:02}"),
-        0,
-        [
-            env!("CARGO_BIN_EXE_uav_nodes"),
-            "--ros-args",
-            "--params-file",
-            params,
-            "-r",
-            &format!("__ns:=/fy{id:02}"),
-            "-p",
-            &format!("uav_id:={id}"),
-            "-p",
+    let mut argv = vec![env!("CARGO_BIN_EXE_uav_nodes").to_string()];
+    argv.extend(uav_args(
+        id,
+        &[
             "trajectory_duration_s:=0.8",
-            "-p",
             "pool_timeout_s:=0.6",
             // 0.6 + 0.05 + 0.8 s of flight < the 1.5 s round: an answer that
             // comes later would fly into the next round's measurement.
-            "-p",
             "max_answer_delay_s:=0.05",
-            "-p",
             "setpoint_rate_hz:=50.0",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect(),
-    )
+        ],
+    ));
+    argv.extend(["--params-file".to_string(), params.to_string()]);
+    (format!("fy{id:02}"), 0, argv)
 }
 
 /// What the monitor on the bridge saw.

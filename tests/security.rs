@@ -26,6 +26,7 @@
 
 mod fy03;
 mod netns;
+mod procs;
 
 use formation_keeping::geometry::Cluster;
 use formation_keeping::ros::aligned::{self, Aligned};
@@ -37,6 +38,7 @@ use formation_keeping::wire::{
     BearingMeasurement, FormationTruth, LeaderAssignment, PositionFix, WireType,
 };
 use futures::StreamExt;
+use procs::uav_args;
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -200,18 +202,18 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
             &ks,
             "/formation/uav",
             DOMAIN,
-            &ros(&[
-                "-r",
-                &format!("__ns:=/fy{id:02}"),
-                "-p",
-                &format!("uav_id:={id}"),
-                "-p",
-                "trajectory_duration_s:=0.8",
-                "-p",
-                "pool_timeout_s:=1.0",
-                "-p",
-                "setpoint_rate_hz:=50.0",
-            ]),
+            &[
+                uav_args(
+                    id,
+                    &[
+                        "trajectory_duration_s:=0.8",
+                        "pool_timeout_s:=1.0",
+                        "setpoint_rate_hz:=50.0",
+                    ],
+                ),
+                vec!["--params-file".to_string(), params.to_string()],
+            ]
+            .concat(),
         ));
     }
     children.push(spawn(

@@ -527,15 +527,16 @@ impl Follower {
                 return Err(FollowerError::Waiting { round, missing });
             }
         }
-        // Bearings measured before the move this UAV is flying (a stamp of
-        // 0 is unset: no check) belong to a round it missed; see
-        // `FollowerError::Superseded`.
+        // The round is taken now, answered or dropped below.
+        let heard = self.inbox.remove(&round).unwrap_or_default();
+        self.last_answered = Some(round);
+        self.first_arrived_s = None;
+        // Bearings too old to fly on, or measured before the move this UAV is
+        // flying, belong to a round it missed (a stamp of 0 is unset: no
+        // check); see `FollowerError::TooLate` and `FollowerError::Superseded`.
         let measured_s = own.as_ref().map_or(0.0, |m| m.header.stamp.as_secs_f64());
         let limit_s = self.settings.pool_timeout_s + self.settings.max_answer_delay_s;
         if measured_s > 0.0 && now_s - measured_s > limit_s {
-            self.inbox.remove(&round);
-            self.last_answered = Some(round);
-            self.first_arrived_s = None;
             return Err(FollowerError::TooLate {
                 round,
                 age_s: now_s - measured_s,
@@ -546,18 +547,12 @@ impl Follower {
             .moved_at_s
             .filter(|&t| measured_s > 0.0 && measured_s < t)
         {
-            self.inbox.remove(&round);
-            self.last_answered = Some(round);
-            self.first_arrived_s = None;
             return Err(FollowerError::Superseded {
                 round,
                 measured_s,
                 moved_s,
             });
         }
-        let heard = self.inbox.remove(&round).unwrap_or_default();
-        self.last_answered = Some(round);
-        self.first_arrived_s = None;
         if self.settings.pooled {
             self.restart_after_missed_rounds(round);
             // Receivers in the assignment's order, as `formation plan` adds them.
