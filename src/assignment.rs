@@ -52,9 +52,12 @@
 //! mirror rule: every receiver outside the reachable sets pays at least its
 //! cheapest members of the fixed part plus its cheapest members of the
 //! remaining pool; all sums are taken in the same order as the objective, so
-//! the bound is a true lower bound bit for bit. A first pass (seeded by a
-//! greedy schedule) finds the exact optimum value, a second walks sizes upwards
-//! and stops at the first set that ties with it. The worst case is still the
+//! the bound is a true lower bound bit for bit. One pass over the full-size
+//! sets (seeded by a greedy schedule) finds the exact optimum value and keeps
+//! every set that ties with the best seen so far; smaller sets are then tried
+//! for a tie, and else the first kept set that ties with the optimum wins.
+//! With at most three transmitters a receiver's listen set is picked from the
+//! one or three candidate subsets written out. The worst case is still the
 //! number of subsets of size `<= K`; in practice (release build, random
 //! deviations) a ring of 100 with `K = 3` takes tens of milliseconds.
 //!
@@ -455,6 +458,13 @@ fn tie_limit(cost: f64) -> f64 {
     cost + OBJECTIVE_TIE_RELATIVE_TOLERANCE * (1.0 + cost.abs())
 }
 
+/// Whether `key` counts as optimal next to the (best) key `best`: as few
+/// unserved receivers, and an objective within the tie tolerance.
+fn ties_with(key: Key, best: Key) -> bool {
+    key.unserved < best.unserved
+        || (key.unserved == best.unserved && key.cost <= tie_limit(best.cost))
+}
+
 /// A transmitter as one receiver sees it.
 #[derive(Debug, Clone, Copy)]
 struct Member {
@@ -463,12 +473,26 @@ struct Member {
     ring: usize,
 }
 
-/// A receiver's cheapest admissible listen set (indices into its members).
-#[derive(Debug, Clone, Copy)]
+/// A receiver's cheapest admissible listen set: the first `n_j` entries of
+/// `rings` (ring indices, in no particular order) and of `ids` (ascending).
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Choice {
     cost: f64,
-    picks: [usize; 3],
+    rings: [usize; 3],
     ids: [UavId; 3],
+}
+
+/// Whether `new` is a better listen set than `best`: cheaper exactly, then the
+/// smaller ascending id list.
+fn improves(best: &Option<Choice>, cost: f64, ids: &[UavId]) -> bool {
+    match best {
+        None => true,
+        Some(b) => match cost.total_cmp(&b.cost) {
+            Ordering::Less => true,
+            Ordering::Equal => ids < &b.ids[..ids.len()],
+            Ordering::Greater => false,
+        },
+    }
 }
 
 /// Three smallest candidate costs, ascending, `INFINITY` where missing.
@@ -647,6 +671,19 @@ impl<'p> Solver<'p> {
     /// Receiver `j`'s best admissible listen set among capable positions
     /// `set`; `members` is scratch space and holds the candidates afterwards.
     fn listen_set(&self, j: usize, set: &[usize], members: &mut Vec<Member>) -> Option<Choice> {
+        if set.len() <= 3 && (2..=3).contains(&self.need[j]) {
+            return self.listen_set_small(j, set);
+        }
+        self.listen_set_search(j, set, members)
+    }
+
+    /// [`Self::listen_set`] by depth-first search over any number of members.
+    fn listen_set_search(
+        &self,
+        j: usize,
+        set: &[usize],
+        members: &mut Vec<Member>,
+    ) -> Option<Choice> {
         members.clear();
         members.extend(set.iter().map(|&p| {
             let a = self.capable[p];
@@ -670,9 +707,70 @@ impl<'p> Solver<'p> {
         best
     }
 
+    /// [`Self::listen_set`] for at most three transmitters (every set when
+    /// `K <= 3`, as in the contest): the one or three candidate subsets
+    /// written out, with the search's costs and tie rules. A pair costs the
+    /// same added in either order; a triple's terms are added in ascending
+    /// order, as the search adds them.
+    fn listen_set_small(&self, j: usize, set: &[usize]) -> Option<Choice> {
+        let need = self.need[j];
+        if need > set.len() {
+            return None;
+        }
+        let excluded = self.excluded.get(j).map_or(&[][..], Vec::as_slice);
+        let mut rings = [0usize; 3];
+        let mut costs = [0.0f64; 3];
+        let mut ids = [UavId::MAX; 3];
+        let mut allowed = [false; 3];
+        for (i, &p) in set.iter().enumerate() {
+            let a = self.capable[p];
+            rings[i] = a;
+            costs[i] = self.cost(a, j);
+            ids[i] = self.problem.ring[a].id;
+            allowed[i] = !excluded.contains(&a);
+        }
+        let apart = |x: usize, y: usize| {
+            !(self.problem.exclude_mirror_pairs && is_mirror_in_ring(rings[x], rings[y], j, self.n))
+        };
+        let mut best: Option<Choice> = None;
+        if need == 3 {
+            if allowed.iter().all(|&ok| ok) && apart(0, 1) && apart(0, 2) && apart(1, 2) {
+                let mut sorted = costs;
+                sorted.sort_unstable_by(f64::total_cmp);
+                let mut sorted_ids = ids;
+                sorted_ids.sort_unstable();
+                best = Some(Choice {
+                    cost: 0.0 + sorted[0] + sorted[1] + sorted[2],
+                    rings,
+                    ids: sorted_ids,
+                });
+            }
+            return best;
+        }
+        for (x, y) in [(0, 1), (0, 2), (1, 2)] {
+            if y >= set.len() || !allowed[x] || !allowed[y] || !apart(x, y) {
+                continue;
+            }
+            let cost = 0.0 + costs[x] + costs[y];
+            let pair = if ids[x] <= ids[y] {
+                [ids[x], ids[y], UavId::MAX]
+            } else {
+                [ids[y], ids[x], UavId::MAX]
+            };
+            if improves(&best, cost, &pair[..2]) {
+                best = Some(Choice {
+                    cost,
+                    rings: [rings[x], rings[y], 0],
+                    ids: pair,
+                });
+            }
+        }
+        best
+    }
+
     /// Lower bound on the key of every set `prefix ∪ S` with `S` a set of
     /// `remaining` positions from the pool `start..m` (`prefix` is marked in
-    /// `in_set`). Mirror rule relaxed; a receiver in the pool may still
+    /// `in_set`; `own[k]` holds candidate `k`'s three cheapest prefix members). Mirror rule relaxed; a receiver in the pool may still
     /// transmit and counts 0; any other receiver takes at least
     /// `n_j - remaining` of its cheapest prefix members and the rest from its
     /// cheapest pool members. The pool shrinks as `start` grows, so the bound
@@ -680,7 +778,7 @@ impl<'p> Solver<'p> {
     fn lower_bound(
         &self,
         bounds: &[Smallest],
-        prefix: &[usize],
+        own: &[Smallest],
         start: usize,
         remaining: usize,
         in_set: &[bool],
@@ -695,10 +793,7 @@ impl<'p> Solver<'p> {
                 continue;
             }
             let pool = &bounds[k * (m + 1) + start];
-            let mut own = [f64::INFINITY; 3];
-            for &p in prefix {
-                insert_smallest(&mut own, self.cost(self.capable[p], j));
-            }
+            let own = &own[k];
             let need = self.need[j];
             let mut best = f64::INFINITY;
             for from_prefix in need.saturating_sub(remaining)..=need {
@@ -731,6 +826,7 @@ impl<'p> Solver<'p> {
             prefix: Vec::with_capacity(size),
             in_set: vec![false; self.n],
             members: Vec::new(),
+            own: vec![[f64::INFINITY; 3]; self.candidates.len() * (size + 1)],
         };
         self.walk_from(size, 0, &mut state, prunes, visit)
     }
@@ -749,18 +845,29 @@ impl<'p> Solver<'p> {
                 None => ControlFlow::Continue(()),
             };
         }
-        let remaining = size - state.prefix.len();
+        let depth = state.prefix.len();
+        let remaining = size - depth;
         let m = self.capable.len();
+        let c = self.candidates.len();
         for p in start..=(m - remaining) {
             // The bound covers every completion whose next element is p or
             // later and only grows with p: once it prunes, the loop is done.
             if let Some(bounds) = self.bounds.as_deref() {
-                let lb = self.lower_bound(bounds, &state.prefix, p, remaining, &state.in_set);
+                let own = &state.own[depth * c..(depth + 1) * c];
+                let lb = self.lower_bound(bounds, own, p, remaining, &state.in_set);
                 if prunes(lb) {
                     break;
                 }
             }
             let ring = self.capable[p];
+            if remaining > 1 && self.bounds.is_some() {
+                // The next level's cheapest prefix members: this level's plus p.
+                let (this, next) = state.own.split_at_mut((depth + 1) * c);
+                for (k, (&j, slot)) in self.candidates.iter().zip(&mut next[..c]).enumerate() {
+                    *slot = this[depth * c + k];
+                    insert_smallest(slot, self.cost(ring, j));
+                }
+            }
             state.prefix.push(p);
             state.in_set[ring] = true;
             let flow = self.walk_from(size, p + 1, state, prunes, visit);
@@ -774,11 +881,49 @@ impl<'p> Solver<'p> {
     /// The chosen transmitter set (capable positions). Falls back to the
     /// empty set, still an admissible schedule, if no set were visited,
     /// which cannot happen: the full-size walk visits at least one set.
+    ///
+    /// One walk over the full-size sets finds the optimum value and keeps,
+    /// in tie-break order, every set that ties with the best seen so far;
+    /// it prunes only what exceeds that tie limit. The best only falls, so
+    /// every set that ties with the final optimum was kept. Smaller sets
+    /// (fewer transmitters win a tie) are searched afterwards for one that
+    /// ties too; they are rare and cheap, as most receivers go unserved.
     fn solve(&self) -> Vec<usize> {
-        match self.optimum() {
-            Some(best) => self.first_within_tolerance(best).unwrap_or_default(),
-            None => Vec::new(),
+        let full = self.full_size();
+        let best = std::cell::Cell::new(self.greedy());
+        let prunes = |k: Key| best.get().is_some_and(|b| !ties_with(k, b));
+        let mut kept: Vec<(Vec<usize>, Key)> = Vec::new();
+        let mut visit = |set: &[usize], key: Key| {
+            if best.get().is_none_or(|b| key.compare(&b) == Ordering::Less) {
+                best.set(Some(key));
+            }
+            kept.push((set.to_vec(), key));
+            ControlFlow::Continue(())
+        };
+        let _ = self.walk(full, &prunes, &mut visit);
+        let Some(best) = best.get() else {
+            return Vec::new();
+        };
+        let exceeds = |k: Key| !ties_with(k, best);
+        for size in 0..full {
+            let mut found = None;
+            let mut visit = |set: &[usize], key: Key| {
+                if exceeds(key) {
+                    ControlFlow::Continue(())
+                } else {
+                    found = Some(set.to_vec());
+                    ControlFlow::Break(())
+                }
+            };
+            let _ = self.walk(size, &exceeds, &mut visit);
+            if let Some(set) = found {
+                return set;
+            }
         }
+        kept.into_iter()
+            .find(|(_, key)| ties_with(*key, best))
+            .map(|(set, _)| set)
+            .unwrap_or_default()
     }
 
     /// Greedy schedule of full size: a good first incumbent for the bound.
@@ -816,45 +961,6 @@ impl<'p> Solver<'p> {
         key
     }
 
-    /// The exact optimum key over all sets of at most `K` transmitters
-    /// (attained at full size, since adding a transmitter never hurts).
-    fn optimum(&self) -> Option<Key> {
-        let best = std::cell::Cell::new(self.greedy());
-        let beaten = |k: Key| best.get().is_some_and(|b| k.compare(&b) != Ordering::Less);
-        let mut visit = |_: &[usize], key: Key| {
-            if !beaten(key) {
-                best.set(Some(key));
-            }
-            ControlFlow::Continue(())
-        };
-        let _ = self.walk(self.full_size(), &beaten, &mut visit);
-        best.get()
-    }
-
-    /// The first set in tie-break order (size, then ids) whose key ties with
-    /// `best`.
-    fn first_within_tolerance(&self, best: Key) -> Option<Vec<usize>> {
-        let limit = tie_limit(best.cost);
-        let exceeds =
-            |k: Key| k.unserved > best.unserved || (k.unserved == best.unserved && k.cost > limit);
-        for size in 0..=self.full_size() {
-            let mut found = None;
-            let mut visit = |set: &[usize], key: Key| {
-                if !exceeds(key) {
-                    found = Some(set.to_vec());
-                    ControlFlow::Break(())
-                } else {
-                    ControlFlow::Continue(())
-                }
-            };
-            let _ = self.walk(size, &exceeds, &mut visit);
-            if found.is_some() {
-                return found;
-            }
-        }
-        None
-    }
-
     /// The output for the transmitter set `set` (capable positions).
     fn build(&self, set: &[usize]) -> Assignment {
         let ring = &self.problem.ring;
@@ -876,10 +982,7 @@ impl<'p> Solver<'p> {
             }
             match self.listen_set(j, set, &mut members) {
                 Some(choice) => {
-                    let mut picks: Vec<usize> = choice.picks[..self.need[j]]
-                        .iter()
-                        .map(|&i| members[i].ring)
-                        .collect();
+                    let mut picks: Vec<usize> = choice.rings[..self.need[j]].to_vec();
                     picks.sort_unstable();
                     let mut ids = vec![self.problem.centre_id];
                     ids.extend(picks.iter().map(|&a| ring[a].id));
@@ -907,6 +1010,9 @@ struct Walk {
     prefix: Vec<usize>,
     in_set: Vec<bool>,
     members: Vec<Member>,
+    /// Per prefix length `d`, per candidate `k` (at `d * candidates + k`):
+    /// the three cheapest members of the first `d` prefix entries.
+    own: Vec<Smallest>,
 }
 
 /// The admissibility rules of one receiver's listen set.
@@ -941,18 +1047,14 @@ fn choose(
             *slot = members[i].id;
         }
         ids[..need].sort_unstable();
-        let better = match best {
-            None => true,
-            Some(b) => match partial.total_cmp(&b.cost) {
-                Ordering::Less => true,
-                Ordering::Equal => ids[..need] < b.ids[..need],
-                Ordering::Greater => false,
-            },
-        };
-        if better {
+        if improves(best, partial, &ids[..need]) {
+            let mut rings = [0usize; 3];
+            for (slot, &i) in rings.iter_mut().zip(&chosen[..need]) {
+                *slot = members[i].ring;
+            }
             *best = Some(Choice {
                 cost: partial,
-                picks: *chosen,
+                rings,
                 ids,
             });
         }
@@ -1002,6 +1104,73 @@ fn choose(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every set of at most three transmitters, every receiver, rings of 3 to
+    /// 12 with tied, zero and distinct deviations, mirror rule on and off: the
+    /// written-out small-set path returns exactly what the search returns.
+    #[test]
+    fn the_small_listen_set_path_agrees_with_the_search() {
+        let levels = [0.0, 0.25, 0.5, 0.75, 1.0, 0.1669, 0.9997];
+        let mut compared = 0usize;
+        for n in 3..=12usize {
+            for pattern in 0..6usize {
+                for mirror in [true, false] {
+                    let ring = (0..n)
+                        .map(|i| {
+                            let eps = levels[(i * (pattern + 2) + pattern) % levels.len()];
+                            // Ids not in ring order, so that id ties differ from ring ties.
+                            let id = ((i * 5 + pattern) % n + 1) as UavId;
+                            RingUav::new(id, eps)
+                        })
+                        .collect();
+                    let problem = AssignmentProblem {
+                        exclude_mirror_pairs: mirror,
+                        ..AssignmentProblem::new(0, 0, ring)
+                    };
+                    let solver = Solver::new(&problem);
+                    let m = solver.capable.len();
+                    let mut sets: Vec<Vec<usize>> = Vec::new();
+                    // In any order: the greedy start builds its sets unsorted.
+                    for a in 0..m {
+                        sets.push(vec![a]);
+                        for b in (0..m).filter(|&b| b != a) {
+                            sets.push(vec![a, b]);
+                            for c in (0..m).filter(|&c| c != a && c != b) {
+                                sets.push(vec![a, b, c]);
+                            }
+                        }
+                    }
+                    let mut members = Vec::new();
+                    for set in &sets {
+                        for &j in &solver.candidates {
+                            if set.iter().any(|&p| solver.capable[p] == j) {
+                                continue;
+                            }
+                            let fast = solver.listen_set_small(j, set);
+                            let searched = solver.listen_set_search(j, set, &mut members);
+                            let same = match (fast, searched) {
+                                (Some(f), Some(s)) => {
+                                    let need = solver.need[j];
+                                    let mut fr = f.rings[..need].to_vec();
+                                    let mut sr = s.rings[..need].to_vec();
+                                    fr.sort_unstable();
+                                    sr.sort_unstable();
+                                    f.cost.to_bits() == s.cost.to_bits()
+                                        && f.ids == s.ids
+                                        && fr == sr
+                                }
+                                (None, None) => true,
+                                _ => false,
+                            };
+                            assert!(same, "n {n} pattern {pattern} mirror {mirror} j {j} set {set:?}: {fast:?} vs {searched:?}");
+                            compared += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(compared > 10_000, "{compared} comparisons");
+    }
 
     #[test]
     fn the_inner_loop_mirror_test_agrees_with_the_public_one() {
