@@ -595,9 +595,23 @@ pub fn solve(request: &FixRequest) -> Result<Fix, FixError> {
     check_finite("prior_m.x", request.prior_m.x)?;
     check_finite("prior_m.y", request.prior_m.y)?;
     let index = TransmitterIndex::new(&request.transmitters)?;
+    if let Observation::Bearings(b) = &request.observation {
+        if b.len() <= STACK_NODES && b.iter().all(|x| matches!(x.source, Source::Known(_))) {
+            return solve_known_bearings(request, b, &index);
+        }
+    }
+    solve_with_template(request, &index)
+}
+
+/// [`solve`] through the template: every observation kind, any length.
+fn solve_with_template(
+    request: &FixRequest,
+    index: &TransmitterIndex<'_>,
+) -> Result<Fix, FixError> {
+    let opts = &request.options;
     let template = match &request.observation {
-        Observation::Bearings(b) => Template::from_bearings(b, &index, request.receiver_id)?,
-        Observation::Angles(a) => Template::from_angles(a, &index, request.receiver_id)?,
+        Observation::Bearings(b) => Template::from_bearings(b, index, request.receiver_id)?,
+        Observation::Angles(a) => Template::from_angles(a, index, request.receiver_id)?,
     };
     let prior = [request.prior_m.x, request.prior_m.y];
     if template.labels.is_empty() {
@@ -608,6 +622,59 @@ pub fn solve(request: &FixRequest) -> Result<Fix, FixError> {
     } else {
         identify(request, &template)
     }
+}
+
+/// [`solve`] for signed bearings from known transmitters, at most
+/// [`STACK_NODES`] of them (every fix a round makes): the solver's nodes are
+/// built on the stack, without the template's three allocations. The checks
+/// and their order are [`Template::from_bearings`]'s.
+fn solve_known_bearings(
+    request: &FixRequest,
+    bearings: &[Bearing],
+    index: &TransmitterIndex<'_>,
+) -> Result<Fix, FixError> {
+    let mut nodes = [Node::EMPTY; STACK_NODES];
+    let mut used = [usize::MAX; STACK_NODES];
+    let mut count = 0;
+    for (i, b) in bearings.iter().enumerate() {
+        check_bearing(i, b)?;
+        let idx = match b.source {
+            Source::Known(id) => index.resolve(b.source, id, request.receiver_id)?,
+            Source::Unknown(_) => return Err(insufficient_bearings(count)),
+        };
+        if used.get(..count).is_some_and(|u| u.contains(&idx)) {
+            return Err(InputError::RepeatedSource { which: b.source }.into());
+        }
+        let (Some(t), Some(slot), Some(node)) = (
+            request.transmitters.get(idx),
+            used.get_mut(count),
+            nodes.get_mut(count),
+        ) else {
+            return Err(insufficient_bearings(count));
+        };
+        *slot = idx;
+        *node = Node::from_transmitter(t, b.bearing_rad);
+        count += 1;
+    }
+    if count < 3 {
+        return Err(insufficient_bearings(count));
+    }
+    let nodes = &nodes[..count];
+    let core = Core::new(nodes, None, &request.options);
+    let fix = core.run([request.prior_m.x, request.prior_m.y])?;
+    Ok(fix.into_fix(nodes.iter().map(|n| n.id).collect()))
+}
+
+/// A bearing's value must be a finite number.
+fn check_bearing(i: usize, b: &Bearing) -> Result<(), FixError> {
+    if b.bearing_rad.is_finite() {
+        return Ok(());
+    }
+    Err(InputError::NonFinite {
+        quantity: format!("bearing {i} ({}) bearing_rad", b.source),
+        value: b.bearing_rad,
+    }
+    .into())
 }
 
 /// Cramér–Rao bound on the position covariance for signed bearings with the
@@ -816,6 +883,13 @@ struct Node {
 }
 
 impl Node {
+    const EMPTY: Node = Node {
+        id: 0,
+        q: [0.0; 2],
+        cov: [0.0; 3],
+        beta_dir: [1.0, 0.0],
+    };
+
     fn from_transmitter(t: &Transmitter, beta: f64) -> Self {
         let c = &t.covariance_m2;
         let (sin, cos) = beta.sin_cos();
@@ -964,13 +1038,7 @@ impl Template {
         let mut betas = Vec::with_capacity(bearings.len());
         let mut labels = Vec::new();
         for (i, b) in bearings.iter().enumerate() {
-            if !b.bearing_rad.is_finite() {
-                return Err(InputError::NonFinite {
-                    quantity: format!("bearing {i} ({}) bearing_rad", b.source),
-                    value: b.bearing_rad,
-                }
-                .into());
-            }
+            check_bearing(i, b)?;
             let r = match b.source {
                 Source::Known(id) => {
                     let idx = index.resolve(b.source, id, receiver)?;
@@ -2154,6 +2222,74 @@ mod tests {
                 "dof {dof} p {p}: {got} vs {want}"
             );
         }
+    }
+
+    /// The stack path for known bearings gives what the template path gives,
+    /// bit for bit, for good requests and for each refusal it checks.
+    #[test]
+    fn known_bearings_on_the_stack_match_the_template_path() {
+        let slot = |k: u16| {
+            let a = f64::from(k) * 40.0_f64.to_radians();
+            Vector2::new(100.0 * a.cos(), 100.0 * a.sin())
+        };
+        let mut transmitters = vec![Transmitter::exact(0, Vector2::zeros())];
+        for k in 1..=9 {
+            let mut t = Transmitter::exact(k, slot(k) + Vector2::new(0.3 * f64::from(k), -0.2));
+            t.covariance_m2 = Matrix2::new(0.5, 0.1, 0.1, 0.25 * f64::from(k));
+            transmitters.push(t);
+        }
+        let truth = Vector2::new(91.0, 43.0);
+        let heading = 0.3;
+        let bearing = |id: u16, noise: f64| {
+            let d = transmitters[usize::from(id)].position_m - truth;
+            Bearing {
+                source: Source::Known(id),
+                bearing_rad: d.y.atan2(d.x) - heading + noise,
+            }
+        };
+        let good = |ids: &[u16]| -> Vec<Bearing> {
+            ids.iter()
+                .enumerate()
+                .map(|(i, &id)| bearing(id, 1e-3 * (i as f64 - 1.5)))
+                .collect()
+        };
+        let mut cases: Vec<Vec<Bearing>> = vec![
+            good(&[0, 1, 5]),
+            good(&[0, 1, 5, 7]),
+            good(&[0, 1, 2, 3, 4, 5, 6, 7, 8, 9]),
+            good(&[0, 1]),
+            good(&[0, 1, 1, 5]),
+            {
+                let mut unknown = good(&[0, 1, 2]);
+                unknown[2].source = Source::Known(42);
+                unknown
+            },
+            good(&[0, 1, 3, 5]),
+        ];
+        cases[6][2].bearing_rad = f64::NAN;
+        let mut checked = 0;
+        for (k, bearings) in cases.into_iter().enumerate() {
+            for receiver in [None, Some(5)] {
+                let request = FixRequest {
+                    transmitters: transmitters.clone(),
+                    observation: Observation::Bearings(bearings.clone()),
+                    prior_m: slot(1),
+                    receiver_id: receiver,
+                    options: FixOptions::default(),
+                };
+                let index = TransmitterIndex::new(&request.transmitters).unwrap();
+                let fast = solve_known_bearings(&request, &bearings, &index);
+                let general = solve_with_template(&request, &index);
+                // Debug text: a NaN in an error compares equal to itself, and
+                // a float prints back exactly.
+                let (fast_text, general_text) = (format!("{fast:?}"), format!("{general:?}"));
+                assert_eq!(fast_text, general_text, "case {k} receiver {receiver:?}");
+                let solved = format!("{:?}", solve(&request));
+                assert_eq!(solved, general_text, "case {k} receiver {receiver:?}");
+                checked += usize::from(fast.is_ok());
+            }
+        }
+        assert_eq!(checked, 3, "the three good cases, unless FY05 receives");
     }
 
     #[test]
