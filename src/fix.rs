@@ -127,6 +127,26 @@ const MIRROR_RELATIVE_TOLERANCE: f64 = 1e-6;
 /// solver's evaluations.
 const STACK_NODES: usize = 10;
 
+/// 0.999 quantiles of the chi-square distribution with 1 to 7 degrees of
+/// freedom (3 to 10 signed bearings; 3 bearings use the first).
+const CHI_SQUARE_999: [f64; 7] = [10.828, 13.816, 16.266, 18.467, 20.515, 22.458, 24.322];
+
+/// Largest start cost (weighted squared residuals, heading eliminated) at
+/// which the resection start of `n` signed bearings is taken without trying
+/// the prior: a consistent round at the 0.999 level. Longer lists always
+/// compare both starts.
+fn consistent_cost(n: usize) -> f64 {
+    CHI_SQUARE_999
+        .get(n.saturating_sub(3).saturating_sub(1))
+        .copied()
+        .unwrap_or(f64::NEG_INFINITY)
+}
+
+/// The three-point resection start is not tried when two sight lines are
+/// within this sine of parallel, or the two circles' centres this close
+/// relative to their radius: the start would be ill-determined.
+const RESECTION_MIN_SIN: f64 = 1e-6;
+
 pub use crate::geometry::wrap_angle_rad;
 
 /// Euclidean norm of (a, b). Not `hypot`: that guards against overflow the
@@ -1561,6 +1581,47 @@ impl<'a> Core<'a> {
         }
     }
 
+    /// The receiver's position from the first three signed bearings alone,
+    /// in closed form (three-point resection, no trigonometry): two
+    /// transmitters `a`, `b` whose sight lines differ by `theta = beta_a -
+    /// beta_b` put the receiver on the circle through both with centre
+    /// `(a + b) / 2 + cot(theta) / 2 * perp(a - b)` (inscribed angle); the
+    /// circles through nodes 0, 1 and through nodes 0, 2 meet at node 0 and
+    /// at the receiver, node 0 reflected in the line of their centres. None
+    /// when the sight lines are nearly parallel or the circles nearly one.
+    fn resection(&self) -> Option<[f64; 2]> {
+        let (a, b, c) = (self.nodes.first()?, self.nodes.get(1)?, self.nodes.get(2)?);
+        let centre = |b: &Node| -> Option<[f64; 2]> {
+            let [ca, sa] = a.beta_dir;
+            let [cb, sb] = b.beta_dir;
+            let (cos, sin) = (ca * cb + sa * sb, sa * cb - ca * sb);
+            // (A NaN fails the comparison too.)
+            if sin.abs().partial_cmp(&RESECTION_MIN_SIN) != Some(std::cmp::Ordering::Greater) {
+                return None;
+            }
+            let k = 0.5 * cos / sin;
+            let v = [a.q[0] - b.q[0], a.q[1] - b.q[1]];
+            Some([
+                0.5 * (a.q[0] + b.q[0]) - k * v[1],
+                0.5 * (a.q[1] + b.q[1]) + k * v[0],
+            ])
+        };
+        let (o1, o2) = (centre(b)?, centre(c)?);
+        let e = [o2[0] - o1[0], o2[1] - o1[1]];
+        let r = [a.q[0] - o1[0], a.q[1] - o1[1]];
+        let e2 = e[0] * e[0] + e[1] * e[1];
+        let least = RESECTION_MIN_SIN * RESECTION_MIN_SIN * (r[0] * r[0] + r[1] * r[1]);
+        if e2.partial_cmp(&least) != Some(std::cmp::Ordering::Greater) {
+            return None;
+        }
+        let t = (r[0] * e[0] + r[1] * e[1]) / e2;
+        let p = [
+            2.0 * (o1[0] + t * e[0]) - a.q[0],
+            2.0 * (o1[1] + t * e[1]) - a.q[1],
+        ];
+        (p[0].is_finite() && p[1].is_finite()).then_some(p)
+    }
+
     /// Degenerate unless the geometric information is well conditioned.
     fn check_geometry(&self, unit: &Qr2, ev: &[NodeEval], p: [f64; 2]) -> Result<(), FixError> {
         let rc = unit.reciprocal_condition();
@@ -1659,14 +1720,39 @@ impl<'a> Core<'a> {
             &mut many
         };
 
-        let mut p = prior;
-        let mut psi = if signed {
-            self.initial_heading(p)
-        } else {
-            Heading::ZERO
+        // Signed bearings start from the three-point resection when it is
+        // consistent with every bearing (with three transmitters it is the
+        // answer itself, so one linearisation confirms it); else from the
+        // prior, or the resection if it explains the bearings better.
+        let resected = if signed { self.resection() } else { None };
+        let resected = resected.and_then(|pr| {
+            let psir = self.initial_heading(pr);
+            self.evaluate(pr, psir, trial, t_trial)
+                .ok()
+                .map(|()| (pr, psir, self.cost(trial, trial, comps)))
+        });
+        let (mut p, mut psi) = match resected {
+            Some((pr, psir, c)) if c <= consistent_cost(n) => {
+                std::mem::swap(&mut cur, &mut trial);
+                (pr, psir)
+            }
+            _ => {
+                let psi = if signed {
+                    self.initial_heading(prior)
+                } else {
+                    Heading::ZERO
+                };
+                self.evaluate(prior, psi, cur, t_cur)
+                    .map_err(|e| self.eval_error(e, prior))?;
+                match resected {
+                    Some((pr, psir, c)) if c < self.cost(cur, cur, comps) => {
+                        std::mem::swap(&mut cur, &mut trial);
+                        (pr, psir)
+                    }
+                    _ => (prior, psi),
+                }
+            }
         };
-        self.evaluate(p, psi, cur, t_cur)
-            .map_err(|e| self.eval_error(e, p))?;
 
         let tol_heading = self.opts.step_tolerance * PI;
         let mut lambda: f64 = 0.0;
@@ -2203,6 +2289,17 @@ mod tests {
         assert_eq!(wrap_angle_rad(-PI), PI);
         assert!(wrap_angle_rad(f64::NAN).is_nan());
         assert!(wrap_angle_rad(f64::INFINITY).is_nan());
+    }
+
+    #[test]
+    fn the_resection_gate_is_the_chi_square_quantile() {
+        for dof in 1..=7 {
+            let want = chi_square_quantile(0.999, dof);
+            let got = consistent_cost(dof + 3);
+            assert!((got - want).abs() < 1e-3, "dof {dof}: {got} vs {want}");
+        }
+        assert_eq!(consistent_cost(3), consistent_cost(4));
+        assert_eq!(consistent_cost(11), f64::NEG_INFINITY);
     }
 
     #[test]

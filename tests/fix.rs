@@ -687,9 +687,45 @@ fn receiver_in_line_with_its_transmitters_is_collinear() {
     assert!(err.to_string().contains("collinear"), "{err}");
 }
 
+/// Three noisy bearings determine the position and heading exactly; the
+/// three-point resection start finds them, so the first linearisation
+/// confirms convergence even from a far prior, and the fix reproduces every
+/// measured bearing.
+#[test]
+fn three_bearings_converge_at_the_first_linearisation_from_a_far_prior() {
+    for (k, g) in reference_geometries().iter().enumerate().take(2) {
+        let mut rng = ChaCha8Rng::seed_from_u64(11 + k as u64);
+        let b = bearings(g.truth, 0.2, &known(&g.heard, slot), g.sigma_rad, &mut rng);
+        let mut req = request(
+            ring(),
+            Observation::Bearings(b.clone()),
+            Vector2::new(60.0, 30.0),
+            g.sigma_rad,
+        );
+        req.options.max_iterations = 1;
+        let fix = solve(&req).expect("one linearisation suffices");
+        assert_eq!(fix.iterations, 1);
+        let heading = fix.heading_rad.expect("signed bearings give a heading");
+        for m in &b {
+            let Source::Known(id) = m.source else {
+                panic!("known sources only")
+            };
+            let q = slot(id);
+            let d = q - fix.position_m;
+            let predicted = d.y.atan2(d.x) - heading;
+            let off = wrap_angle_rad(predicted - m.bearing_rad);
+            assert!(off.abs() < 1e-12, "geometry {k} FY{id:02}: {off:e} rad");
+        }
+        assert!((fix.position_m - g.truth).norm() < 2.0, "geometry {k}");
+    }
+}
+
+/// Five transmitters with noise: neither the far prior nor the three-point
+/// resection (exact only for three) is the answer, so one iteration cannot
+/// confirm convergence.
 #[test]
 fn one_iteration_from_a_far_prior_does_not_converge() {
-    let g = &reference_geometries()[0];
+    let g = &reference_geometries()[2];
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let b = bearings(g.truth, 0.2, &known(&g.heard, slot), g.sigma_rad, &mut rng);
     let mut req = request(
@@ -706,7 +742,7 @@ fn one_iteration_from_a_far_prior_does_not_converge() {
             last_step_m,
         } => {
             assert_eq!(iterations, 1);
-            assert!(last_step_m > 1.0, "{last_step_m}");
+            assert!(last_step_m > 1e-6, "{last_step_m}");
         }
         e => panic!("expected NotConverged, got {e}"),
     }
@@ -763,9 +799,17 @@ fn invalid_inputs_are_rejected_naming_the_offending_value() {
     let mut r = base.clone();
     r.transmitters[5].id = 4;
     cases.push(("repeated transmitter", r, "FY04"));
+    // A start on a transmitter cannot be linearised. Signed bearings start
+    // from the three-point resection when it is consistent (below); unsigned
+    // angles start from the prior, and that is refused.
     let mut r = base.clone();
     r.prior_m = slot(4);
+    r.observation = Observation::Angles(all_pair_angles(&good));
     cases.push(("prior on a transmitter", r, "FY04"));
+    let mut r = base.clone();
+    r.prior_m = slot(4);
+    let fix = solve(&r).expect("the resection start is consistent");
+    assert!((fix.position_m - slot(2)).norm() < 1e-9, "{fix:?}");
     let mut r = base.clone();
     r.receiver_id = Some(4);
     cases.push(("receiver hears itself", r, "FY04"));
