@@ -29,8 +29,12 @@
 //!   `g_a = d phi_a / d p = [q_a.y - p.y, -(q_a.x - p.x)] / d_a^2`, so bearing `a`
 //!   has the effective variance `sigma^2 + g_a' Sigma_a g_a`. Weights are the
 //!   reciprocal of that, re-evaluated at every iterate (they depend on `p`).
-//! * Signed bearings: unknowns `(x, y, psi)`; `psi` starts at the circular mean
-//!   of `phi_a(prior) - beta_a` and is eliminated in closed form inside each
+//! * Signed bearings: unknowns `(x, y, psi)`. The position starts at the
+//!   closed-form three-point resection of the first three bearings when it is
+//!   consistent with all of them (weighted cost under the 0.999 chi-square
+//!   quantile), else at whichever of the prior and the resection explains the
+//!   bearings better; `psi` starts at the circular mean of `phi_a(p) - beta_a`
+//!   there, and is eliminated in closed form inside each
 //!   step (it enters linearly), which leaves the 2x2 position problem
 //!   `sum_a w_a (g_a - g_bar)(g_a - g_bar)'` (weighted means `g_bar`).
 //! * Unsigned angles: the error of `alpha_ab` is `s_ab (e_a - e_b)` (`s_ab` the
