@@ -784,23 +784,30 @@ impl<'t> TransmitterIndex<'t> {
         for t in transmitters {
             let id = t.id;
             let c = &t.covariance_m2;
-            for (what, v) in [
-                ("position_m.x", t.position_m.x),
-                ("position_m.y", t.position_m.y),
-                ("covariance_m2.xx", c[(0, 0)]),
-                ("covariance_m2.xy", c[(0, 1)]),
-                ("covariance_m2.yx", c[(1, 0)]),
-                ("covariance_m2.yy", c[(1, 1)]),
-            ] {
-                if !v.is_finite() {
-                    return Err(InputError::NonFinite {
-                        quantity: format!("transmitter FY{id:02} {what}"),
-                        value: v,
+            let (xx, xy, yx, yy) = (c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]);
+            // v - v is 0 for a finite v and NaN otherwise: one test for all
+            // six numbers, and the per-number search only to name the culprit.
+            let (px, py) = (t.position_m.x, t.position_m.y);
+            let finite =
+                (px - px) + (py - py) + (xx - xx) + (xy - xy) + (yx - yx) + (yy - yy) == 0.0;
+            if !finite {
+                for (what, v) in [
+                    ("position_m.x", px),
+                    ("position_m.y", py),
+                    ("covariance_m2.xx", xx),
+                    ("covariance_m2.xy", xy),
+                    ("covariance_m2.yx", yx),
+                    ("covariance_m2.yy", yy),
+                ] {
+                    if !v.is_finite() {
+                        return Err(InputError::NonFinite {
+                            quantity: format!("transmitter FY{id:02} {what}"),
+                            value: v,
+                        }
+                        .into());
                     }
-                    .into());
                 }
             }
-            let (xx, xy, yx, yy) = (c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]);
             let scale = xx.abs().max(yy.abs()).max(xy.abs()).max(yx.abs());
             if (xy - yx).abs() > 1e-9 * scale {
                 return Err(InputError::AsymmetricCovariance { id, xy, yx }.into());
@@ -916,7 +923,7 @@ impl Node {
 
     fn from_transmitter(t: &Transmitter, beta: f64) -> Self {
         let c = &t.covariance_m2;
-        let (sin, cos) = beta.sin_cos();
+        let (sin, cos) = sin_cos_fast(beta);
         Self {
             id: t.id,
             q: [t.position_m.x, t.position_m.y],

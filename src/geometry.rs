@@ -52,13 +52,19 @@ pub fn atan2_fast(y: f64, x: f64) -> f64 {
     }
 }
 
-/// `x.sin_cos()`, faster for small angles: for `|x| <= 1/8` (a heading
-/// step of the passive fix) the Taylor polynomials to x^11 and x^12, whose
-/// remainders (< x^13 / 13! and x^14 / 14!, below 1e-21 relative) are below
-/// the rounding of the results; elsewhere `sin_cos`. Within a few ulp of
-/// `x.sin_cos()` (a property test checks it).
+/// `x.sin_cos()`, faster: for `|x| <= 1/8` (a heading step of the passive
+/// fix) the Taylor polynomials to x^11 and x^12, whose remainders (< x^13 /
+/// 13! and x^14 / 14!, below 1e-21 relative) are below the rounding of the
+/// results; up to `|x| <= 8 pi` (a bearing) the same polynomials to r^17 and
+/// r^18 of `r = x - k pi/2`, `|r| <= pi/4` (remainders below 1e-19), with
+/// `pi/2` in three parts (Cody and Waite) so that `r` is exact to far below
+/// its rounding; elsewhere `sin_cos`. Within a few ulp of `x.sin_cos()` (a
+/// property test checks it).
 #[inline]
 pub fn sin_cos_fast(x: f64) -> (f64, f64) {
+    if x.abs() > 0.125 && x.abs() <= 8.0 * PI {
+        return sin_cos_reduced(x);
+    }
     if x.abs() <= 0.125 {
         let x2 = x * x;
         // Horner in x^2: sin = x (1 - x^2/3! + ... - x^10/11!),
@@ -75,6 +81,60 @@ pub fn sin_cos_fast(x: f64) -> (f64, f64) {
         (sin, 1.0 + x2 * c)
     } else {
         x.sin_cos()
+    }
+}
+
+/// `pi/2` in three parts: 33 bits, the next 33 bits, the rest (fdlibm's
+/// `pio2_1`, `pio2_2`, `pio2_2t`). `k * PIO2_1` and `k * PIO2_2` are exact for
+/// `|k| < 2^20`.
+const PIO2_1: f64 = 1.570_796_326_734_125_6;
+const PIO2_2: f64 = 6.077_100_506_303_966e-11;
+const PIO2_2T: f64 = 2.022_266_248_795_950_6e-21;
+
+/// [`sin_cos_fast`] for `1/8 < |x| <= 8 pi`: reduced by quarter turns.
+fn sin_cos_reduced(x: f64) -> (f64, f64) {
+    // Round to the nearest integer by the 1.5 * 2^52 shift (no libm call).
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let kf = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
+    let r = ((x - kf * PIO2_1) - kf * PIO2_2) - kf * PIO2_2T;
+    let r2 = r * r;
+    // sin r = r (1 - r^2/3! + ... + r^16/17!), cos r = 1 - r^2/2! + ... - r^18/18!.
+    const SIN: [f64; 8] = [
+        1.0 / 355_687_428_096_000.0,
+        -1.0 / 1_307_674_368_000.0,
+        1.0 / 6_227_020_800.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 362_880.0,
+        -1.0 / 5_040.0,
+        1.0 / 120.0,
+        -1.0 / 6.0,
+    ];
+    const COS: [f64; 9] = [
+        -1.0 / 6_402_373_705_728_000.0,
+        1.0 / 20_922_789_888_000.0,
+        -1.0 / 87_178_291_200.0,
+        1.0 / 479_001_600.0,
+        -1.0 / 3_628_800.0,
+        1.0 / 40_320.0,
+        -1.0 / 720.0,
+        1.0 / 24.0,
+        -1.0 / 2.0,
+    ];
+    let mut ps = 0.0;
+    for c in SIN {
+        ps = c + r2 * ps;
+    }
+    let mut pc = 0.0;
+    for c in COS {
+        pc = c + r2 * pc;
+    }
+    let (s, c) = (r + r * r2 * ps, 1.0 + r2 * pc);
+    // |kf| <= 16 here; the quadrant is kf mod 4.
+    match (kf as i64).rem_euclid(4) {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
     }
 }
 
@@ -615,8 +675,18 @@ mod tests {
         /// The fast sine and cosine are `sin_cos` to a few ulp, in the series
         /// region and out of it.
         #[test]
-        fn sin_cos_fast_is_sin_cos(x in -10.0f64..10.0, t in -0.125f64..=0.125, e in -300i32..-3) {
-            for a in [x, t, 2f64.powi(e), -(2f64.powi(e))] {
+        fn sin_cos_fast_is_sin_cos(
+            x in -10.0f64..10.0,
+            t in -0.125f64..=0.125,
+            e in -300i32..-3,
+            wide in -26.0f64..26.0,
+            k in -16i32..=16,
+            near in -1e-3f64..1e-3,
+        ) {
+            // Near a multiple of pi/2 too, where the reduction cancels.
+            let quarter = f64::from(k) * std::f64::consts::FRAC_PI_2;
+            let closer = quarter + near * 2f64.powi(e / 10);
+            for a in [x, t, 2f64.powi(e), -(2f64.powi(e)), wide, quarter + near, closer] {
                 let (s, c) = sin_cos_fast(a);
                 let (ws, wc) = a.sin_cos();
                 proptest::prop_assert!((s - ws).abs() <= 2.0 * f64::EPSILON * ws.abs() + f64::MIN_POSITIVE, "sin {a}: {s} vs {ws}");
