@@ -131,6 +131,13 @@ const MIRROR_RELATIVE_TOLERANCE: f64 = 1e-6;
 /// solver's evaluations.
 const STACK_NODES: usize = 10;
 
+/// A linearisation whose normal equations are conditioned worse than this
+/// (reciprocal condition of `R'R`) is factored again from its rows by Givens
+/// rotations: the normal equations lose `1 / rc` ulp, which is 1e-8 here,
+/// far above [`FixOptions::min_reciprocal_condition`]'s default of 1e-6 and
+/// far below what a fix's figures need.
+const GIVENS_BELOW_RECIPROCAL_CONDITION: f64 = 1e-8;
+
 /// 0.999 quantiles of the chi-square distribution with 1 to 7 degrees of
 /// freedom (3 to 10 signed bearings; 3 bearings use the first).
 const CHI_SQUARE_999: [f64; 7] = [10.828, 13.816, 16.266, 18.467, 20.515, 22.458, 24.322];
@@ -785,11 +792,9 @@ impl<'t> TransmitterIndex<'t> {
             let id = t.id;
             let c = &t.covariance_m2;
             let (xx, xy, yx, yy) = (c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]);
-            // v - v is 0 for a finite v and NaN otherwise: one test for all
-            // six numbers, and the per-number search only to name the culprit.
+            // One test for all six numbers; the search only names the culprit.
             let (px, py) = (t.position_m.x, t.position_m.y);
-            let finite =
-                (px - px) + (py - py) + (xx - xx) + (xy - xy) + (yx - yx) + (yy - yy) == 0.0;
+            let finite = [px, py, xx, xy, yx, yy].iter().all(|v| v.is_finite());
             if !finite {
                 for (what, v) in [
                     ("position_m.x", px),
@@ -1210,6 +1215,68 @@ struct Qr2 {
     rss: f64,
 }
 
+/// Weighted normal equations of a least-squares problem with two unknowns:
+/// `sum w a a'`, `sum w a b`, `sum w b^2`. Rows add without a dependency
+/// chain (a Givens rotation per row waits for the previous row's square root
+/// and divisions); [`Normal2::factor`] takes the Cholesky factor once.
+#[derive(Debug, Clone, Copy, Default)]
+struct Normal2 {
+    n00: f64,
+    n01: f64,
+    n11: f64,
+    r0: f64,
+    r1: f64,
+    bb: f64,
+}
+
+impl Normal2 {
+    fn add_row(&mut self, w: f64, a0: f64, a1: f64, b: f64) {
+        let (wa0, wa1) = (w * a0, w * a1);
+        self.n00 += wa0 * a0;
+        self.n01 += wa0 * a1;
+        self.n11 += wa1 * a1;
+        self.r0 += wa0 * b;
+        self.r1 += wa1 * b;
+        self.bb += w * b * b;
+    }
+
+    /// Whether `det N >= c tr(N)^2` with `c` [`GIVENS_BELOW_RECIPROCAL_CONDITION`]:
+    /// for a 2x2 matrix `det / tr^2 = rc / (1 + rc)^2`, about the reciprocal
+    /// condition `rc` when it is small, with no square root or division.
+    /// False for NaN.
+    fn well_conditioned(&self) -> bool {
+        let tr = self.n00 + self.n11;
+        self.n00 * self.n11 - self.n01 * self.n01 >= GIVENS_BELOW_RECIPROCAL_CONDITION * tr * tr
+    }
+
+    /// `R` (upper triangular, non-negative diagonal) with `R'R = N`, and
+    /// `z = R'^-1 (sum w a b)`: the factor Givens rotations of the weighted
+    /// rows give, up to rounding. A column without information (a zero
+    /// pivot) leaves the factor singular, as [`Qr2::is_regular`] reports.
+    fn factor(&self) -> Qr2 {
+        let r00 = self.n00.max(0.0).sqrt();
+        let (r01, z0) = if r00 > 0.0 {
+            (self.n01 / r00, self.r0 / r00)
+        } else {
+            (0.0, 0.0)
+        };
+        let r11 = (self.n11 - r01 * r01).max(0.0).sqrt();
+        let z1 = if r11 > 0.0 {
+            (self.r1 - r01 * z0) / r11
+        } else {
+            0.0
+        };
+        Qr2 {
+            r00,
+            r01,
+            r11,
+            z0,
+            z1,
+            rss: (self.bb - z0 * z0 - z1 * z1).max(0.0),
+        }
+    }
+}
+
 impl Qr2 {
     fn add_row(&mut self, a0: f64, a1: f64, b: f64) {
         let (mut a1, mut b) = (a1, b);
@@ -1523,23 +1590,29 @@ impl<'a> Core<'a> {
     /// `unit`: unit weights and zero residuals, the geometric information.
     fn linearise(&self, ev: &[NodeEval], comps: &mut [CompSums], unit: bool) -> Linearisation {
         self.accumulate(ev, ev, unit, comps);
-        let mut qr = Qr2::default();
-        for (i, e) in ev.iter().enumerate() {
-            let Some(c) = comps.get(self.comp(i)) else {
-                continue;
-            };
-            if c.sw <= 0.0 {
-                continue;
-            }
+        // Centred rows: weight, the two coefficients, the right-hand side.
+        let rows = ev.iter().enumerate().filter_map(|(i, e)| {
+            let c = comps.get(self.comp(i)).filter(|c| c.sw > 0.0)?;
             let w = if unit { 1.0 } else { e.w };
-            let sw = w.sqrt();
-            let b = if unit { 0.0 } else { sw * (e.u - c.su / c.sw) };
-            qr.add_row(
-                sw * (e.g[0] - c.sg[0] / c.sw),
-                sw * (e.g[1] - c.sg[1] / c.sw),
-                b,
-            );
+            let b = if unit { 0.0 } else { e.u - c.su / c.sw };
+            Some((w, e.g[0] - c.sg[0] / c.sw, e.g[1] - c.sg[1] / c.sw, b))
+        });
+        let mut normal = Normal2::default();
+        for (w, a0, a1, b) in rows.clone() {
+            normal.add_row(w, a0, a1, b);
         }
+        let qr = if normal.well_conditioned() {
+            normal.factor()
+        } else {
+            // Nearly singular: the normal equations square the condition
+            // number, so factor the rows themselves.
+            let mut qr = Qr2::default();
+            for (w, a0, a1, b) in rows {
+                let sw = w.sqrt();
+                qr.add_row(sw * a0, sw * a1, sw * b);
+            }
+            qr
+        };
         let (g_bar, u_bar) = match comps.first() {
             Some(c) if c.sw > 0.0 => ([c.sg[0] / c.sw, c.sg[1] / c.sw], c.su / c.sw),
             _ => ([0.0; 2], 0.0),
@@ -2398,6 +2471,58 @@ mod tests {
             }
         }
         assert_eq!(checked, 3, "the three good cases, unless FY05 receives");
+    }
+
+    /// The Cholesky factor of the accumulated normal equations is the Givens
+    /// factor of the weighted rows, to rounding, on well-conditioned rows.
+    #[test]
+    fn normal_equations_factor_like_givens_rotations() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..1000 {
+            let mut normal = Normal2::default();
+            let mut givens = Qr2::default();
+            for _ in 0..4 {
+                let (w, a0, a1, b) = (1.0 + next(), next(), next(), next());
+                normal.add_row(w, a0, a1, b);
+                let sw = w.sqrt();
+                givens.add_row(sw * a0, sw * a1, sw * b);
+            }
+            let cholesky = normal.factor();
+            if givens.reciprocal_condition() < 1e-4 {
+                continue;
+            }
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-11 * (1.0 + y.abs());
+            assert!(close(cholesky.r00, givens.r00), "{cholesky:?} {givens:?}");
+            assert!(close(cholesky.r01, givens.r01), "{cholesky:?} {givens:?}");
+            assert!(close(cholesky.r11, givens.r11), "{cholesky:?} {givens:?}");
+            assert!(close(cholesky.z0, givens.z0), "{cholesky:?} {givens:?}");
+            assert!(close(cholesky.z1, givens.z1), "{cholesky:?} {givens:?}");
+            assert!(
+                close(cholesky.total(), givens.total()),
+                "{cholesky:?} {givens:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn nearly_collinear_rows_go_to_the_givens_factor() {
+        let mut good = Normal2::default();
+        let mut flat = Normal2::default();
+        for (a0, b) in [(1.0, 0.5), (-0.4, 0.1), (0.7, -0.3)] {
+            good.add_row(1.0, a0, 0.3 - a0, b);
+            flat.add_row(1.0, a0, a0 * (1.0 + 1e-5), b);
+        }
+        assert!(good.well_conditioned());
+        assert!(!flat.well_conditioned());
+        let mut nan = good;
+        nan.n01 = f64::NAN;
+        assert!(!nan.well_conditioned());
     }
 
     #[test]
