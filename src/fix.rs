@@ -669,9 +669,11 @@ fn solve_known_bearings(
     let mut count = 0;
     for (i, b) in bearings.iter().enumerate() {
         check_bearing(i, b)?;
+        // The caller sends only known sources, at most STACK_NODES of them;
+        // anything else takes the general path rather than a wrong error.
         let idx = match b.source {
             Source::Known(id) => index.resolve(b.source, id, request.receiver_id)?,
-            Source::Unknown(_) => return Err(insufficient_bearings(count)),
+            Source::Unknown(_) => return solve_with_template(request, index),
         };
         if used.get(..count).is_some_and(|u| u.contains(&idx)) {
             return Err(InputError::RepeatedSource { which: b.source }.into());
@@ -681,7 +683,7 @@ fn solve_known_bearings(
             used.get_mut(count),
             nodes.get_mut(count),
         ) else {
-            return Err(insufficient_bearings(count));
+            return solve_with_template(request, index);
         };
         *slot = idx;
         *node = Node::from_transmitter(t, b.bearing_rad);
@@ -2448,6 +2450,10 @@ mod tests {
             good(&[0, 1, 3, 5]),
         ];
         cases[6][2].bearing_rad = f64::NAN;
+        // Not a list the stack path is given: it defers to the template.
+        let mut anonymous = good(&[0, 1, 5]);
+        anonymous[2].source = Source::Unknown(7);
+        cases.push(anonymous);
         let mut checked = 0;
         for (k, bearings) in cases.into_iter().enumerate() {
             for receiver in [None, Some(5)] {
