@@ -665,7 +665,6 @@ fn solve_known_bearings(
     index: &TransmitterIndex<'_>,
 ) -> Result<Fix, FixError> {
     let mut nodes = [Node::EMPTY; STACK_NODES];
-    let mut used = [usize::MAX; STACK_NODES];
     let mut count = 0;
     for (i, b) in bearings.iter().enumerate() {
         check_bearing(i, b)?;
@@ -675,17 +674,20 @@ fn solve_known_bearings(
             Source::Known(id) => index.resolve(b.source, id, request.receiver_id)?,
             Source::Unknown(_) => return solve_with_template(request, index),
         };
-        if used.get(..count).is_some_and(|u| u.contains(&idx)) {
-            return Err(InputError::RepeatedSource { which: b.source }.into());
-        }
-        let (Some(t), Some(slot), Some(node)) = (
-            request.transmitters.get(idx),
-            used.get_mut(count),
-            nodes.get_mut(count),
-        ) else {
+        let Some(t) = request.transmitters.get(idx) else {
             return solve_with_template(request, index);
         };
-        *slot = idx;
+        // Transmitter ids are unique (the index checked), so a repeated id
+        // is a repeated transmitter.
+        if nodes
+            .get(..count)
+            .is_some_and(|n| n.iter().any(|n| n.id == t.id))
+        {
+            return Err(InputError::RepeatedSource { which: b.source }.into());
+        }
+        let Some(node) = nodes.get_mut(count) else {
+            return solve_with_template(request, index);
+        };
         *node = Node::from_transmitter(t, b.bearing_rad);
         count += 1;
     }

@@ -62,23 +62,11 @@ pub fn atan2_fast(y: f64, x: f64) -> f64 {
 /// property test checks it).
 #[inline]
 pub fn sin_cos_fast(x: f64) -> (f64, f64) {
-    if x.abs() > 0.125 && x.abs() <= 8.0 * PI {
-        return sin_cos_reduced(x);
-    }
     if x.abs() <= 0.125 {
-        let x2 = x * x;
-        // Horner in x^2: sin = x (1 - x^2/3! + ... - x^10/11!),
-        // cos = 1 - x^2/2! + ... + x^12/12!.
-        let mut s = -1.0 / 39_916_800.0;
-        for k in [362_880.0, -5_040.0, 120.0, -6.0] {
-            s = 1.0 / k + x2 * s;
-        }
-        let sin = x + x * x2 * s;
-        let mut c = 1.0 / 479_001_600.0;
-        for k in [-3_628_800.0, 40_320.0, -720.0, 24.0, -2.0] {
-            c = 1.0 / k + x2 * c;
-        }
-        (sin, 1.0 + x2 * c)
+        // Terms to x^11 and x^12 suffice here.
+        taylor_sin_cos(x, 3)
+    } else if x.abs() <= 8.0 * PI {
+        sin_cos_reduced(x)
     } else {
         x.sin_cos()
     }
@@ -97,7 +85,21 @@ fn sin_cos_reduced(x: f64) -> (f64, f64) {
     const SHIFT: f64 = 6_755_399_441_055_744.0;
     let kf = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
     let r = ((x - kf * PIO2_1) - kf * PIO2_2) - kf * PIO2_2T;
-    let r2 = r * r;
+    let (s, c) = taylor_sin_cos(r, 0);
+    // |kf| <= 16 here; the quadrant is kf mod 4.
+    match (kf as i64).rem_euclid(4) {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// The Taylor polynomials of `sin x` and `cos x` by Horner in `x^2`, from
+/// their highest terms (`x^17`, `x^18`) or, with `skip` = 3, from `x^11` and
+/// `x^12`.
+fn taylor_sin_cos(x: f64, skip: usize) -> (f64, f64) {
+    let x2 = x * x;
     // sin r = r (1 - r^2/3! + ... + r^16/17!), cos r = 1 - r^2/2! + ... - r^18/18!.
     const SIN: [f64; 8] = [
         1.0 / 355_687_428_096_000.0,
@@ -121,21 +123,14 @@ fn sin_cos_reduced(x: f64) -> (f64, f64) {
         -1.0 / 2.0,
     ];
     let mut ps = 0.0;
-    for c in SIN {
-        ps = c + r2 * ps;
+    for c in SIN.iter().skip(skip) {
+        ps = c + x2 * ps;
     }
     let mut pc = 0.0;
-    for c in COS {
-        pc = c + r2 * pc;
+    for c in COS.iter().skip(skip) {
+        pc = c + x2 * pc;
     }
-    let (s, c) = (r + r * r2 * ps, 1.0 + r2 * pc);
-    // |kf| <= 16 here; the quadrant is kf mod 4.
-    match (kf as i64).rem_euclid(4) {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
+    (x + x * x2 * ps, 1.0 + x2 * pc)
 }
 
 /// Wraps an angle to (-pi, pi].
