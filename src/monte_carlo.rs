@@ -25,6 +25,7 @@ use serde::Serialize;
 use std::f64::consts::PI;
 use std::ops::Range;
 use thiserror::Error;
+use wide::{f64x4, CmpLe};
 
 /// Where the samples of the UAV's true position come from.
 #[derive(Debug, Clone)]
@@ -344,33 +345,15 @@ pub fn choose_target(
     // The slot's direction: angular deviations are measured from it directly
     // (atan2 of cross and dot products), which needs no wrapping.
     let s_hat = problem.slot_m / slot.rho_m;
-    // Each sample's deviation before the move, scaled by the correction coefficients:
-    // the bounds its deviation after the move must respect (radians).
-    let bounds: Vec<(f64, f64)> = set
-        .offsets_m
-        .iter()
-        .map(|e| {
-            let (dr, dt) = deviation(problem.fix_m + e, s_hat, slot.rho_m);
-            (problem.k1 * dr, problem.k2 * dt)
-        })
-        .collect();
+    let columns = SlotFrameSamples::new(problem, set, s_hat, slot.rho_m);
     let evaluate = |candidate: Polar| -> Score {
-        let t = candidate.to_cartesian();
-        let mut radial_sum = 0.0;
-        let mut angular_sum_rad = 0.0;
-        let mut held = 0usize;
-        for (e, &(rho_bound, theta_bound)) in set.offsets_m.iter().zip(&bounds) {
-            let (dr, dt) = deviation(t + e, s_hat, slot.rho_m);
-            radial_sum += dr;
-            angular_sum_rad += dt;
-            held += usize::from(dr <= rho_bound && dt <= theta_bound);
-        }
+        let sums = columns.deviation_sums(candidate.to_cartesian());
         let n = set.offsets_m.len() as f64;
-        let probability = held as f64 / n;
+        let probability = sums.held as f64 / n;
         Score {
             // The paper's objective: metres and degrees.
-            cost: (problem.distance_weight * radial_sum
-                + problem.angle_weight * angular_sum_rad.to_degrees())
+            cost: (problem.distance_weight * sums.radial_m
+                + problem.angle_weight * sums.angular_rad.to_degrees())
                 / n,
             probability,
             feasible: probability >= problem.constraint_probability,
@@ -527,35 +510,313 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
     Ok(())
 }
 
-/// `(|rho - rho_slot|, |theta - theta_slot|)` of the point `p`, metres and
-/// radians, with `s_hat` the slot's unit direction. The angle is
-/// `atan2(s_hat x p, s_hat . p)`; near the slot's direction (|x| <= 1/8, the
-/// common case by far) the arctangent is its odd Taylor polynomial to x^17,
-/// whose remainder (< x^19 / 19) is below the rounding of the result.
+/// Lanes of the search's sums: sample `i` adds to lane `i % LANES` and the lanes
+/// are added in a fixed order, so the sums are the same on every machine while
+/// the compiler keeps the lanes in vector registers.
+const LANES: usize = 4;
+
+/// Odd Taylor coefficients of the arctangent, `(-1)^j / (2j + 1)`.
+const ATAN_TAYLOR: [f64; 9] = [
+    1.0,
+    -1.0 / 3.0,
+    1.0 / 5.0,
+    -1.0 / 7.0,
+    1.0 / 9.0,
+    -1.0 / 11.0,
+    1.0 / 13.0,
+    -1.0 / 15.0,
+    1.0 / 17.0,
+];
+
+/// Terms of the arctangent's series that `|t| <= t_max <= 1/8` needs: the first
+/// left out, `|t|^(2k+1) / (2k+1) <= |t| t_max^(2k) / (2k+1)`, stays under
+/// `2^-57 |t|`, an eighth of the result's last place. `None` past 1/8.
+fn atan_terms(t_max: f64) -> Option<usize> {
+    // NaN fails this too.
+    if t_max.is_nan() || t_max > 0.125 {
+        return None;
+    }
+    let t2 = t_max * t_max;
+    let mut power = t2;
+    for k in 1..ATAN_TAYLOR.len() {
+        if power <= f64::EPSILON / 32.0 * (2 * k + 1) as f64 {
+            return Some(k);
+        }
+        power *= t2;
+    }
+    Some(ATAN_TAYLOR.len())
+}
+
+/// Sums over the samples of their deviations from the slot after a move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DeviationSums {
+    /// Sum of `|rho - rho_slot|`, metres.
+    radial_m: f64,
+    /// Sum of `|theta - theta_slot|`, radians.
+    angular_rad: f64,
+    /// Samples whose both deviations stay within their bounds.
+    held: usize,
+}
+
+/// The sample offsets in the slot's frame (along and across the slot's
+/// direction) and each sample's bounds, as columns: the compass search's inner
+/// loop reads nothing else.
+struct SlotFrameSamples {
+    along_m: Vec<f64>,
+    across_m: Vec<f64>,
+    rho_bound_m: Vec<f64>,
+    theta_bound_rad: Vec<f64>,
+    s_hat: Vector2<f64>,
+    rho_slot_m: f64,
+    /// Largest `|along|` and `|across|` (infinite if any offset is not finite):
+    /// they bound every sample's angle from the slot before a pass.
+    max_along_m: f64,
+    max_across_m: f64,
+}
+
+impl SlotFrameSamples {
+    /// The columns of `set`; each sample's bounds are `k1` and `k2` times its
+    /// deviations before the move (at the fix).
+    fn new(problem: &TargetProblem, set: &SampleSet, s_hat: Vector2<f64>, rho_slot_m: f64) -> Self {
+        let n = set.offsets_m.len();
+        let mut columns = SlotFrameSamples {
+            along_m: Vec::with_capacity(n),
+            across_m: Vec::with_capacity(n),
+            rho_bound_m: Vec::with_capacity(n),
+            theta_bound_rad: Vec::with_capacity(n),
+            s_hat,
+            rho_slot_m,
+            max_along_m: 0.0,
+            max_across_m: 0.0,
+        };
+        let (fix_along, fix_across) = columns.in_slot_frame(problem.fix_m);
+        for e in &set.offsets_m {
+            let (a, c) = columns.in_slot_frame(*e);
+            let (dr, dt) = deviation_in_slot_frame(fix_along + a, fix_across + c, rho_slot_m);
+            columns.along_m.push(a);
+            columns.across_m.push(c);
+            columns.rho_bound_m.push(problem.k1 * dr);
+            columns.theta_bound_rad.push(problem.k2 * dt);
+            columns.max_along_m = max_abs(columns.max_along_m, a);
+            columns.max_across_m = max_abs(columns.max_across_m, c);
+        }
+        columns
+    }
+
+    /// `(s_hat . v, s_hat x v)`.
+    fn in_slot_frame(&self, v: Vector2<f64>) -> (f64, f64) {
+        (
+            self.s_hat.x * v.x + self.s_hat.y * v.y,
+            self.s_hat.x * v.y - self.s_hat.y * v.x,
+        )
+    }
+
+    /// The deviation sums with the UAV moved to `target_m`.
+    ///
+    /// When every sample's angle from the slot is provably within 1/8 (the
+    /// common case by far: samples scatter by metres about a target near a slot
+    /// 100 m out), the arctangent is the series truncated to the terms that
+    /// bound needs, with no branch in the loop; otherwise each sample goes
+    /// through [`deviation_in_slot_frame`].
+    fn deviation_sums(&self, target_m: Vector2<f64>) -> DeviationSums {
+        let (along, across) = self.in_slot_frame(target_m);
+        // Below this, squares of coordinates cannot overflow.
+        const SAFE_M: f64 = 1e150;
+        let lowest_along = along - self.max_along_m;
+        let highest_across = across.abs() + self.max_across_m;
+        let terms =
+            if lowest_along > 0.0 && along + self.max_along_m < SAFE_M && highest_across < SAFE_M {
+                atan_terms(highest_across / lowest_along)
+            } else {
+                None
+            };
+        match terms {
+            Some(1) => self.series_sums::<1>(along, across),
+            Some(2) => self.series_sums::<2>(along, across),
+            Some(3) => self.series_sums::<3>(along, across),
+            Some(4) => self.series_sums::<4>(along, across),
+            Some(5) => self.series_sums::<5>(along, across),
+            Some(6) => self.series_sums::<6>(along, across),
+            Some(7) => self.series_sums::<7>(along, across),
+            Some(8) => self.series_sums::<8>(along, across),
+            Some(_) => self.series_sums::<9>(along, across),
+            None => {
+                let rho_slot = self.rho_slot_m;
+                self.sums_with(along, across, |x, y| {
+                    deviation_in_slot_frame(x, y, rho_slot)
+                })
+            }
+        }
+    }
+
+    /// The sums with the arctangent's series to `K` terms, four samples at a
+    /// time in vector registers. Each lane does what [`Self::sums_with`] does
+    /// for its samples, operation for operation (IEEE operations, no fused
+    /// multiply-add), so the sums do not depend on the vector width.
+    fn series_sums<const K: usize>(&self, along: f64, across: f64) -> DeviationSums {
+        let rho_slot = self.rho_slot_m;
+        let (along4, across4, rho_slot4) = (
+            f64x4::splat(along),
+            f64x4::splat(across),
+            f64x4::splat(rho_slot),
+        );
+        let (mut radial, mut angular, mut held) = (f64x4::ZERO, f64x4::ZERO, f64x4::ZERO);
+        let lanes = |v: &[f64]| f64x4::from([v[0], v[1], v[2], v[3]]);
+        let (chunks, tail) = self.chunks();
+        for (a, c, rb, tb) in chunks {
+            let x = along4 + lanes(a);
+            let y = across4 + lanes(c);
+            let t = y / x;
+            let t2 = t * t;
+            let mut q = f64x4::splat(ATAN_TAYLOR[K - 1]);
+            for j in (0..K - 1).rev() {
+                q = f64x4::splat(ATAN_TAYLOR[j]) + t2 * q;
+            }
+            let dr = ((x * x + y * y).sqrt() - rho_slot4).abs();
+            let dt = (t * q).abs();
+            radial += dr;
+            angular += dt;
+            held += (dr.cmp_le(lanes(rb)) & dt.cmp_le(lanes(tb))) & f64x4::ONE;
+        }
+        let mut sums = LaneSums {
+            radial_m: radial.to_array(),
+            angular_rad: angular.to_array(),
+            // Counts up to 2^53 are exact in f64.
+            held: held.to_array().map(|h| h as usize),
+        };
+        sums.add_scalar(std::iter::empty(), tail, along, across, |x, y| {
+            let t = y / x;
+            let t2 = t * t;
+            let mut q = ATAN_TAYLOR[K - 1];
+            for j in (0..K - 1).rev() {
+                q = ATAN_TAYLOR[j] + t2 * q;
+            }
+            (((x * x + y * y).sqrt() - rho_slot).abs(), (t * q).abs())
+        });
+        sums.total()
+    }
+
+    /// The sums with `deviation(x, y)` giving `(|rho - rho_slot|, |theta -
+    /// theta_slot|)` of the point `(x, y)` in the slot's frame.
+    #[inline(always)]
+    fn sums_with(
+        &self,
+        along: f64,
+        across: f64,
+        deviation: impl Fn(f64, f64) -> (f64, f64),
+    ) -> DeviationSums {
+        let mut sums = LaneSums {
+            radial_m: [0.0; LANES],
+            angular_rad: [0.0; LANES],
+            held: [0; LANES],
+        };
+        let (chunks, tail) = self.chunks();
+        sums.add_scalar(chunks, tail, along, across, deviation);
+        sums.total()
+    }
+
+    /// The columns `LANES` samples at a time, and the samples left over.
+    fn chunks(&self) -> (impl Iterator<Item = Chunk<'_>>, Chunk<'_>) {
+        let a = self.along_m.chunks_exact(LANES);
+        let c = self.across_m.chunks_exact(LANES);
+        let rb = self.rho_bound_m.chunks_exact(LANES);
+        let tb = self.theta_bound_rad.chunks_exact(LANES);
+        let tail = (a.remainder(), c.remainder(), rb.remainder(), tb.remainder());
+        let chunks = a
+            .zip(c)
+            .zip(rb)
+            .zip(tb)
+            .map(|(((a, c), rb), tb)| (a, c, rb, tb));
+        (chunks, tail)
+    }
+}
+
+/// Along, across, radial bound and angular bound of some consecutive samples.
+type Chunk<'a> = (&'a [f64], &'a [f64], &'a [f64], &'a [f64]);
+
+/// The search's sums, lane by lane: sample `i` adds to lane `i % LANES`.
+struct LaneSums {
+    radial_m: [f64; LANES],
+    angular_rad: [f64; LANES],
+    held: [usize; LANES],
+}
+
+impl LaneSums {
+    /// Adds the samples of `chunks` (each `LANES` long), then of `tail` (shorter),
+    /// one at a time, with the UAV at `(along, across)` in the slot's frame.
+    #[inline(always)]
+    fn add_scalar<'a>(
+        &mut self,
+        chunks: impl Iterator<Item = Chunk<'a>>,
+        tail: Chunk<'a>,
+        along: f64,
+        across: f64,
+        deviation: impl Fn(f64, f64) -> (f64, f64),
+    ) {
+        let mut add = |lane: usize, a: f64, c: f64, rho_bound: f64, theta_bound: f64| {
+            let (dr, dt) = deviation(along + a, across + c);
+            self.radial_m[lane] += dr;
+            self.angular_rad[lane] += dt;
+            self.held[lane] += usize::from((dr <= rho_bound) & (dt <= theta_bound));
+        };
+        for (a, c, rb, tb) in chunks.chain(std::iter::once(tail)) {
+            for (lane, (((&a, &c), &rb), &tb)) in a.iter().zip(c).zip(rb).zip(tb).enumerate() {
+                add(lane, a, c, rb, tb);
+            }
+        }
+    }
+
+    /// The lanes added in a fixed order.
+    fn total(&self) -> DeviationSums {
+        let (r, a) = (&self.radial_m, &self.angular_rad);
+        DeviationSums {
+            radial_m: (r[0] + r[1]) + (r[2] + r[3]),
+            angular_rad: (a[0] + a[1]) + (a[2] + a[3]),
+            held: self.held.iter().sum(),
+        }
+    }
+}
+
+/// The larger of `max` and `|v|`; infinite for a `v` that is not finite, so
+/// that a NaN offset makes the bound infinite instead of being passed over.
+fn max_abs(max: f64, v: f64) -> f64 {
+    if !v.is_finite() {
+        f64::INFINITY
+    } else {
+        max.max(v.abs())
+    }
+}
+
+/// `(|rho - rho_slot|, |theta - theta_slot|)` of the point `(along, across)` in
+/// the slot's frame, metres and radians: the angle is `atan2(across, along)`.
 #[inline]
-fn deviation(p: Vector2<f64>, s_hat: Vector2<f64>, rho_slot_m: f64) -> (f64, f64) {
-    let r2 = p.x * p.x + p.y * p.y;
+fn deviation_in_slot_frame(along: f64, across: f64, rho_slot_m: f64) -> (f64, f64) {
+    let r2 = along * along + across * across;
     let rho = if r2.is_finite() {
         r2.sqrt()
     } else {
-        p.x.hypot(p.y)
+        along.hypot(across)
     };
-    let along = s_hat.x * p.x + s_hat.y * p.y;
-    let across = s_hat.x * p.y - s_hat.y * p.x;
-    let angle = atan2_fast(across, along);
-    ((rho - rho_slot_m).abs(), angle.abs())
+    ((rho - rho_slot_m).abs(), atan2_fast(across, along).abs())
 }
 
 fn median(values: &mut [f64]) -> f64 {
-    if values.is_empty() {
+    let n = values.len();
+    if n == 0 {
         return 0.0;
     }
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
+    // Selection, not a sort: the same values, in linear time.
+    let (lower, middle, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
+    let middle = *middle;
     if n % 2 == 1 {
-        values[n / 2]
+        middle
     } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
+        let below = lower
+            .iter()
+            .copied()
+            .max_by(f64::total_cmp)
+            .unwrap_or(middle);
+        0.5 * (below + middle)
     }
 }
 
@@ -575,9 +836,49 @@ mod tests {
     use crate::geometry::wrap_angle_deg;
     use proptest::prelude::*;
 
+    fn ulps(a: f64, b: f64) -> u64 {
+        (a.to_bits() as i64).abs_diff(b.to_bits() as i64)
+    }
+
+    #[test]
+    fn the_truncated_arctangent_series_is_exact_to_its_last_place() {
+        // From 2^-40 to 1/8: the terms chosen for a bound give atan to 2 ulp of
+        // libm's at the bound and below it; dropping one term does not, at the
+        // bounds where that term was needed.
+        let mut t_max = 0.125f64;
+        let mut needed_every_term = [false; 10];
+        while t_max > 2f64.powi(-40) {
+            let k = atan_terms(t_max).expect("within 1/8");
+            let series = |t: f64, k: usize| {
+                let t2 = t * t;
+                let mut q = ATAN_TAYLOR[k - 1];
+                for j in (0..k - 1).rev() {
+                    q = ATAN_TAYLOR[j] + t2 * q;
+                }
+                t * q
+            };
+            for t in [t_max, -t_max, t_max / 3.0] {
+                assert!(ulps(series(t, k), t.atan()) <= 2, "k = {k} at t = {t}");
+            }
+            if k > 1 && ulps(series(t_max, k - 1), t_max.atan()) > 2 {
+                needed_every_term[k] = true;
+            }
+            t_max *= 0.97;
+        }
+        assert_eq!(atan_terms(0.125), Some(ATAN_TAYLOR.len()));
+        assert_eq!(atan_terms(0.13), None);
+        assert_eq!(atan_terms(f64::NAN), None);
+        // The choice is not wasteful: at some bound, one term fewer is too few,
+        // for most term counts.
+        assert!(
+            needed_every_term.iter().filter(|&&b| b).count() >= 5,
+            "{needed_every_term:?}"
+        );
+    }
+
     proptest! {
-        /// The fast deviation equals polar coordinates and wrapped angles, in
-        /// the series region and out of it (any direction, any radius).
+        /// The deviation equals polar coordinates and wrapped angles, in the
+        /// series region and out of it (any direction, any radius).
         #[test]
         fn deviation_matches_polar_coordinates(
             slot_deg in -180.0f64..180.0,
@@ -588,14 +889,82 @@ mod tests {
         ) {
             let s_hat = Vector2::new(slot_deg.to_radians().cos(), slot_deg.to_radians().sin());
             let n_hat = Vector2::new(-s_hat.y, s_hat.x);
-            for p in [s_hat * along + n_hat * across, s_hat * along.abs() + n_hat * (small * along.abs())] {
-                let (dr, dt) = deviation(p, s_hat, rho_slot);
+            for (a, c) in [(along, across), (along.abs(), small * along.abs())] {
+                let p = s_hat * a + n_hat * c;
+                let (dr, dt) = deviation_in_slot_frame(a, c, rho_slot);
                 let polar = to_polar(p);
                 let want_dr = (polar.rho_m - rho_slot).abs();
                 let want_dt = wrap_angle_deg(polar.theta_rad.to_degrees() - slot_deg).abs().to_radians();
                 prop_assert!((dr - want_dr).abs() <= 1e-12 * (1.0 + polar.rho_m));
                 prop_assert!((dt - want_dt).abs() <= 1e-12, "{dt} vs {want_dt} at {p:?}");
             }
+        }
+
+        /// The columns' sums, by the truncated series or per sample, equal the
+        /// sums of polar deviations sample by sample, and count the same
+        /// samples within their bounds.
+        #[test]
+        fn column_sums_match_polar_deviations_sample_by_sample(
+            slot_deg in -180.0f64..180.0,
+            rho_slot in 1.0f64..500.0,
+            fix_off in prop::array::uniform2(-0.3f64..0.3),
+            move_off in prop::array::uniform2(-0.3f64..0.3),
+            log_scale in -4.0f64..1.5,
+            unit_offsets in prop::collection::vec(prop::array::uniform2(-1.0f64..1.0), 0..40),
+            k1 in 0.1f64..0.9,
+            k2 in 0.1f64..0.9,
+        ) {
+            let slot_m = Polar::from_deg(rho_slot, slot_deg).to_cartesian();
+            let scale_m = 10f64.powf(log_scale);
+            let problem = TargetProblem {
+                source: SampleSource::Gaussian { covariance_m2: Matrix2::identity() },
+                fix_m: slot_m * (1.0 + fix_off[0]) + Vector2::new(-slot_m.y, slot_m.x) * fix_off[1],
+                slot_m,
+                distance_weight: 0.5,
+                angle_weight: 0.5,
+                k1,
+                k2,
+                constraint_probability: 0.9,
+            };
+            let set = SampleSet {
+                seed: 0,
+                range: 0..unit_offsets.len() as u64,
+                offsets_m: unit_offsets.iter().map(|u| Vector2::new(u[0], u[1]) * scale_m).collect(),
+                failed: 0,
+                first_failure: None,
+            };
+            let slot = to_polar(slot_m);
+            let columns = SlotFrameSamples::new(&problem, &set, slot_m / slot.rho_m, slot.rho_m);
+            let target_m = slot_m * (1.0 + move_off[0]) + Vector2::new(-slot_m.y, slot_m.x) * move_off[1];
+            let polar_deviation = |p: Vector2<f64>| {
+                let q = to_polar(p);
+                (
+                    (q.rho_m - slot.rho_m).abs(),
+                    wrap_angle_deg((q.theta_rad - slot.theta_rad).to_degrees()).abs().to_radians(),
+                )
+            };
+            let (mut radial, mut angular, mut held) = (0.0, 0.0, 0usize);
+            for e in &set.offsets_m {
+                let (dr, dt) = polar_deviation(target_m + e);
+                let (dr0, dt0) = polar_deviation(problem.fix_m + e);
+                radial += dr;
+                angular += dt;
+                held += usize::from(dr <= k1 * dr0 && dt <= k2 * dt0);
+            }
+            let fast = columns.deviation_sums(target_m);
+            let general = columns.sums_with(
+                columns.in_slot_frame(target_m).0,
+                columns.in_slot_frame(target_m).1,
+                |x, y| deviation_in_slot_frame(x, y, slot.rho_m),
+            );
+            let n = set.offsets_m.len() as f64;
+            for sums in [fast, general] {
+                prop_assert!((sums.radial_m - radial).abs() <= 1e-12 * rho_slot * (1.0 + n), "{sums:?} vs {radial}");
+                prop_assert!((sums.angular_rad - angular).abs() <= 1e-12 * (1.0 + n), "{sums:?} vs {angular}");
+                prop_assert_eq!(sums.held, held);
+            }
+            prop_assert!((fast.radial_m - general.radial_m).abs() <= 4.0 * f64::EPSILON * general.radial_m.max(1e-300) + 1e-300);
+            prop_assert!((fast.angular_rad - general.angular_rad).abs() <= 4.0 * f64::EPSILON * general.angular_rad + 1e-300);
         }
     }
 }

@@ -300,3 +300,60 @@ fn unsigned_angle_samples_scatter_like_the_fix_covariance() {
         "sample trace / reported trace = {ratio}"
     );
 }
+
+#[test]
+fn no_target_near_the_chosen_one_is_better() {
+    // The search's answer is a local optimum, judged by plain polar coordinates
+    // sample by sample: no step along or across the circle, from just above the
+    // search's last step up to 10 cm, is feasible where it is not, or cheaper
+    // while as feasible.
+    let mut gaussian = problem(0.0, 0.0);
+    gaussian.source = SampleSource::Gaussian {
+        covariance_m2: Matrix2::new(0.25, 0.05, 0.05, 0.16),
+    };
+    for p in [problem(0.1f64.to_radians(), 0.5), gaussian] {
+        let set = draw_samples(&p, 3, 0..3000);
+        let t = choose_target(&p, &set).unwrap();
+        let slot = formation_keeping::geometry::to_polar(p.slot_m);
+        let deviation = |q: Vector2<f64>| {
+            let q = formation_keeping::geometry::to_polar(q);
+            (
+                (q.rho_m - slot.rho_m).abs(),
+                formation_keeping::geometry::wrap_angle_deg(
+                    (q.theta_rad - slot.theta_rad).to_degrees(),
+                )
+                .abs(),
+            )
+        };
+        let score = |target: Vector2<f64>| {
+            let (mut cost, mut held) = (0.0, 0usize);
+            for e in set.offsets_m() {
+                let (dr, dt) = deviation(target + e);
+                let (dr0, dt0) = deviation(p.fix_m + e);
+                cost += p.distance_weight * dr + p.angle_weight * dt;
+                held += usize::from(dr <= p.k1 * dr0 && dt <= p.k2 * dt0);
+            }
+            let n = set.offsets_m().len() as f64;
+            (held as f64 / n >= p.constraint_probability, cost / n)
+        };
+        let (feasible, cost) = score(t.target_m);
+        assert_eq!(feasible, t.constraint_met);
+        assert!((cost - t.expected_cost).abs() < 1e-12);
+        let at = formation_keeping::geometry::to_polar(t.target_m);
+        for step_m in [3e-5, 1e-4, 1e-3, 1e-2, 1e-1] {
+            for (dr, dt) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+                let q = Polar {
+                    rho_m: at.rho_m + dr * step_m,
+                    theta_rad: at.theta_rad + dt * step_m / slot.rho_m,
+                };
+                let (f, c) = score(q.to_cartesian());
+                let more_feasible = f && !feasible;
+                let cheaper = f == feasible && c < cost - 1e-12;
+                assert!(
+                    !more_feasible && !cheaper,
+                    "a step of {step_m} m ({dr}, {dt}) is better: {f} {c} against {feasible} {cost}"
+                );
+            }
+        }
+    }
+}
