@@ -15,7 +15,9 @@
 //!
 //! Runs inside a private network namespace (loopback only, its own pids), like
 //! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
-//! [--sweep 1,2,5,10,20] [--rounds N] [--out FILE]` prints the figures and
+//! [--sweep 1,2,5,10,20] [--unpooled 1] [--hop off] [--rounds N] [--out FILE]`
+//! prints the figures (with the same run unpooled, and one hop between two idle
+//! processes: the transport's floor) and
 //! writes them as Markdown (default `target/benchmarks_dds.md`).
 
 use formation_keeping::ros::{dds, qos};
@@ -177,6 +179,8 @@ struct Report {
     bearings_ms: Vec<f64>,
     compute_ms: Vec<f64>,
     target_ms: Vec<f64>,
+    /// The same hop to the probe: its receipt - target stamp - computation.
+    target_probe_ms: Vec<f64>,
     planning_ms: Vec<f64>,
     setpoint_ms: Vec<f64>,
     /// |interval - 20 ms| between setpoints of one plan, ms.
@@ -203,7 +207,7 @@ fn list(name: &str, default: &[usize]) -> Vec<usize> {
         .unwrap_or_else(|| default.to_vec())
 }
 
-fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
+fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool) -> Report {
     let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml");
     let common = |own: &[String]| -> Vec<String> {
         let mut v: Vec<String> = ["--ros-args", "--params-file", params, "-p"]
@@ -286,12 +290,20 @@ fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
             v.extend(["--log-level".to_string(), "debug".to_string()]);
             v
         };
-        let follower_args = ["-p", "trajectory_duration_s:=0.8"];
+        let pooling = format!("pooled:={pooled}");
+        let follower_args = ["-p", "trajectory_duration_s:=0.8", "-p", &pooling];
         let rate = format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}");
         if composed {
             let mut u = spawn(
                 Kind::Composed,
-                common(&own(&[follower_args[0], follower_args[1], "-p", &rate])),
+                common(&own(&[
+                    follower_args[0],
+                    follower_args[1],
+                    follower_args[2],
+                    follower_args[3],
+                    "-p",
+                    &rate,
+                ])),
             );
             watch_log(
                 &mut u.child,
@@ -392,7 +404,7 @@ fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
         }
         let mut inputs = select_all(streams);
         let mut bearings: BTreeMap<(u16, u32), f64> = BTreeMap::new();
-        let mut targets: BTreeMap<(u16, u32), f64> = BTreeMap::new();
+        let mut targets: BTreeMap<(u16, u32), (f64, f64)> = BTreeMap::new();
         let mut firsts: BTreeMap<(u16, u32), (f64, f64)> = BTreeMap::new();
         let mut last: BTreeMap<u16, (u32, f64)> = BTreeMap::new();
         let mut intervals: Vec<f64> = Vec::new();
@@ -409,7 +421,7 @@ fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
                     answered_rounds.entry(m.round).or_default().0 += 1;
                 }
                 In::T(t) => {
-                    targets.insert((t.uav_id, t.round), t.header.stamp.as_secs_f64());
+                    targets.insert((t.uav_id, t.round), (t.header.stamp.as_secs_f64(), at));
                     answered_rounds.entry(t.round).or_default().1 += 1;
                 }
                 In::S(s) => {
@@ -484,7 +496,7 @@ fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
         if round < 2 {
             continue;
         }
-        let (Some(&t_stamp), Some(&(s_stamp, s_at))) =
+        let (Some(&(t_stamp, t_at)), Some(&(s_stamp, s_at))) =
             (targets.get(&(uav, round)), firsts.get(&(uav, round)))
         else {
             continue;
@@ -495,6 +507,7 @@ fn run(clusters: usize, rounds: u32, composed: bool) -> Report {
         report.bearings_ms.push((t_stamp - b_stamp) * 1e3);
         report.compute_ms.push(c);
         report.target_ms.push((s_stamp - t_stamp) * 1e3 - c - p);
+        report.target_probe_ms.push((t_at - t_stamp) * 1e3 - c);
         report.planning_ms.push(p);
         report.setpoint_ms.push((s_at - s_stamp) * 1e3);
     }
@@ -566,6 +579,14 @@ fn markdown(r: &Report) -> String {
         )
     );
     let _ = writeln!(s, "{}", line("  target transport", &r.target_ms));
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "    (the same target's hop to the probe)",
+            &r.target_probe_ms
+        )
+    );
     let _ = writeln!(s, "{}", line("  trajectory planning", &r.planning_ms));
     let _ = writeln!(s, "{}", line("  setpoint transport", &r.setpoint_ms));
     let _ = writeln!(
@@ -629,8 +650,161 @@ fn sustained(r: &Report) -> bool {
         && r.answered == r.asked
 }
 
+/// The same run with `pooled: false`: each follower fixes itself from its own
+/// bearings, so no follower reads another's bearings or target.
+fn unpooled_markdown(r: &Report) -> String {
+    let p50 = |v: &[f64]| percentile(&sorted(v.to_vec()), 0.5);
+    let total = sorted(r.total_ms.clone());
+    format!(
+        "### The same {} cluster(s) with `pooled: false`\n\n\
+         Each follower fixes itself from its own bearings: it reads no other \
+         member's bearings or target, so a round's burst carries a fraction of the \
+         samples and acknowledgements.\n\n\
+         | latency, ms | p50 | p99 | samples |\n|---|---|---|---|\n\
+         | bearings published -> first setpoint of the new plan received | {:.3} | {:.3} | {} |\n\
+         | stages at p50: bearings / follower / target / planning / setpoint | {:.3} / {:.3} / {:.3} / {:.3} / {:.3} | | |\n\n",
+        r.clusters,
+        percentile(&total, 0.5),
+        percentile(&total, 0.99),
+        total.len(),
+        p50(&r.bearings_ms),
+        p50(&r.compute_ms),
+        p50(&r.target_ms),
+        p50(&r.planning_ms),
+        p50(&r.setpoint_ms),
+    )
+}
+
+/// Samples and spacing of the hop measurement.
+const HOP_SAMPLES: u32 = 100;
+const HOP_PERIOD_MS: u64 = 50;
+const HOP_DOMAIN: u16 = 62;
+
+/// One side of the hop measurement: `pub` writes `HOP_SAMPLES` targets stamped
+/// when written, `sub` prints `samples p50 p99 max` of receipt - stamp, ms.
+fn hop_role(role: &str, reliable: bool) {
+    let runtime = tokio::runtime::Runtime::new().expect("a runtime");
+    runtime.block_on(async move {
+        let discovery = discovery_from_env(Some("LOCALHOST"), None).expect("discovery");
+        let (ctx, _) = dds::create_context(HOP_DOMAIN, &discovery).expect("a DDS context");
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/", &format!("hop_{role}")).expect("name"),
+                NodeOptions::new(),
+            )
+            .expect("a node");
+        let q = if reliable { qos::TARGET } else { qos::SETPOINT };
+        let topic = node
+            .create_topic(
+                &Name::new("/", "hop").expect("name"),
+                MessageTypeName::new(EndpointTarget::PACKAGE, EndpointTarget::NAME),
+                &q,
+            )
+            .expect("a topic");
+        if role == "pub" {
+            let publisher = node
+                .create_publisher::<EndpointTarget>(&topic, None)
+                .expect("a writer");
+            tokio::spawn(node.spinner().expect("a spinner").spin());
+            // Discovery first: the reader is up before the first sample.
+            tokio::time::sleep(Duration::from_secs(3)).await;
+            for round in 0..HOP_SAMPLES {
+                let mut m = EndpointTarget {
+                    round,
+                    ..EndpointTarget::default()
+                };
+                m.header.stamp = formation_keeping::wire::Time::from_secs_f64(now_s())
+                    .expect("now is a valid stamp");
+                let _ = publisher.publish(m);
+                tokio::time::sleep(Duration::from_millis(HOP_PERIOD_MS)).await;
+            }
+        } else {
+            let sub = retry(|| node.create_subscription::<EndpointTarget>(&topic, None));
+            tokio::spawn(node.spinner().expect("a spinner").spin());
+            let mut stream = Box::pin(sub.async_stream());
+            let mut latency_ms = Vec::new();
+            let deadline = tokio::time::Instant::now()
+                + Duration::from_secs(5)
+                + Duration::from_millis(HOP_PERIOD_MS * u64::from(HOP_SAMPLES));
+            while let Ok(Some(Ok((m, _)))) = tokio::time::timeout_at(deadline, stream.next()).await
+            {
+                latency_ms.push((now_s() - m.header.stamp.as_secs_f64()) * 1e3);
+                if latency_ms.len() == HOP_SAMPLES as usize {
+                    break;
+                }
+            }
+            let l = sorted(latency_ms);
+            println!(
+                "{} {} {} {}",
+                l.len(),
+                percentile(&l, 0.5),
+                percentile(&l, 0.99),
+                l.last().copied().unwrap_or(f64::NAN)
+            );
+        }
+    });
+}
+
+/// The transport's floor: one hop between two otherwise idle processes, for
+/// the target's QoS and the setpoint's.
+fn hop_floor() -> String {
+    let exe = std::env::current_exe().expect("the bench knows its path");
+    let mut s = format!(
+        "### One hop between two idle processes\n\n\
+         The same RustDDS stack and QoS, one writer and one reader process and \
+         nothing else running: {HOP_SAMPLES} targets {HOP_PERIOD_MS} ms apart, latency \
+         from the stamp (written) to the reader's receipt.\n\n\
+         | QoS | p50, ms | p99, ms | max, ms | samples |\n|---|---|---|---|---|\n"
+    );
+    for (label, q) in [
+        (
+            "reliable, transient local, keep last 1 (`/fyNN/target`)",
+            "reliable",
+        ),
+        ("best effort, keep last 5 (`/fyNN/setpoint`)", "best"),
+    ] {
+        let side = |role: &str, out: Stdio| {
+            Command::new(&exe)
+                .args(["--hop-role", role, "--hop-qos", q])
+                .stdout(out)
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("the bench starts itself")
+        };
+        let reader = side("sub", Stdio::piped());
+        let mut writer = side("pub", Stdio::null());
+        let _ = writer.wait();
+        let line = reader
+            .wait_with_output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+            .unwrap_or_default();
+        let f: Vec<f64> = line
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        let at = |i: usize| f.get(i).copied().unwrap_or(f64::NAN);
+        let _ = writeln!(
+            s,
+            "| {label} | {:.3} | {:.3} | {:.3} | {} |",
+            at(1),
+            at(2),
+            at(3),
+            at(0)
+        );
+    }
+    s.push('\n');
+    s
+}
+
 fn main() {
     if reexec_in_namespace() {
+        return;
+    }
+    if let Some(role) = args_value("--hop-role") {
+        hop_role(
+            &role,
+            args_value("--hop-qos").as_deref() == Some("reliable"),
+        );
         return;
     }
     let rounds: u32 = args_value("--rounds")
@@ -654,8 +828,19 @@ fn main() {
     for clusters in list("--clusters", &[1, 10]) {
         // Two participants per UAV fit the RTPS limit of 120 per host only for
         // small formations; beyond, each UAV's nodes share one process.
-        let r = run(clusters, rounds, needs_composition(clusters));
+        let r = run(clusters, rounds, needs_composition(clusters), true);
         let text = markdown(&r);
+        print!("{text}");
+        md.push_str(&text);
+    }
+    for clusters in list("--unpooled", &[1]) {
+        let pooled = run(clusters, rounds, needs_composition(clusters), false);
+        let text = unpooled_markdown(&pooled);
+        print!("{text}");
+        md.push_str(&text);
+    }
+    if args_value("--hop").as_deref() != Some("off") {
+        let text = hop_floor();
         print!("{text}");
         md.push_str(&text);
     }
@@ -670,7 +855,7 @@ fn main() {
              |---|---|---|---|---|---|---|---|---|---|"
         );
         for clusters in sweep {
-            let r = run(clusters, rounds.min(5), needs_composition(clusters));
+            let r = run(clusters, rounds.min(5), needs_composition(clusters), true);
             let total = sorted(r.total_ms.clone());
             let jitter = sorted(r.jitter_ms.clone());
             let rates = sorted(r.rate_hz.clone());
