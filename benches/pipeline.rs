@@ -825,6 +825,16 @@ fn main() {
          from a bearing measurement's stamp (when the fake formation published it) to the \
          probe's receipt of the first setpoint of the plan it led to.\n"
     );
+    // The floor and the unpooled comparison first, before the large runs load
+    // the machine; their sections follow the pooled runs in the report.
+    let mut comparisons = String::new();
+    if args_value("--hop").as_deref() != Some("off") {
+        comparisons.push_str(&hop_floor());
+    }
+    for clusters in list("--unpooled", &[1]) {
+        let unpooled = run(clusters, rounds, needs_composition(clusters), false);
+        comparisons.push_str(&unpooled_markdown(&unpooled));
+    }
     for clusters in list("--clusters", &[1, 10]) {
         // Two participants per UAV fit the RTPS limit of 120 per host only for
         // small formations; beyond, each UAV's nodes share one process.
@@ -833,17 +843,8 @@ fn main() {
         print!("{text}");
         md.push_str(&text);
     }
-    for clusters in list("--unpooled", &[1]) {
-        let pooled = run(clusters, rounds, needs_composition(clusters), false);
-        let text = unpooled_markdown(&pooled);
-        print!("{text}");
-        md.push_str(&text);
-    }
-    if args_value("--hop").as_deref() != Some("off") {
-        let text = hop_floor();
-        print!("{text}");
-        md.push_str(&text);
-    }
+    print!("{comparisons}");
+    md.push_str(&comparisons);
     let sweep = list("--sweep", &[1, 2, 3]);
     if !sweep.is_empty() {
         let _ = writeln!(
