@@ -172,7 +172,7 @@ fn stop(mut child: Child) -> (bool, String) {
 }
 
 #[test]
-#[ignore = "RustDDS 0.15.1 security: after the padding workaround, samples still miss some participant pairs at random (docs/security.md); run with --ignored"]
+#[ignore = "RustDDS 0.15.1 security: some participant pairs never authenticate, at random (docs/security.md, `a_secured_participant_hears_others_but_not_itself`); run with --ignored"]
 fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !netns::enter("secured_nodes_converge_and_an_unsecured_participant_sees_nothing") {
@@ -583,4 +583,126 @@ fn counts_of(labels: &[String], kind: &str) -> usize {
         })
         .min()
         .unwrap_or(0)
+}
+
+/// Secured participants in one process, each writing its own topic and
+/// reading everyone's, its own included: pairs of two participants deliver,
+/// but no participant delivers to itself. That is RustDDS 0.15.1
+/// (unsecured, a participant hears itself), and why a secured `uav_nodes`
+/// gives its trajectory node a participant of its own: it reads the
+/// follower's target. The second assertion fails the day RustDDS fixes it.
+/// `FORMATION_KEEPING_SECURED_PARTICIPANTS=N` (default 4) tries more, for
+/// `FORMATION_KEEPING_SECURED_SECONDS` (default 15).
+#[test]
+fn a_secured_participant_hears_others_but_not_itself() {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !netns::enter("a_secured_participant_hears_others_but_not_itself") {
+        return;
+    }
+    dds_log_if_asked();
+    const DOMAIN: u16 = 36;
+    let n: usize = std::env::var("FORMATION_KEEPING_SECURED_PARTICIPANTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(4);
+    let ks = keystore("pairwise", DOMAIN);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let counts: Vec<Vec<std::sync::Arc<std::sync::atomic::AtomicUsize>>> = (0..n)
+        .map(|_| (0..n).map(|_| Default::default()).collect())
+        .collect();
+    let cell = |from: usize, to: usize| counts[from][to].clone();
+    runtime.block_on(async {
+        let mut keep = Vec::new();
+        for me in 0..n {
+            let ctx = context(DOMAIN, Some((&ks, "/formation/tester"))).unwrap();
+            let mut nd = node(&ctx, &format!("p{me}"));
+            let mine = topic::<BearingMeasurement>(
+                &mut nd,
+                &format!("/p{me:02}"),
+                "bearings",
+                &qos::BEARINGS,
+            )
+            .unwrap();
+            let publisher =
+                padded::<BearingMeasurement>(&mut nd, &mine, &format!("rt/p{me:02}/bearings"));
+            for from in 0..n {
+                let t = topic::<BearingMeasurement>(
+                    &mut nd,
+                    &format!("/p{from:02}"),
+                    "bearings",
+                    &qos::BEARINGS,
+                )
+                .unwrap();
+                let sub = nd
+                    .create_subscription::<BearingMeasurement>(&t, None)
+                    .unwrap();
+                let c = cell(from, me);
+                tokio::spawn(async move {
+                    let mut stream = Box::pin(sub.async_stream());
+                    while let Some(r) = stream.next().await {
+                        if r.is_ok() {
+                            c.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        }
+                    }
+                });
+            }
+            tokio::spawn(nd.spinner().unwrap().spin());
+            tokio::spawn(async move {
+                for round in 0.. {
+                    let m = BearingMeasurement {
+                        receiver_id: me as u16,
+                        round,
+                        ..BearingMeasurement::default()
+                    };
+                    let _ = publisher.publish(m);
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            });
+            keep.push(ctx);
+        }
+        let seconds = std::env::var("FORMATION_KEEPING_SECURED_SECONDS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(15);
+        tokio::time::sleep(Duration::from_secs(seconds)).await;
+        drop(keep);
+    });
+    let load = |from: usize, to: usize| counts[from][to].load(std::sync::atomic::Ordering::SeqCst);
+    println!("samples received, row = writer, column = reader:");
+    for from in 0..n {
+        let row: Vec<String> = (0..n).map(|to| format!("{:4}", load(from, to))).collect();
+        println!("p{from:02}: {}", row.join(" "));
+    }
+    let pairs = |same: bool| -> Vec<(usize, usize)> {
+        (0..n)
+            .flat_map(|a| (0..n).map(move |b| (a, b)))
+            .filter(|&(a, b)| (a == b) == same)
+            .collect()
+    };
+    // Some pairs of participants never authenticate (another RustDDS 0.15.1
+    // failure, random, more often with more participants: none of 6 and 28
+    // pairs here, 1 to 5 of 120 with 16 participants, docs/security.md), so
+    // this asks most pairs, not all, to deliver.
+    let cross = pairs(false);
+    let silent: Vec<_> = cross
+        .iter()
+        .copied()
+        .filter(|&(a, b)| load(a, b) == 0)
+        .collect();
+    if !silent.is_empty() {
+        println!("pairs (writer, reader) that never delivered: {silent:?}");
+    }
+    assert!(
+        2 * silent.len() < cross.len(),
+        "most pairs of two participants deliver; these never did: {silent:?}"
+    );
+    let heard_itself: Vec<_> = pairs(true)
+        .into_iter()
+        .filter(|&(a, b)| load(a, b) > 0)
+        .collect();
+    assert!(
+        heard_itself.is_empty(),
+        "secured participants now hear themselves ({heard_itself:?}): RustDDS fixed \
+         it, and uav_nodes can share one participant again"
+    );
 }

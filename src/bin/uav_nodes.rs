@@ -1,12 +1,13 @@
 //! `uav_nodes`: one UAV's `follower_node` and `trajectory_node` composed in one
-//! process on one DDS participant, as a ROS 2 component container composes
-//! nodes. RTPS numbers at most 120 participants per domain and host, so a
+//! process on one DDS participant (two when secured: see below), as a ROS 2
+//! component container composes nodes. RTPS numbers at most 120 participants per domain and host, so a
 //! formation of more than about 55 UAVs on one machine runs this instead of two
 //! processes per UAV. Takes the two nodes' parameters (`uav_id` and the rest) in
 //! one `--ros-args`; the nodes keep their own names.
 
 use formation_keeping::nodes::{follower_node, trajectory_node};
 use formation_keeping::ros::node::{shutdown_signal, NodeSetup};
+use formation_keeping::ros::security::SecurityPlan;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -31,8 +32,15 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    follower.context = Some(context.clone());
-    trajectory.context = Some(context);
+    // A secured RustDDS 0.15.1 participant never delivers its own writers'
+    // samples to its own readers (tests/security.rs
+    // `a_secured_participant_hears_others_but_not_itself`), and the trajectory
+    // node reads the follower's target: secured, each node gets a participant
+    // of its own (`run_until` creates it); unsecured, they share one.
+    if !matches!(follower.security, SecurityPlan::Enclave { .. }) {
+        trajectory.context = Some(context.clone());
+    }
+    follower.context = Some(context);
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
