@@ -39,17 +39,40 @@ fn remainder_of_turn(angle: f64, turn: f64) -> f64 {
 #[inline]
 pub fn atan2_fast(y: f64, x: f64) -> f64 {
     if x > 0.0 && y.abs() <= 0.125 * x {
-        let t = y / x;
-        let t2 = t * t;
-        // Horner in t^2: 1 - t^2/3 + t^4/5 - ... + t^16/17.
-        let mut q = 1.0 / 17.0;
-        for k in [15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0] {
-            q = 1.0 / k - t2 * q;
-        }
-        t * (1.0 - t2 * q)
+        atan_taylor(y / x, ATAN_TAYLOR.len(), |c| c)
     } else {
         y.atan2(x)
     }
+}
+
+/// Odd Taylor coefficients of the arctangent, `(-1)^j / (2j + 1)`, to t^17.
+pub(crate) const ATAN_TAYLOR: [f64; 9] = [
+    1.0,
+    -1.0 / 3.0,
+    1.0 / 5.0,
+    -1.0 / 7.0,
+    1.0 / 9.0,
+    -1.0 / 11.0,
+    1.0 / 13.0,
+    -1.0 / 15.0,
+    1.0 / 17.0,
+];
+
+/// The arctangent's Taylor polynomial to its first `terms` terms (1..=9),
+/// by Horner in t^2, for a scalar or a vector `T` (`splat` makes a
+/// coefficient a `T`): the same IEEE operations in the same order for both,
+/// so a vector lane equals the scalar bit for bit.
+#[inline(always)]
+pub(crate) fn atan_taylor<T>(t: T, terms: usize, splat: impl Fn(f64) -> T) -> T
+where
+    T: Copy + std::ops::Add<Output = T> + std::ops::Mul<Output = T>,
+{
+    let t2 = t * t;
+    let mut q = splat(ATAN_TAYLOR[terms - 1]);
+    for j in (0..terms - 1).rev() {
+        q = splat(ATAN_TAYLOR[j]) + t2 * q;
+    }
+    t * q
 }
 
 /// `x.sin_cos()`, faster: for `|x| <= 1/8` (a heading step of the passive

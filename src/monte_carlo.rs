@@ -16,7 +16,7 @@
 //! This module knows nothing about rounds, messages or time.
 
 use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
-use crate::geometry::{atan2_fast, to_polar, wrap_angle_rad, Polar};
+use crate::geometry::{atan2_fast, atan_taylor, to_polar, wrap_angle_rad, Polar, ATAN_TAYLOR};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -515,19 +515,6 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
 /// the compiler keeps the lanes in vector registers.
 const LANES: usize = 4;
 
-/// Odd Taylor coefficients of the arctangent, `(-1)^j / (2j + 1)`.
-const ATAN_TAYLOR: [f64; 9] = [
-    1.0,
-    -1.0 / 3.0,
-    1.0 / 5.0,
-    -1.0 / 7.0,
-    1.0 / 9.0,
-    -1.0 / 11.0,
-    1.0 / 13.0,
-    -1.0 / 15.0,
-    1.0 / 17.0,
-];
-
 /// Terms of the arctangent's series that `|t| <= t_max <= 1/8` needs: the first
 /// left out, `|t|^(2k+1) / (2k+1) <= |t| t_max^(2k) / (2k+1)`, stays under
 /// `2^-57 |t|`, an eighth of the result's last place. `None` past 1/8.
@@ -666,14 +653,8 @@ impl SlotFrameSamples {
         for (a, c, rb, tb) in chunks {
             let x = along4 + lanes(a);
             let y = across4 + lanes(c);
-            let t = y / x;
-            let t2 = t * t;
-            let mut q = f64x4::splat(ATAN_TAYLOR[K - 1]);
-            for j in (0..K - 1).rev() {
-                q = f64x4::splat(ATAN_TAYLOR[j]) + t2 * q;
-            }
             let dr = ((x * x + y * y).sqrt() - rho_slot4).abs();
-            let dt = (t * q).abs();
+            let dt = atan_taylor(y / x, K, f64x4::splat).abs();
             radial += dr;
             angular += dt;
             held += (dr.cmp_le(lanes(rb)) & dt.cmp_le(lanes(tb))) & f64x4::ONE;
@@ -685,13 +666,10 @@ impl SlotFrameSamples {
             held: held.to_array().map(|h| h as usize),
         };
         sums.add_scalar(std::iter::empty(), tail, along, across, |x, y| {
-            let t = y / x;
-            let t2 = t * t;
-            let mut q = ATAN_TAYLOR[K - 1];
-            for j in (0..K - 1).rev() {
-                q = ATAN_TAYLOR[j] + t2 * q;
-            }
-            (((x * x + y * y).sqrt() - rho_slot).abs(), (t * q).abs())
+            (
+                ((x * x + y * y).sqrt() - rho_slot).abs(),
+                atan_taylor(y / x, K, |c| c).abs(),
+            )
         });
         sums.total()
     }
@@ -849,14 +827,7 @@ mod tests {
         let mut needed_every_term = [false; 10];
         while t_max > 2f64.powi(-40) {
             let k = atan_terms(t_max).expect("within 1/8");
-            let series = |t: f64, k: usize| {
-                let t2 = t * t;
-                let mut q = ATAN_TAYLOR[k - 1];
-                for j in (0..k - 1).rev() {
-                    q = ATAN_TAYLOR[j] + t2 * q;
-                }
-                t * q
-            };
+            let series = |t: f64, k: usize| atan_taylor(t, k, |c| c);
             for t in [t_max, -t_max, t_max / 3.0] {
                 assert!(ulps(series(t, k), t.atan()) <= 2, "k = {k} at t = {t}");
             }

@@ -1,8 +1,8 @@
 //! `uav_nodes`: one UAV's `follower_node` and `trajectory_node` composed in one
 //! process on one DDS participant (two when secured: see below), as a ROS 2
-//! component container composes nodes. RTPS numbers at most 120 participants per domain and host, so a
-//! formation of more than about 55 UAVs on one machine runs this instead of two
-//! processes per UAV. Takes the two nodes' parameters (`uav_id` and the rest) in
+//! component container composes nodes. RTPS numbers at most 120 participants
+//! per domain and host, so a formation of more than about 55 UAVs on one
+//! machine runs this instead of two processes per UAV. Takes the two nodes' parameters (`uav_id` and the rest) in
 //! one `--ros-args`; the nodes keep their own names.
 
 use formation_keeping::nodes::{follower_node, trajectory_node};
