@@ -32,7 +32,8 @@ Modes (`ROS_DOMAIN_ID` picks the domain; `CYCLONEDDS_URI` defaults to loopback o
 
   publish-round also takes, in ROUND_JSON, optional hostile input sent before
   the good messages: "bad_assignments" and "bad_bearings" (lists of samples),
-  "oversized_assignment" (N: an assignment of round 1 with N transmitter ids)
+  "oversized_assignment" (N: an assignment of round 1 with N transmitter ids;
+  with either, the peer first waits for the leaders writer to be matched)
   and "garbage_bearings" (true: bytes that are no BearingMeasurement, written
   under its type name from a second participant).
 
@@ -548,6 +549,13 @@ def main(argv) -> int:
     leaders = peer.writer("rt/formation/leaders", "formation_keeping/msg/LeaderAssignment")
     bearings_topic = f"rt/fy{bearings.receiver_id:02d}/bearings"
     bearing_writer = peer.writer(bearings_topic, "formation_keeping/msg/BearingMeasurement")
+    if round_json.get("bad_assignments") or round_json.get("oversized_assignment"):
+        # Keep last 1: a reader that matches after these writes gets only the
+        # last of them from the transient-local history, so wait for the match.
+        if not peer.wait_matched(["writer rt/formation/leaders"], deadline):
+            log("timed out waiting for a match of writer rt/formation/leaders")
+            return 1
+        time.sleep(0.5)
     for i, bad in enumerate(round_json.get("bad_assignments", [])):
         leaders.write(from_json(LeaderAssignment, bad, f"bad_assignments[{i}]"))
     oversized = round_json.get("oversized_assignment")
