@@ -196,7 +196,16 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
         DOMAIN,
         &ros(&[]),
     )];
+    // Milliseconds between process starts (FORMATION_KEEPING_SECURED_STAGGER_MS,
+    // default 0): the handshakes of processes started together are what fails.
+    let stagger = Duration::from_millis(
+        std::env::var("FORMATION_KEEPING_SECURED_STAGGER_MS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0),
+    );
     for id in 1..=9u16 {
+        std::thread::sleep(stagger);
         children.push(spawn(
             env!("CARGO_BIN_EXE_uav_nodes"),
             &ks,
@@ -216,6 +225,7 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
             .concat(),
         ));
     }
+    std::thread::sleep(stagger);
     children.push(spawn(
         env!("CARGO_BIN_EXE_leader_assignment_node"),
         &ks,
@@ -611,7 +621,7 @@ fn a_secured_participant_hears_others_but_not_itself() {
         .map(|_| (0..n).map(|_| Default::default()).collect())
         .collect();
     let cell = |from: usize, to: usize| counts[from][to].clone();
-    runtime.block_on(async {
+    let keep = runtime.block_on(async {
         let mut keep = Vec::new();
         for me in 0..n {
             let ctx = context(DOMAIN, Some((&ks, "/formation/tester"))).unwrap();
@@ -665,8 +675,12 @@ fn a_secured_participant_hears_others_but_not_itself() {
             .and_then(|v| v.parse().ok())
             .unwrap_or(15);
         tokio::time::sleep(Duration::from_secs(seconds)).await;
-        drop(keep);
+        keep
     });
+    // The tasks go before the participants: dropping a participant while a
+    // task still writes on it once hung the test in RustDDS's discovery join.
+    drop(runtime);
+    drop(keep);
     let load = |from: usize, to: usize| counts[from][to].load(std::sync::atomic::Ordering::SeqCst);
     println!("samples received, row = writer, column = reader:");
     for from in 0..n {
