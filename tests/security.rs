@@ -677,10 +677,14 @@ fn a_secured_participant_hears_others_but_not_itself() {
         tokio::time::sleep(Duration::from_secs(seconds)).await;
         keep
     });
-    // The tasks go before the participants: dropping a participant while a
-    // task still writes on it once hung the test in RustDDS's discovery join.
+    // The tasks go first, and the participants are never dropped: with 16 or
+    // more participants in one process, dropping them hung three runs in
+    // RustDDS 0.15.1 (a discovery thread blocked on its full notification
+    // channel while holding the discovery database, which the participant's
+    // event loop waits for; the drop joins that thread). The process's exit
+    // frees them.
     drop(runtime);
-    drop(keep);
+    std::mem::forget(keep);
     let load = |from: usize, to: usize| counts[from][to].load(std::sync::atomic::Ordering::SeqCst);
     println!("samples received, row = writer, column = reader:");
     for from in 0..n {
