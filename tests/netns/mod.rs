@@ -8,7 +8,8 @@
 //! asserts that it passed; inside, it returns true and the test body runs.
 //! The namespace has its own process ids too (`-p -f`, the test is its init), so
 //! when the test ends, even by a failed assertion, every node process it started
-//! is killed with it and none can hold the test's output open.
+//! is killed with it and none can hold the test's output open; if the outer
+//! test process is killed (a timeout), the namespace goes with it.
 
 use std::process::Command;
 
@@ -36,7 +37,11 @@ pub fn enter(test: &str) -> bool {
     let exe = std::env::current_exe().expect("the test binary knows its path");
     let script = "ip link set lo up && ip link set lo multicast on && \
                   ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
-    let out = Command::new("unshare")
+    // setpriv: unshare gets SIGKILL when this process dies; --kill-child: the
+    // namespace's init (the inner test) gets it when unshare dies. So a test
+    // run killed from outside (a timeout) leaves no node processes behind.
+    let out = Command::new("setpriv")
+        .args(["--pdeathsig", "KILL", "--", "unshare", "--kill-child"])
         .args(["-n", "-p", "-f", "--", "sh", "-c", script])
         .arg(&exe)
         // The outer run chose this test (an #[ignore]d one only with --ignored):
@@ -52,7 +57,7 @@ pub fn enter(test: &str) -> bool {
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         .output()
         .expect(
-            "unshare runs (the DDS tests need root for a private network namespace, as CI has)",
+            "setpriv and unshare run (util-linux; the DDS tests need root for a private network namespace, as CI has)",
         );
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
