@@ -197,7 +197,9 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
         &ros(&[]),
     )];
     // Milliseconds between process starts (FORMATION_KEEPING_SECURED_STAGGER_MS,
-    // default 0): the handshakes of processes started together are what fails.
+    // default 0): tests whether starting together is what breaks the
+    // handshakes (3 s did not help, docs/security.md). The test's own monitor
+    // and spy start right after the leader.
     let stagger = Duration::from_millis(
         std::env::var("FORMATION_KEEPING_SECURED_STAGGER_MS")
             .ok()
@@ -678,8 +680,8 @@ fn a_secured_participant_hears_others_but_not_itself() {
         keep
     });
     // The tasks go first, and the participants are never dropped: with 16 or
-    // more participants in one process, dropping them hung three runs in
-    // RustDDS 0.15.1 (a discovery thread blocked on its full notification
+    // more participants in one process, dropping them hung three runs (one
+    // stock RustDDS 0.15.1, two patched; a discovery thread blocked on its full notification
     // channel while holding the discovery database, which the participant's
     // event loop waits for; the drop joins that thread). The process's exit
     // frees them.
@@ -699,7 +701,7 @@ fn a_secured_participant_hears_others_but_not_itself() {
     };
     // Some pairs of participants never authenticate (another RustDDS 0.15.1
     // failure, random, more often with more participants: none of 6 and 28
-    // pairs here, 1 to 5 of 120 with 16 participants, docs/security.md), so
+    // pairs here, 0 to 5 of 120 with 16 participants, docs/security.md), so
     // this asks most pairs, not all, to deliver.
     let cross = pairs(false);
     let silent: Vec<_> = cross
