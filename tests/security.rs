@@ -19,8 +19,9 @@
 //!    (`formation_keeping::ros::aligned`) gets the same message through, both ways
 //!    between two secured participants, while the unpadded one never arrives.
 //!
-//! `FORMATION_KEEPING_DDS_LOG=1` prints RustDDS's warnings and errors (the `log`
-//! crate) to stderr, with their source lines.
+//! `FORMATION_KEEPING_DDS_LOG=warn` (or `debug`, ...) prints RustDDS's records
+//! (the `log` crate) to stderr, with their source lines, in this process and in
+//! every node it starts.
 //!
 //! Each runs in a private network namespace.
 
@@ -47,32 +48,10 @@ use std::time::Duration;
 /// One test at a time: security handshakes are heavy for 2 cores.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// RustDDS's warnings and errors on stderr (`FORMATION_KEEPING_DDS_LOG=1`).
-struct DdsLog;
-impl log::Log for DdsLog {
-    fn enabled(&self, m: &log::Metadata) -> bool {
-        m.level() <= log::Level::Warn
-    }
-    fn log(&self, r: &log::Record) {
-        if self.enabled(r.metadata()) {
-            eprintln!(
-                "[{} {}:{}] {}",
-                r.level(),
-                r.file().unwrap_or("?"),
-                r.line().unwrap_or(0),
-                r.args()
-            );
-        }
-    }
-    fn flush(&self) {}
-}
-static DDS_LOG: DdsLog = DdsLog;
-
+/// RustDDS's diagnostics on stderr at the level `FORMATION_KEEPING_DDS_LOG`
+/// names, as the nodes print them (`formation_keeping::ros::dds_log`).
 fn dds_log_if_asked() {
-    if std::env::var_os("FORMATION_KEEPING_DDS_LOG").is_some() && log::set_logger(&DDS_LOG).is_ok()
-    {
-        log::set_max_level(log::LevelFilter::Warn);
-    }
+    formation_keeping::ros::dds_log::install_from_env().unwrap();
 }
 
 /// A padded publisher on `topic`, as the nodes' (`RosNode::publisher`) on a

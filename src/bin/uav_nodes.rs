@@ -11,6 +11,10 @@ use formation_keeping::ros::security::SecurityPlan;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    if let Err(e) = formation_keeping::ros::dds_log::install_from_env() {
+        eprintln!("uav_nodes: {e}");
+        return ExitCode::from(2);
+    }
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let setup = |name: &str| NodeSetup::from_env(&argv, name);
     let (mut follower, mut trajectory) = match (setup("follower_node"), setup("trajectory_node")) {

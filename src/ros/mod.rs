@@ -4,6 +4,7 @@
 
 pub mod aligned;
 pub mod dds;
+pub mod dds_log;
 pub mod node;
 pub mod qos;
 pub mod security;

@@ -279,6 +279,10 @@ where
     Fut: std::future::Future<Output = Result<(), StartError>>,
 {
     use std::process::ExitCode;
+    if let Err(e) = crate::ros::dds_log::install_from_env() {
+        eprintln!("{default_node_name}: {e}");
+        return ExitCode::from(2);
+    }
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let setup = match NodeSetup::from_env(&argv, default_node_name) {
         Ok(s) => s,
