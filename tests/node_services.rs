@@ -4,9 +4,11 @@
 
 mod dds_peer;
 mod netns;
+mod procs;
 
 use dds_peer::DdsPeer;
 use futures::StreamExt;
+use procs::{uav_args, Ended, Procs, STOP_GRACE};
 use ros2_client::qos::History;
 use ros2_client::rcl_interfaces::{ListParametersRequest, ListParametersResponse};
 use ros2_client::{Log, Name, QosProfile, ServiceMapping, ServiceTypeName};
@@ -97,51 +99,30 @@ fn parameters_are_listed_by_the_parameter_service_and_logs_reach_rosout() {
 }
 
 /// A trajectory node with `FORMATION_KEEPING_DDS_LOG=<level>`, stopped by
-/// SIGTERM once it has logged its start (or after 20 s): its exit code and
-/// stderr.
-fn trajectory_node_with_dds_log(level: Option<&str>) -> (Option<i32>, String) {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_trajectory_node"));
-    cmd.args(["--ros-args", "-r", "__ns:=/fy04", "-p", "uav_id:=4"])
-        .env("ROS_DOMAIN_ID", "29")
-        .env_remove("FORMATION_KEEPING_DDS_LOG")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
+/// SIGTERM once its stderr has a line containing `until` (or after 20 s): its
+/// exit code and stderr.
+fn trajectory_node_with_dds_log(
+    procs: &mut Procs,
+    level: Option<&str>,
+    until: &str,
+) -> (Option<i32>, String) {
+    let mut envs = vec![("ROS_DOMAIN_ID", "29")];
     if let Some(l) = level {
-        cmd.env("FORMATION_KEEPING_DDS_LOG", l);
+        envs.push(("FORMATION_KEEPING_DDS_LOG", l));
     }
-    let mut child = cmd.spawn().unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let text = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
-    let reader = {
-        let text = text.clone();
-        std::thread::spawn(move || {
-            use std::io::BufRead;
-            for line in std::io::BufReader::new(stderr)
-                .lines()
-                .map_while(Result::ok)
-            {
-                let mut t = text.lock().unwrap();
-                t.push_str(&line);
-                t.push('\n');
-            }
-        })
+    let args = uav_args(4, &[]);
+    let k = procs.spawn(
+        "fy04 trajectory",
+        env!("CARGO_BIN_EXE_trajectory_node"),
+        &args,
+        &envs,
+    );
+    procs.wait_started(&[(k, vec![until])], Duration::from_secs(20));
+    let code = match procs.stop_one(k, STOP_GRACE) {
+        Ended::Exited(status) => status.code(),
+        Ended::Killed => None,
     };
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    while std::time::Instant::now() < deadline
-        && child.try_wait().unwrap().is_none()
-        && !text.lock().unwrap().contains("flying FY04")
-    {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    if child.try_wait().unwrap().is_none() {
-        let _ = Command::new("kill")
-            .args(["-TERM", &child.id().to_string()])
-            .status();
-    }
-    let status = child.wait().unwrap();
-    reader.join().unwrap();
-    let err = text.lock().unwrap().clone();
-    (status.code(), err)
+    (code, procs.log(k))
 }
 
 #[test]
@@ -149,19 +130,22 @@ fn rustdds_records_reach_stderr_at_the_level_asked_and_a_bad_level_is_refused() 
     if !netns::enter("rustdds_records_reach_stderr_at_the_level_asked_and_a_bad_level_is_refused") {
         return;
     }
-    let (code, err) = trajectory_node_with_dds_log(Some("loud"));
+    // Unset is one of the cases (this process is alone in its namespace).
+    std::env::remove_var("FORMATION_KEEPING_DDS_LOG");
+    let mut procs = Procs::new("dds_log");
+    let (code, err) = trajectory_node_with_dds_log(&mut procs, Some("loud"), "not a log level");
     assert_eq!(code, Some(2), "{err}");
     assert!(
         err.contains("FORMATION_KEEPING_DDS_LOG=\"loud\" is not a log level: allowed off, error, warn, info, debug, trace"),
         "{err}"
     );
-    let (code, err) = trajectory_node_with_dds_log(Some("debug"));
+    let (code, err) = trajectory_node_with_dds_log(&mut procs, Some("debug"), "flying FY04");
     assert_eq!(code, Some(0), "{err}");
     assert!(
         err.contains("[DEBUG rustdds::"),
         "RustDDS's debug records: {err}"
     );
-    let (code, err) = trajectory_node_with_dds_log(None);
+    let (code, err) = trajectory_node_with_dds_log(&mut procs, None, "flying FY04");
     assert_eq!(code, Some(0), "{err}");
     assert!(
         !err.contains(" rustdds::"),

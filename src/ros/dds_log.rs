@@ -41,9 +41,11 @@ pub fn parse_level(value: Option<&str>) -> Result<log::LevelFilter, DdsLogLevelE
 
 /// Whether a record of `target` comes from the DDS stack.
 fn from_dds(target: &str) -> bool {
-    ["rustdds", "ros2_client"]
-        .iter()
-        .any(|c| target == *c || target.starts_with(&format!("{c}::")))
+    ["rustdds", "ros2_client"].iter().any(|c| {
+        target
+            .strip_prefix(c)
+            .is_some_and(|rest| rest.is_empty() || rest.starts_with("::"))
+    })
 }
 
 /// One record as a line.
