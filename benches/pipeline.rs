@@ -15,7 +15,7 @@
 //!
 //! Runs inside a private network namespace (loopback only, its own pids), like
 //! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
-//! [--sweep 1,2,5,10,20] [--unpooled 1] [--hop off] [--rounds N] [--out FILE]`
+//! [--sweep 1,2,5,10,20] [--unpooled 1] [--composed 1] [--hop off] [--rounds N] [--out FILE]`
 //! prints the figures (with the same run unpooled, and one hop between two idle
 //! processes: the transport's floor) and
 //! writes them as Markdown (default `target/benchmarks_dds.md`).
@@ -207,7 +207,9 @@ fn list(name: &str, default: &[usize]) -> Vec<usize> {
         .unwrap_or_else(|| default.to_vec())
 }
 
-fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool) -> Report {
+/// `intra_process` applies to composed runs: the follower hands its target to
+/// the trajectory node in the process, as well as over DDS.
+fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process: bool) -> Report {
     let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml");
     let common = |own: &[String]| -> Vec<String> {
         let mut v: Vec<String> = ["--ros-args", "--params-file", params, "-p"]
@@ -293,6 +295,7 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool) -> Report {
         let pooling = format!("pooled:={pooled}");
         let follower_args = ["-p", "trajectory_duration_s:=0.8", "-p", &pooling];
         let rate = format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}");
+        let intra = format!("use_intra_process_comms:={intra_process}");
         if composed {
             let mut u = spawn(
                 Kind::Composed,
@@ -303,6 +306,8 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool) -> Report {
                     follower_args[3],
                     "-p",
                     &rate,
+                    "-p",
+                    &intra,
                 ])),
             );
             watch_log(
@@ -337,6 +342,16 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool) -> Report {
                 NodeOptions::new(),
             )
             .expect("a node");
+        // The setpoints on a participant of their own, as a flight controller's
+        // bridge reads them: its event loop does not also carry the round's
+        // bearings and targets.
+        let (setpoint_ctx, _) = dds::create_context(DOMAIN, &discovery).expect("a DDS context");
+        let mut setpoint_node = setpoint_ctx
+            .new_node(
+                NodeName::new("/", "bench_setpoint_probe").expect("name"),
+                NodeOptions::new(),
+            )
+            .expect("a node");
         let mut bearing_subs = Vec::new();
         let mut target_subs = Vec::new();
         let mut setpoint_subs = Vec::new();
@@ -359,7 +374,7 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool) -> Report {
                 &qos::TARGET,
             );
             let s = topic(
-                &mut node,
+                &mut setpoint_node,
                 "setpoint",
                 MessageTypeName::new(TrajectorySetpoint::PACKAGE, TrajectorySetpoint::NAME),
                 &qos::SETPOINT,
@@ -371,10 +386,11 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool) -> Report {
                 node.create_subscription::<EndpointTarget>(&t, None)
             }));
             setpoint_subs.push(retry(|| {
-                node.create_subscription::<TrajectorySetpoint>(&s, None)
+                setpoint_node.create_subscription::<TrajectorySetpoint>(&s, None)
             }));
         }
         tokio::spawn(node.spinner().expect("a spinner").spin());
+        tokio::spawn(setpoint_node.spinner().expect("a spinner").spin());
         enum In {
             B(BearingMeasurement),
             T(EndpointTarget),
@@ -675,6 +691,39 @@ fn unpooled_markdown(r: &Report) -> String {
     )
 }
 
+fn composed_markdown(on: &Report, off: &Report) -> String {
+    let p50 = |v: &[f64]| percentile(&sorted(v.to_vec()), 0.5);
+    let row = |what: &str, r: &Report| {
+        let total = sorted(r.total_ms.clone());
+        let jitter = sorted(r.jitter_ms.clone());
+        format!(
+            "| {what} | {} | {:.3} | {:.3} | {:.3} / {:.3} / {:.3} / {:.3} / {:.3} | {:.3} | {} |\n",
+            r.processes,
+            percentile(&total, 0.5),
+            percentile(&total, 0.99),
+            p50(&r.bearings_ms),
+            p50(&r.compute_ms),
+            p50(&r.target_ms),
+            p50(&r.planning_ms),
+            p50(&r.setpoint_ms),
+            percentile(&jitter, 0.99),
+            total.len(),
+        )
+    };
+    format!(
+        "### The same {} cluster(s), each UAV's two nodes in one `uav_nodes` process\n\n\
+         Pooled, the default parameters; one process per UAV, as on a UAV's own flight \
+         computer. With intra-process communication (the default of `uav_nodes`) the \
+         follower hands its target to the trajectory node in the process as well as \
+         publishing it on DDS.\n\n\
+         | target to the trajectory node | processes | p50, ms | p99, ms | stages at p50: bearings / follower / target / planning / setpoint | jitter p99, ms | samples |\n\
+         |---|---|---|---|---|---|---|\n{}{}\n",
+        on.clusters,
+        row("intra-process (`use_intra_process_comms: true`)", on),
+        row("over DDS only (`use_intra_process_comms: false`)", off),
+    )
+}
+
 /// Samples and spacing of the hop measurement.
 const HOP_SAMPLES: u32 = 100;
 const HOP_PERIOD_MS: u64 = 50;
@@ -821,7 +870,9 @@ fn main() {
          one process per node, the demo's parameters (round every {ROUND_PERIOD_S} s, \
          trajectories of 0.8 s, setpoints at {SETPOINT_RATE_HZ} Hz, 1000 Monte Carlo samples, \
          Table A1 clusters with 0.1 deg bearing noise), inside a private network namespace. A probe \
-         participant subscribes every bearings, target and setpoint topic. Latency runs \
+         subscribes every bearings and target topic on one participant, and every setpoint \
+         topic on a second one, as a flight controller's bridge reads only setpoints (since \
+         session 8; before, one participant read all three). Latency runs \
          from a bearing measurement's stamp (when the fake formation published it) to the \
          probe's receipt of the first setpoint of the plan it led to.\n"
     );
@@ -832,13 +883,18 @@ fn main() {
         comparisons.push_str(&hop_floor());
     }
     for clusters in list("--unpooled", &[1]) {
-        let unpooled = run(clusters, rounds, needs_composition(clusters), false);
+        let unpooled = run(clusters, rounds, needs_composition(clusters), false, true);
         comparisons.push_str(&unpooled_markdown(&unpooled));
+    }
+    for clusters in list("--composed", &[1]) {
+        let on = run(clusters, rounds, true, true, true);
+        let off = run(clusters, rounds, true, true, false);
+        comparisons.push_str(&composed_markdown(&on, &off));
     }
     for clusters in list("--clusters", &[1, 10]) {
         // Two participants per UAV fit the RTPS limit of 120 per host only for
         // small formations; beyond, each UAV's nodes share one process.
-        let r = run(clusters, rounds, needs_composition(clusters), true);
+        let r = run(clusters, rounds, needs_composition(clusters), true, true);
         let text = markdown(&r);
         print!("{text}");
         md.push_str(&text);
@@ -856,7 +912,13 @@ fn main() {
              |---|---|---|---|---|---|---|---|---|---|"
         );
         for clusters in sweep {
-            let r = run(clusters, rounds.min(5), needs_composition(clusters), true);
+            let r = run(
+                clusters,
+                rounds.min(5),
+                needs_composition(clusters),
+                true,
+                true,
+            );
             let total = sorted(r.total_ms.clone());
             let jitter = sorted(r.jitter_ms.clone());
             let rates = sorted(r.rate_hz.clone());

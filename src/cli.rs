@@ -1020,13 +1020,17 @@ pub fn run_demo(
             for slot in &cluster.ring {
                 let ns = format!("/fy{:02}", slot.id);
                 let id = ParamValue::Integer(slot.id as i64);
-                tasks.push(tokio::spawn(follower_node::run_until(
+                // The UAV's target goes to its trajectory node in-process too.
+                let (handing, taking) = crate::nodes::intra::target_link();
+                tasks.push(tokio::spawn(follower_node::run_composed(
                     setup("follower_node", &ns, &[("uav_id", id.clone())])?,
                     stop(stop_rx.clone()),
+                    Some(handing),
                 )));
-                tasks.push(tokio::spawn(trajectory_node::run_until(
+                tasks.push(tokio::spawn(trajectory_node::run_composed(
                     setup("trajectory_node", &ns, &[("uav_id", id)])?,
                     stop(stop_rx.clone()),
+                    Some(taking),
                 )));
             }
         }

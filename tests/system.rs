@@ -29,8 +29,13 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// A UAV's largest setpoint jump at a new plan, m, and the new plans seen.
 type Jumps = (f64, u32);
 
-/// What a run saw: the truths by round, and each watched UAV's [`Jumps`].
-type Run = (Vec<FormationTruth>, Vec<(u16, Jumps)>);
+/// What a run saw: the truths by round, each watched UAV's [`Jumps`], and each
+/// process's "targets taken" shutdown line (trajectory nodes).
+type Run = (
+    Vec<FormationTruth>,
+    Vec<(u16, Jumps)>,
+    Vec<(String, String)>,
+);
 
 /// One run of the system: `extra` parameters for every node (and
 /// `trajectory_extra` for the trajectory nodes; `composed`: the odd UAVs run
@@ -278,7 +283,17 @@ fn run_system_once(s: Scenario) -> Result<Run, String> {
         "stopped by their shutdown deadline: {:?}",
         procs.logged("shutdown did not finish")
     );
-    Ok((truths, jumps.into_iter().collect()))
+    let taken = (0..procs.len())
+        .filter_map(|k| {
+            let log = procs.log(k);
+            let line = log
+                .lines()
+                .find(|l| l.contains("targets taken:"))?
+                .to_string();
+            Some((procs.get_mut(k).name.clone(), line))
+        })
+        .collect();
+    Ok((truths, jumps.into_iter().collect(), taken))
 }
 
 /// How far a new plan's first setpoint `after` is from where the plan before it
@@ -326,7 +341,7 @@ fn separate_node_processes_converge_like_formation_plan() {
         "world.velocity_mps:=[4.0, -3.0, 0.5]",
         epoch.as_str(),
     ];
-    let (truths, _) = run_system(Scenario {
+    let (truths, _, _) = run_system(Scenario {
         extra: &world,
         trajectory_extra: &["frame_id:=world"],
         rounds: 16,
@@ -358,7 +373,7 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
         return;
     }
     let rounds = 6;
-    let (truths, _) = run_system(Scenario {
+    let (truths, _, taken) = run_system(Scenario {
         extra: &[
             "simulation.bearing_noise_deg:=0.1",
             "bearing_noise_deg:=0.1",
@@ -400,6 +415,42 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
         compared >= rounds as usize - 1,
         "rounds compared: {compared} of {truths:?}"
     );
+    // The composed UAVs planned the targets their followers handed over in the
+    // process (and dropped the DDS copies, or the flight would have restarted
+    // from each target's start and left the plan's figures); the separate
+    // trajectory nodes had only DDS.
+    println!("{taken:?}");
+    let counts = |line: &str| -> (u64, u64) {
+        let n = |before: &str| {
+            line.split(before)
+                .next()
+                .and_then(|l| l.rsplit(' ').next())
+                .and_then(|v| v.parse().ok())
+        };
+        (
+            n(" intra-process").unwrap_or(0),
+            n(" over DDS").unwrap_or(0),
+        )
+    };
+    let trajectories = taken
+        .iter()
+        .filter(|(name, _)| name.ends_with(" trajectory"))
+        .count();
+    let composed = taken
+        .iter()
+        .filter(|(name, _)| name.ends_with(" uav_nodes"))
+        .count();
+    assert_eq!((trajectories, composed), (4, 5), "{taken:?}");
+    // FY01 is the reference anchor: no target, nothing to take.
+    for (name, line) in taken.iter().filter(|(name, _)| !name.starts_with("fy01")) {
+        let (intra, dds) = counts(line);
+        // A UAV gets a target in the rounds it does not transmit.
+        if name.ends_with(" uav_nodes") {
+            assert!(intra >= 2 && dds == 0, "{name}: {line}");
+        } else {
+            assert!(intra == 0 && dds >= 2, "{name}: {line}");
+        }
+    }
 }
 
 #[test]
@@ -409,7 +460,7 @@ fn a_leader_killed_and_restarted_goes_on_without_reusing_a_round() {
         return;
     }
     // Killed once round 1's bearings are out: round 2 comes from the new leader.
-    let (truths, _) = run_system(Scenario {
+    let (truths, _, _) = run_system(Scenario {
         restart_leader_after: Some(1),
         rounds: 16,
         stop_below_m: 1e-6,
@@ -444,7 +495,7 @@ fn a_follower_killed_and_restarted_rejoins_the_formation() {
     // started again: it takes the current round from the transient-local
     // assignment, the earlier targets as history, and pools from then on.
     // Eight rounds, converged or not, so that every UAV re-plans a few times.
-    let (truths, jumps) = run_system(Scenario {
+    let (truths, jumps, _) = run_system(Scenario {
         restart_follower_after: Some(1),
         rounds: 8,
         stop_below_m: 0.0,

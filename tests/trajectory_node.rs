@@ -100,13 +100,20 @@ fn setpoints_fly_the_target_and_arrive_on_time() {
         // Discovery takes a moment; the target is transient local, so it waits.
         tokio::time::sleep(Duration::from_millis(500)).await;
         let arrival = now_s() + 2.0;
-        publisher
-            .publish(target(3, 1, (1.0, 2.0), (4.0, -2.0), arrival))
-            .unwrap();
+        let sent = target(3, 1, (1.0, 2.0), (4.0, -2.0), arrival);
+        publisher.publish(sent.clone()).unwrap();
         let mut stream = Box::pin(subscription.async_stream());
         let mut samples = Vec::new();
+        let mut copy_sent = false;
         let deadline = tokio::time::Instant::now() + Duration::from_secs(6);
         while tokio::time::Instant::now() < deadline {
+            // Halfway, the same target again (as DDS delivers a sample again to
+            // a reader matched anew): planning it again would restart the
+            // flight from the target's start point.
+            if !copy_sent && now_s() > arrival - 1.0 {
+                publisher.publish(sent.clone()).unwrap();
+                copy_sent = true;
+            }
             match tokio::time::timeout(Duration::from_millis(500), stream.next()).await {
                 Ok(Some(Ok((sp, _)))) => {
                     samples.push((now_s(), sp));
@@ -120,6 +127,16 @@ fn setpoints_fly_the_target_and_arrive_on_time() {
         (arrival, samples)
     });
     let (arrival, samples) = samples;
+    // One plan flown smoothly: at 50 Hz the UAV (at most about 5 m/s here)
+    // moves about 0.1 m per setpoint; a restart would jump back 2.5 m or more.
+    let largest_step_m = samples
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (&w[0].1.position, &w[1].1.position);
+            (b.x - a.x).hypot(b.y - a.y)
+        })
+        .fold(0.0, f64::max);
+    assert!(largest_step_m < 0.2, "a setpoint jumped {largest_step_m} m");
     assert!(
         samples.len() > 50,
         "setpoints at 50 Hz for 2 s: got {}",
@@ -141,6 +158,29 @@ fn setpoints_fly_the_target_and_arrive_on_time() {
     // SIGTERM stops the node cleanly.
     let err = stop(&mut procs, node, Duration::from_secs(5));
     assert!(err.contains("shutting down"), "{err}");
+    assert!(
+        err.contains(
+            "targets taken: 0 intra-process, 1 over DDS; 1 copies of a target already taken dropped"
+        ),
+        "{err}"
+    );
+}
+
+/// `uav_nodes`' switch for the in-process hand-off of the target is a boolean;
+/// anything else stops it at start, naming the parameter.
+#[test]
+fn uav_nodes_refuses_an_intra_process_switch_that_is_not_a_boolean() {
+    let out = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
+        .args(uav_args(3, &["use_intra_process_comms:=3"]))
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("use_intra_process_comms") && err.contains("bool"),
+        "{err}"
+    );
 }
 
 /// The setpoints a stream delivers until `until_s`.

@@ -4,8 +4,15 @@
 //! per domain and host, so a formation of more than about 55 UAVs on one
 //! machine runs this instead of two processes per UAV. Takes the two nodes' parameters (`uav_id` and the rest) in
 //! one `--ros-args`; the nodes keep their own names.
+//!
+//! The follower hands each target to the trajectory node in the process, as
+//! rclcpp's intra-process communication does, besides publishing it on DDS
+//! (`src/nodes/intra.rs`): the UAV's plan does not wait for a DDS hop.
+//! `-p use_intra_process_comms:=false` leaves the trajectory node on the DDS
+//! copy alone.
 
-use formation_keeping::nodes::{follower_node, trajectory_node};
+use formation_keeping::config::ParamReader;
+use formation_keeping::nodes::{follower_node, intra, trajectory_node};
 use formation_keeping::ros::node::{shutdown_signal, NodeSetup};
 use formation_keeping::ros::security::SecurityPlan;
 use std::process::ExitCode;
@@ -23,6 +30,21 @@ fn main() -> ExitCode {
             eprintln!("uav_nodes: {e}");
             return ExitCode::from(2);
         }
+    };
+    // A container's option, not either node's parameter (as in rclcpp).
+    const INTRA: &str = "use_intra_process_comms";
+    let intra_process = match ParamReader::new(&follower.args.params).boolean(INTRA, true) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("uav_nodes: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    follower.args.params.remove(INTRA);
+    trajectory.args.params.remove(INTRA);
+    let (handing, taking) = match intra_process.then(intra::target_link) {
+        Some((tx, rx)) => (Some(tx), Some(rx)),
+        None => (None, None),
     };
     let context = match follower.create_context() {
         Ok((c, notes)) => {
@@ -68,8 +90,8 @@ fn main() -> ExitCode {
         });
         // The first node that cannot start stops the process.
         tokio::try_join!(
-            follower_node::run_until(follower, stop(stop_rx.clone())),
-            trajectory_node::run_until(trajectory, stop(stop_rx)),
+            follower_node::run_composed(follower, stop(stop_rx.clone()), handing),
+            trajectory_node::run_composed(trajectory, stop(stop_rx), taking),
         )
     });
     match outcome {

@@ -12,6 +12,7 @@
 use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
 use crate::nodes::counts::{shutdown_line, SampleCounts};
 use crate::nodes::follower::{Follower, FollowerError, FollowerSettings};
+use crate::nodes::intra::TargetSender;
 use crate::nodes::leader_node::{uav_inputs, uav_topic, UavInput};
 use crate::nodes::trajectory_node::now_s;
 use crate::params::{ParamMap, ParamValue};
@@ -149,6 +150,16 @@ pub async fn run_until(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<(), StartError> {
+    run_composed(setup, stop, None).await
+}
+
+/// [`run_until`], also handing every target to the UAV's trajectory node in
+/// this process through `link` (see [`crate::nodes::intra`]).
+pub async fn run_composed(
+    setup: NodeSetup,
+    stop: impl std::future::Future<Output = ()>,
+    link: Option<TargetSender>,
+) -> Result<(), StartError> {
     let (params, plan, mut follower) = follower_from_params(&setup.args.params)?;
     let clusters = plan
         .formation
@@ -257,8 +268,12 @@ pub async fn run_until(
                         &format!("round {}: no fix: {}", out.fix.round, out.fix.message),
                     );
                 }
-                // The target first: the trajectory node waits for it.
+                // The target first: the trajectory node waits for it (in
+                // this process, without DDS, when composed with it).
                 if let Some(t) = out.target {
+                    if let Some(link) = &link {
+                        link.send(&t);
+                    }
                     match targets.publish(t) {
                         Ok(()) => counted_out.add(&uav_topic(params.uav_id, "target")),
                         Err(e) => ros.log(LogLevel::Warn, &format!("target not published: {e:?}")),

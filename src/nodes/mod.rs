@@ -7,6 +7,7 @@ pub mod fake;
 pub mod fake_formation_node;
 pub mod follower;
 pub mod follower_node;
+pub mod intra;
 pub mod leader;
 pub mod leader_node;
 pub mod px4;

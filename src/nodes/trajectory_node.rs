@@ -19,6 +19,7 @@
 use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
 use crate::frames::{WorldFrame, FRAMES};
 use crate::nodes::counts::{shutdown_line, SampleCounts};
+use crate::nodes::intra::{SeenTargets, TargetReceiver, TargetSource};
 use crate::nodes::leader_node::uav_topic;
 use crate::nodes::px4::{
     is_valid_namespace, offboard_heartbeat, pose_setpoint, px4_setpoint, px4_topic, timestamp_us,
@@ -276,6 +277,19 @@ impl Outputs {
     }
 }
 
+/// The next target from the follower in this process; never, without a link
+/// or once the follower has stopped.
+async fn next_handed(link: &mut Option<TargetReceiver>) -> Option<EndpointTarget> {
+    let Some(rx) = link else {
+        return std::future::pending().await;
+    };
+    let handed = rx.next().await;
+    if handed.is_none() {
+        *link = None;
+    }
+    handed
+}
+
 /// Runs the node until Ctrl-C or SIGTERM.
 pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
     run_until(setup, shutdown_signal()).await
@@ -285,6 +299,17 @@ pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
 pub async fn run_until(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
+) -> Result<(), StartError> {
+    run_composed(setup, stop, None).await
+}
+
+/// [`run_until`], also taking targets from the UAV's follower in this process
+/// through `link` (see [`crate::nodes::intra`]); a target that comes both ways
+/// is planned once.
+pub async fn run_composed(
+    setup: NodeSetup,
+    stop: impl std::future::Future<Output = ()>,
+    mut link: Option<TargetReceiver>,
 ) -> Result<(), StartError> {
     let params = TrajectoryParams::from_params(&setup.args.params)
         .map_err(|e| StartError::Config(e.to_string()))?;
@@ -370,58 +395,25 @@ pub async fn run_until(
     let mut counted_out = SampleCounts::new();
     let target_topic = uav_topic(params.uav_id, "target");
     let setpoint_topic = uav_topic(params.uav_id, "setpoint");
+    let mut seen = SeenTargets::default();
+    // Targets taken by where they came from, and second copies dropped.
+    let (mut taken_intra, mut taken_dds, mut copies) = (0u64, 0u64, 0u64);
     loop {
-        tokio::select! {
+        // In this order: a target handed over in the process is taken before
+        // its DDS copy, which is then dropped.
+        let incoming = tokio::select! {
+            biased;
             _ = &mut stop => break,
+            handed = next_handed(&mut link) => handed.map(|t| (t, TargetSource::IntraProcess)),
             received = target_stream.next() => match received {
                 Some(Ok((target, _info))) => {
                     counted_in.add(&target_topic);
-                    let now = now_s();
-                    let outcome = target
-                        .validate()
-                        .map_err(|e| e.to_string())
-                        .and_then(|()| tracker.on_target(&target, now).map_err(|e| e.to_string()));
-                    match outcome {
-                        Ok(()) => {
-                            // The new plan's first setpoint goes out now, not at the
-                            // next tick (up to a period later); the stream keeps its
-                            // rate from here.
-                            let planned = now_s();
-                            if let Some(sp) = tracker.setpoint(planned, stamp(planned)) {
-                                if outputs.send(sp, planned) {
-                                    counted_out.add(&setpoint_topic);
-                                }
-                            }
-                            tick.reset();
-                            ros.log(LogLevel::Debug, &format!(
-                                "round {}: planned to ({:.3}, {:.3}) in {:.3} ms",
-                                target.round, target.target.x, target.target.y, (planned - now) * 1e3
-                            ));
-                            if let Some(arrival) = tracker.arrival_s() {
-                                let asked = target.arrival_time.as_secs_f64();
-                                if arrival > asked {
-                                    ros.log(LogLevel::Warn, &format!(
-                                        "round {}: stretched {:.3} s past the predefined arrival to stay within the limits",
-                                        target.round, arrival - asked
-                                    ));
-                                }
-                            }
-                            if let Some(path) = tracker.path(10.0, stamp(now)) {
-                                match paths.publish(path) {
-                                    Ok(()) => counted_out.add(&uav_topic(params.uav_id, "planned_path")),
-                                    Err(e) => ros.log(LogLevel::Warn, &format!("planned_path not published: {e:?}")),
-                                }
-                            }
-                        }
-                        Err(reason) => {
-                            refused += 1;
-                            ros.log(LogLevel::Warn, &format!("target refused ({refused} so far): {reason}"));
-                        }
-                    }
+                    Some((target, TargetSource::Dds))
                 }
                 Some(Err(e)) => {
                     refused += 1;
                     ros.log(LogLevel::Warn, &format!("undecodable target ({refused} so far): {e:?}"));
+                    None
                 }
                 None => break,
             },
@@ -452,7 +444,7 @@ pub async fn run_until(
                     Err(e) => ros.log(LogLevel::Warn, &format!("peer path ignored: {e}")),
                 },
                 Err(e) => ros.log(LogLevel::Warn, &format!("undecodable planned_path of FY{uav:02}: {e:?}")),
-            } },
+            }; None },
             _ = tick.tick() => {
                 let now = now_s();
                 if let Some(sp) = tracker.setpoint(now, stamp(now)) {
@@ -462,14 +454,90 @@ pub async fn run_until(
                         counted_out.add(&setpoint_topic);
                     }
                 }
+                None
             }
             // No plan, no offboard claim: PX4 needs a setpoint to fly anyway.
             _ = heartbeat.tick(), if px4_enabled && tracker.round().is_some() => {
                 outputs.heartbeat(now_s());
+                None
+            }
+        };
+        // The same target twice (both ways when composed, or delivered again)
+        // is planned once.
+        let Some((target, source)) = incoming else {
+            continue;
+        };
+        if !seen.is_new(&target) {
+            copies += 1;
+            continue;
+        }
+        match source {
+            TargetSource::IntraProcess => taken_intra += 1,
+            TargetSource::Dds => taken_dds += 1,
+        }
+        let now = now_s();
+        let outcome = target
+            .validate()
+            .map_err(|e| e.to_string())
+            .and_then(|()| tracker.on_target(&target, now).map_err(|e| e.to_string()));
+        match outcome {
+            Ok(()) => {
+                // The new plan's first setpoint goes out now, not at the
+                // next tick (up to a period later); the stream keeps its
+                // rate from here.
+                let planned = now_s();
+                if let Some(sp) = tracker.setpoint(planned, stamp(planned)) {
+                    if outputs.send(sp, planned) {
+                        counted_out.add(&setpoint_topic);
+                    }
+                }
+                tick.reset();
+                ros.log(
+                    LogLevel::Debug,
+                    &format!(
+                        "round {}: planned to ({:.3}, {:.3}) in {:.3} ms, target {}",
+                        target.round,
+                        target.target.x,
+                        target.target.y,
+                        (planned - now) * 1e3,
+                        source.describe()
+                    ),
+                );
+                if let Some(arrival) = tracker.arrival_s() {
+                    let asked = target.arrival_time.as_secs_f64();
+                    if arrival > asked {
+                        ros.log(LogLevel::Warn, &format!(
+                                        "round {}: stretched {:.3} s past the predefined arrival to stay within the limits",
+                                        target.round, arrival - asked
+                                    ));
+                    }
+                }
+                if let Some(path) = tracker.path(10.0, stamp(now)) {
+                    match paths.publish(path) {
+                        Ok(()) => counted_out.add(&uav_topic(params.uav_id, "planned_path")),
+                        Err(e) => ros.log(
+                            LogLevel::Warn,
+                            &format!("planned_path not published: {e:?}"),
+                        ),
+                    }
+                }
+            }
+            Err(reason) => {
+                refused += 1;
+                ros.log(
+                    LogLevel::Warn,
+                    &format!("target refused ({refused} so far): {reason}"),
+                );
             }
         }
     }
     ros.log(LogLevel::Info, &shutdown_line(&counted_in, &counted_out));
+    ros.log(
+        LogLevel::Info,
+        &format!(
+            "targets taken: {taken_intra} intra-process, {taken_dds} over DDS; {copies} copies of a target already taken dropped"
+        ),
+    );
     ros.log(LogLevel::Info, "shutting down");
     Ok(())
 }
