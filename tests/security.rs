@@ -137,6 +137,21 @@ fn spawn(exe: &str, ks: &Path, enclave: &str, domain: u16, args: &[String]) -> C
         .unwrap()
 }
 
+/// Reads `child`'s stderr as it comes, so that a talkative node (as with
+/// FORMATION_KEEPING_DDS_LOG) never blocks on a full pipe, which also kept
+/// it from stopping; joining gives the text.
+fn drain(mut child: Child) -> (Child, std::thread::JoinHandle<String>) {
+    let stderr = child.stderr.take();
+    let reader = std::thread::spawn(move || {
+        let mut text = String::new();
+        if let Some(mut e) = stderr {
+            let _ = std::io::Read::read_to_string(&mut e, &mut text);
+        }
+        text
+    });
+    (child, reader)
+}
+
 /// SIGTERM, then the exit status and what it wrote to stderr.
 fn stop(mut child: Child) -> (bool, String) {
     let _ = Command::new("kill")
@@ -151,7 +166,7 @@ fn stop(mut child: Child) -> (bool, String) {
 }
 
 #[test]
-#[ignore = "RustDDS 0.15.1 security: some participant pairs never authenticate, at random (docs/security.md, `a_secured_participant_hears_others_but_not_itself`); run with --ignored"]
+#[ignore = "RustDDS 0.15.1 security: one to three participant pairs of 13 never authenticate, at random (docs/security.md, session 8); run with --ignored"]
 fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !netns::enter("secured_nodes_converge_and_an_unsecured_participant_sees_nothing") {
@@ -168,13 +183,13 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
             .map(|s| s.to_string())
             .collect()
     };
-    let mut children = vec![spawn(
+    let mut children = vec![drain(spawn(
         env!("CARGO_BIN_EXE_fake_formation_node"),
         &ks,
         "/formation/fake",
         DOMAIN,
         &ros(&[]),
-    )];
+    ))];
     // Milliseconds between process starts (FORMATION_KEEPING_SECURED_STAGGER_MS,
     // default 0): tests whether starting together is what breaks the
     // handshakes (3 s did not help, docs/security.md). The test's own monitor
@@ -187,7 +202,7 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
     );
     for id in 1..=9u16 {
         std::thread::sleep(stagger);
-        children.push(spawn(
+        children.push(drain(spawn(
             env!("CARGO_BIN_EXE_uav_nodes"),
             &ks,
             "/formation/uav",
@@ -204,16 +219,16 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
                 vec!["--params-file".to_string(), params.to_string()],
             ]
             .concat(),
-        ));
+        )));
     }
     std::thread::sleep(stagger);
-    children.push(spawn(
+    children.push(drain(spawn(
         env!("CARGO_BIN_EXE_leader_assignment_node"),
         &ks,
         "/formation/leader",
         DOMAIN,
         &ros(&["-p", "round_period_s:=2.0"]),
-    ));
+    )));
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (truths, overheard) = runtime.block_on(async {
         let monitor_ctx = context(DOMAIN, Some((&ks, "/formation/tester"))).unwrap();
@@ -265,9 +280,9 @@ fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
         (truths, overheard.load(std::sync::atomic::Ordering::SeqCst))
     });
     let mut logs = String::new();
-    for c in children {
-        let (_, err) = stop(c);
-        logs.push_str(&err);
+    for (c, reader) in children {
+        let _ = stop(c);
+        logs.push_str(&reader.join().unwrap_or_default());
     }
     let errors: Vec<(u32, f64)> = truths
         .iter()

@@ -60,10 +60,12 @@ fn main() -> ExitCode {
     };
     // A secured RustDDS 0.15.1 participant never delivers its own writers'
     // samples to its own readers (tests/security.rs
-    // `a_secured_participant_hears_others_but_not_itself`), and the trajectory
-    // node reads the follower's target: secured, each node gets a participant
-    // of its own (`run_until` creates it); unsecured, they share one.
-    if !matches!(follower.security, SecurityPlan::Enclave { .. }) {
+    // `a_secured_participant_hears_others_but_not_itself`). The trajectory
+    // node's only topic from its own follower is the target: with the target
+    // handed over in the process, the nodes share one participant, secured or
+    // not; secured without it, each node gets a participant of its own
+    // (`run_composed` creates it).
+    if intra_process || !matches!(follower.security, SecurityPlan::Enclave { .. }) {
         trajectory.context = Some(context.clone());
     }
     follower.context = Some(context);
