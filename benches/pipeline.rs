@@ -651,8 +651,9 @@ fn markdown(r: &Report) -> String {
 
 /// Whether one process per node would exceed the RTPS participant limit (120
 /// per domain and host; the probe is one more).
+/// Fake formation and leader, two per flying UAV, the probe's two.
 fn needs_composition(clusters: usize) -> bool {
-    2 + 2 * 8 * clusters + 1 > 120
+    2 + 2 * 8 * clusters + 2 > 120
 }
 
 fn sustained(r: &Report) -> bool {

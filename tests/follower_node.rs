@@ -12,7 +12,9 @@ mod procs;
 use dds_peer::DdsPeer;
 use formation_keeping::geometry::{table_a1_positions_m, Cluster};
 use formation_keeping::ros::qos;
-use formation_keeping::wire::{BearingMeasurement, EndpointTarget, LeaderAssignment, PositionFix};
+use formation_keeping::wire::{
+    BearingMeasurement, EndpointTarget, LeaderAssignment, PositionFix, TrajectorySetpoint,
+};
 use futures::StreamExt;
 use fy03::{assignment, fy03_bearings, FY03_HEARS};
 use procs::{uav_args, Procs, STOP_GRACE};
@@ -163,4 +165,68 @@ fn a_late_follower_gets_its_own_clusters_assignment_of_two() {
     assert_eq!((target.uav_id, target.round), (3, 1));
     let slot = c0.slot(3).unwrap().position_m;
     assert!((target.target.x - slot.x).abs() < 1e-9 && (target.target.y - slot.y).abs() < 1e-9);
+}
+
+/// Test idea: `uav_nodes` composes FY03's follower and trajectory node; the
+/// trajectory node plans the follower's target handed over in the process
+/// and drops the DDS copy, and with
+/// `-p trajectory_node:use_intra_process_comms:=false` it plans the DDS copy
+/// instead. Its shutdown line says which.
+#[test]
+fn composed_nodes_hand_the_target_over_in_the_process_unless_told_not_to() {
+    if !netns::enter("composed_nodes_hand_the_target_over_in_the_process_unless_told_not_to") {
+        return;
+    }
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    for (domain, switch, expected) in [
+        (24u16, None, "targets taken: 1 intra-process, 0 over DDS;"),
+        (
+            25,
+            Some("trajectory_node:use_intra_process_comms:=false"),
+            "targets taken: 0 intra-process, 1 over DDS;",
+        ),
+    ] {
+        let mut procs = Procs::new("uav_nodes");
+        let mut params = vec!["pooled:=false"];
+        params.extend(switch);
+        let domain_text = domain.to_string();
+        let uav = procs.spawn(
+            "fy03 uav_nodes",
+            env!("CARGO_BIN_EXE_uav_nodes"),
+            &uav_args(3, &params),
+            &[("ROS_DOMAIN_ID", domain_text.as_str())],
+        );
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        let setpoint = runtime.block_on(async {
+            let mut peer = DdsPeer::new(domain, "tester");
+            let leader_pub =
+                peer.publisher::<LeaderAssignment>("/formation", "leaders", &qos::LEADERS);
+            let bearing_pub =
+                peer.publisher::<BearingMeasurement>("/fy03", "bearings", &qos::BEARINGS);
+            let setpoint_sub =
+                peer.subscription::<TrajectorySetpoint>("/fy03", "setpoint", &qos::SETPOINT);
+            leader_pub
+                .publish(assignment(&c, 1, 3, &FY03_HEARS))
+                .unwrap();
+            peer.spin();
+            let wait = bearing_pub.wait_for_subscription(&peer.node);
+            tokio::time::timeout(Duration::from_secs(10), wait)
+                .await
+                .expect("the follower subscribes to its bearings");
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            bearing_pub.publish(fy03_bearings(&c, 1)).unwrap();
+            let mut stream = Box::pin(setpoint_sub.async_stream());
+            tokio::time::timeout(Duration::from_secs(10), stream.next())
+                .await
+                .expect("a setpoint of the plan arrives")
+                .unwrap()
+                .unwrap()
+                .0
+        });
+        assert_eq!((setpoint.uav_id, setpoint.round), (3, 1));
+        let ended = procs.stop_one(uav, STOP_GRACE);
+        let err = procs.log(uav);
+        assert!(ended.success(), "{err}");
+        assert!(err.contains(expected), "{switch:?}: {err}");
+    }
 }

@@ -416,9 +416,9 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
         "rounds compared: {compared} of {truths:?}"
     );
     // The composed UAVs planned the targets their followers handed over in the
-    // process (and dropped the DDS copies, or the flight would have restarted
-    // from each target's start and left the plan's figures); the separate
-    // trajectory nodes had only DDS.
+    // process, and none of the DDS copies (which the figures above would not
+    // show: a copy planned milliseconds later starts from almost the same
+    // place); the separate trajectory nodes had only DDS.
     println!("{taken:?}");
     let counts = |line: &str| -> (u64, u64) {
         let n = |before: &str| {

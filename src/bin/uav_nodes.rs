@@ -31,11 +31,17 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    // A container's option, not either node's parameter (as in rclcpp).
+    // A container's option, not either node's parameter (as in rclcpp); given
+    // to either node (`-p trajectory_node:use_intra_process_comms:=false`),
+    // false wins.
     const INTRA: &str = "use_intra_process_comms";
-    let intra_process = match ParamReader::new(&follower.args.params).boolean(INTRA, true) {
-        Ok(v) => v,
-        Err(e) => {
+    let switch = |params| ParamReader::new(params).boolean(INTRA, true);
+    let intra_process = match (
+        switch(&follower.args.params),
+        switch(&trajectory.args.params),
+    ) {
+        (Ok(f), Ok(t)) => f && t,
+        (Err(e), _) | (_, Err(e)) => {
             eprintln!("uav_nodes: {e}");
             return ExitCode::from(2);
         }

@@ -66,19 +66,27 @@ impl TargetSource {
 
 /// Drops the second copy of a target that came both ways (and a target that
 /// DDS delivers again, as after a reader is matched anew): replanning the same
-/// target would restart the plan from the target's start point.
+/// target would restart the plan from the target's start point. Remembers the
+/// last [`SeenTargets::DEPTH`] targets, so that a DDS copy that arrives after
+/// the next round's target is still known as a copy.
 #[derive(Debug, Default)]
 pub struct SeenTargets {
-    last: Option<EndpointTarget>,
+    recent: std::collections::VecDeque<EndpointTarget>,
 }
 
 impl SeenTargets {
-    /// True the first time `target` is seen since another target was.
+    /// Targets remembered.
+    pub const DEPTH: usize = 4;
+
+    /// True the first time `target` is seen among the last [`Self::DEPTH`].
     pub fn is_new(&mut self, target: &EndpointTarget) -> bool {
-        if self.last.as_ref() == Some(target) {
+        if self.recent.contains(target) {
             return false;
         }
-        self.last = Some(target.clone());
+        if self.recent.len() == Self::DEPTH {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(target.clone());
         true
     }
 }
@@ -116,6 +124,20 @@ mod tests {
         let mut moved = target(2);
         moved.target.x = 1.0;
         assert!(seen.is_new(&moved));
+    }
+
+    #[test]
+    fn a_copy_that_comes_after_the_next_target_is_still_a_copy() {
+        let mut seen = SeenTargets::default();
+        // Rounds 1 and 2 in the process, then their DDS copies, late.
+        assert!(seen.is_new(&target(1)));
+        assert!(seen.is_new(&target(2)));
+        assert!(!seen.is_new(&target(1)));
+        assert!(!seen.is_new(&target(2)));
+        // Forgotten only DEPTH targets later.
+        for round in 3..3 + SeenTargets::DEPTH as u32 {
+            assert!(seen.is_new(&target(round)));
+        }
         assert!(seen.is_new(&target(1)));
     }
 }

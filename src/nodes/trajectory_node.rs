@@ -396,14 +396,31 @@ pub async fn run_composed(
     let target_topic = uav_topic(params.uav_id, "target");
     let setpoint_topic = uav_topic(params.uav_id, "setpoint");
     let mut seen = SeenTargets::default();
-    // Targets taken by where they came from, and second copies dropped.
+    // Targets planned, by where they came from, and second copies dropped.
     let (mut taken_intra, mut taken_dds, mut copies) = (0u64, 0u64, 0u64);
     loop {
-        // In this order: a target handed over in the process is taken before
-        // its DDS copy, which is then dropped.
+        // In this order: the stream's ticks (rarely ready, and never starved
+        // by a flood of messages), then a target handed over in the process
+        // before its DDS copy, which is then dropped.
         let incoming = tokio::select! {
             biased;
             _ = &mut stop => break,
+            _ = tick.tick() => {
+                let now = now_s();
+                if let Some(sp) = tracker.setpoint(now, stamp(now)) {
+                    // Best effort: a setpoint that cannot go out now is superseded
+                    // by the next one anyway.
+                    if outputs.send(sp, now) {
+                        counted_out.add(&setpoint_topic);
+                    }
+                }
+                None
+            }
+            // No plan, no offboard claim: PX4 needs a setpoint to fly anyway.
+            _ = heartbeat.tick(), if px4_enabled && tracker.round().is_some() => {
+                outputs.heartbeat(now_s());
+                None
+            }
             handed = next_handed(&mut link) => handed.map(|t| (t, TargetSource::IntraProcess)),
             received = target_stream.next() => match received {
                 Some(Ok((target, _info))) => {
@@ -445,22 +462,6 @@ pub async fn run_composed(
                 },
                 Err(e) => ros.log(LogLevel::Warn, &format!("undecodable planned_path of FY{uav:02}: {e:?}")),
             }; None },
-            _ = tick.tick() => {
-                let now = now_s();
-                if let Some(sp) = tracker.setpoint(now, stamp(now)) {
-                    // Best effort: a setpoint that cannot go out now is superseded
-                    // by the next one anyway.
-                    if outputs.send(sp, now) {
-                        counted_out.add(&setpoint_topic);
-                    }
-                }
-                None
-            }
-            // No plan, no offboard claim: PX4 needs a setpoint to fly anyway.
-            _ = heartbeat.tick(), if px4_enabled && tracker.round().is_some() => {
-                outputs.heartbeat(now_s());
-                None
-            }
         };
         // The same target twice (both ways when composed, or delivered again)
         // is planned once.
@@ -471,10 +472,6 @@ pub async fn run_composed(
             copies += 1;
             continue;
         }
-        match source {
-            TargetSource::IntraProcess => taken_intra += 1,
-            TargetSource::Dds => taken_dds += 1,
-        }
         let now = now_s();
         let outcome = target
             .validate()
@@ -482,6 +479,10 @@ pub async fn run_composed(
             .and_then(|()| tracker.on_target(&target, now).map_err(|e| e.to_string()));
         match outcome {
             Ok(()) => {
+                match source {
+                    TargetSource::IntraProcess => taken_intra += 1,
+                    TargetSource::Dds => taken_dds += 1,
+                }
                 // The new plan's first setpoint goes out now, not at the
                 // next tick (up to a period later); the stream keeps its
                 // rate from here.
