@@ -166,7 +166,7 @@ fn stop(mut child: Child) -> (bool, String) {
 }
 
 #[test]
-#[ignore = "RustDDS 0.15.1 security: one to three participant pairs of 13 never authenticate, at random (docs/security.md, session 8); run with --ignored"]
+#[ignore = "RustDDS 0.15.1 security: up to three participant pairs of 13 never authenticate, at random, and some reliable samples arrive seconds late (docs/security.md, session 8); run with --ignored"]
 fn secured_nodes_converge_and_an_unsecured_participant_sees_nothing() {
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !netns::enter("secured_nodes_converge_and_an_unsecured_participant_sees_nothing") {
