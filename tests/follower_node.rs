@@ -20,6 +20,19 @@ use fy03::{assignment, fy03_bearings, FY03_HEARS};
 use procs::{uav_args, Procs, STOP_GRACE};
 use std::time::Duration;
 
+/// Waits until the follower reads `bearings`, then gives the transient-local
+/// assignment published before it time to reach the follower too.
+async fn until_the_follower_listens(
+    peer: &DdsPeer,
+    bearings: &ros2_client::Publisher<BearingMeasurement>,
+) {
+    let wait = bearings.wait_for_subscription(&peer.node);
+    tokio::time::timeout(Duration::from_secs(10), wait)
+        .await
+        .expect("the follower subscribes to its bearings");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+}
+
 #[test]
 fn the_follower_fixes_itself_and_targets_its_slot_over_dds() {
     if !netns::enter("the_follower_fixes_itself_and_targets_its_slot_over_dds") {
@@ -49,12 +62,7 @@ fn the_follower_fixes_itself_and_targets_its_slot_over_dds() {
         let target_sub = peer.subscription::<EndpointTarget>("/fy03", "target", &qos::TARGET);
         leader_pub.publish(assignment).unwrap();
         peer.spin();
-        let wait = bearing_pub.wait_for_subscription(&peer.node);
-        tokio::time::timeout(Duration::from_secs(10), wait)
-            .await
-            .expect("the follower subscribes to its bearings");
-        // Give the transient-local assignment time to reach the follower too.
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        until_the_follower_listens(&peer, &bearing_pub).await;
         bearing_pub.publish(bad).unwrap();
         bearing_pub.publish(good).unwrap();
         let mut fix_stream = Box::pin(fix_sub.async_stream());
@@ -209,11 +217,7 @@ fn composed_nodes_hand_the_target_over_in_the_process_unless_told_not_to() {
                 .publish(assignment(&c, 1, 3, &FY03_HEARS))
                 .unwrap();
             peer.spin();
-            let wait = bearing_pub.wait_for_subscription(&peer.node);
-            tokio::time::timeout(Duration::from_secs(10), wait)
-                .await
-                .expect("the follower subscribes to its bearings");
-            tokio::time::sleep(Duration::from_millis(300)).await;
+            until_the_follower_listens(&peer, &bearing_pub).await;
             bearing_pub.publish(fy03_bearings(&c, 1)).unwrap();
             let mut stream = Box::pin(setpoint_sub.async_stream());
             tokio::time::timeout(Duration::from_secs(10), stream.next())
