@@ -15,7 +15,8 @@
 //!
 //! Runs inside a private network namespace (loopback only, its own pids), like
 //! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
-//! [--sweep 1,2,5,10,20] [--unpooled 1] [--composed 1] [--hop off] [--rounds N] [--out FILE]`
+//! [--sweep 1,2,5,10,20] [--unpooled 1] [--composed 1] [--hop off] [--rounds N]
+//! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--out FILE]`
 //! prints the figures (with the same run unpooled, and one hop between two idle
 //! processes: the transport's floor) and
 //! writes them as Markdown (default `target/benchmarks_dds.md`).
@@ -72,6 +73,35 @@ enum Kind {
     Follower,
     Trajectory,
     Composed,
+    ClusterComposed,
+}
+
+/// How the UAVs' nodes are put into processes.
+#[derive(Clone, Copy, PartialEq, Eq, Debug, Default)]
+enum ProcessPer {
+    /// One process (and participant) per node.
+    #[default]
+    Node,
+    /// One `uav_nodes` per UAV: its follower and trajectory node.
+    Uav,
+    /// One `uav_nodes -p uav_ids:=[...]` per cluster: every flying UAV's two
+    /// nodes of the cluster, on one participant.
+    Cluster,
+}
+
+impl ProcessPer {
+    fn describe(self) -> &'static str {
+        match self {
+            ProcessPer::Node => "one per node",
+            ProcessPer::Uav => {
+                "each UAV's follower and trajectory node composed in one uav_nodes process"
+            }
+            ProcessPer::Cluster => {
+                "each cluster's followers and trajectory nodes composed in one uav_nodes \
+                 process (`-p uav_ids:=[...]`)"
+            }
+        }
+    }
 }
 
 impl Kind {
@@ -82,6 +112,7 @@ impl Kind {
             Kind::Follower => "follower_node",
             Kind::Trajectory => "trajectory_node",
             Kind::Composed => "uav_nodes (follower + trajectory)",
+            Kind::ClusterComposed => "uav_nodes (a cluster's followers + trajectories)",
         }
     }
 }
@@ -89,19 +120,32 @@ impl Kind {
 struct Proc {
     kind: Kind,
     child: Child,
-    started_s: f64,
+    /// When the measured window opened for it (the leader's start, or its own
+    /// if later), and its CPU seconds then: CPU is counted over that window.
+    window_s: f64,
+    cpu_at_window_s: f64,
 }
 
 /// Debug-log figures: (uav, round) -> milliseconds.
 type LogTimes = Arc<Mutex<BTreeMap<(u16, u32), f64>>>;
 
-/// Reads "round R: ... <marker> ... in X ms" lines of a node's stderr.
-fn watch_log(child: &mut Child, uav: u16, watched: Vec<(&'static str, LogTimes)>) {
+/// Reads "round R: ... <marker> ... in X ms" lines of a node's stderr, for
+/// `uav`, or (`None`: a process of several UAVs) the UAV of the line's node,
+/// `[/fyNN/...]`.
+fn watch_log(child: &mut Child, uav: Option<u16>, watched: Vec<(&'static str, LogTimes)>) {
     let Some(stderr) = child.stderr.take() else {
         return;
     };
+    // FORMATION_KEEPING_BENCH_LOGS=DIR keeps every node process's log there.
+    let mut keep = std::env::var_os("FORMATION_KEEPING_BENCH_LOGS").and_then(|dir| {
+        std::fs::File::create(std::path::Path::new(&dir).join(format!("{}.log", child.id()))).ok()
+    });
     std::thread::spawn(move || {
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(f) = keep.as_mut() {
+                use std::io::Write as _;
+                let _ = writeln!(f, "{line}");
+            }
             let Some(rest) = line.split("round ").nth(1) else {
                 continue;
             };
@@ -114,7 +158,13 @@ fn watch_log(child: &mut Child, uav: u16, watched: Vec<(&'static str, LogTimes)>
                 .nth(1)
                 .and_then(|r| r.split(" ms").next())
                 .and_then(|v| v.parse().ok());
-            if let (Some(r), Some(ms)) = (round, ms) {
+            let uav = uav.or_else(|| {
+                line.split("[/fy")
+                    .nth(1)
+                    .and_then(|r| r.split('/').next())
+                    .and_then(|d| d.parse().ok())
+            });
+            if let (Some(uav), Some(r), Some(ms)) = (uav, round, ms) {
                 if let Ok(mut m) = into.lock() {
                     m.insert((uav, r), ms);
                 }
@@ -172,7 +222,7 @@ struct Report {
     clusters: usize,
     uavs: usize,
     processes: usize,
-    composed: bool,
+    composition: ProcessPer,
     rounds: u32,
     /// Per (UAV, round) with a setpoint: end-to-end and stage latencies, ms.
     total_ms: Vec<f64>,
@@ -190,6 +240,9 @@ struct Report {
     /// Receivers that answered / receivers asked, over the measured rounds.
     answered: usize,
     asked: usize,
+    /// Per UAV, the measured rounds it was asked (sent bearings) and did not
+    /// answer with a target.
+    unanswered: BTreeMap<u16, Vec<u32>>,
     /// Per node kind: (CPU %, RSS MiB) of each process.
     usage: BTreeMap<Kind, Vec<(f64, f64)>>,
 }
@@ -209,7 +262,13 @@ fn list(name: &str, default: &[usize]) -> Vec<usize> {
 
 /// `intra_process` applies to composed runs: the follower hands its target to
 /// the trajectory node in the process, as well as over DDS.
-fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process: bool) -> Report {
+fn run(
+    clusters: usize,
+    rounds: u32,
+    composition: ProcessPer,
+    pooled: bool,
+    intra_process: bool,
+) -> Report {
     let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml");
     let common = |own: &[String]| -> Vec<String> {
         let mut v: Vec<String> = ["--ros-args", "--params-file", params, "-p"]
@@ -234,7 +293,7 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
             Kind::Leader => env!("CARGO_BIN_EXE_leader_assignment_node"),
             Kind::Follower => env!("CARGO_BIN_EXE_follower_node"),
             Kind::Trajectory => env!("CARGO_BIN_EXE_trajectory_node"),
-            Kind::Composed => env!("CARGO_BIN_EXE_uav_nodes"),
+            Kind::Composed | Kind::ClusterComposed => env!("CARGO_BIN_EXE_uav_nodes"),
         };
         let child = Command::new(exe)
             .args(&args)
@@ -247,7 +306,8 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
         Proc {
             kind,
             child,
-            started_s: now_s(),
+            window_s: now_s(),
+            cpu_at_window_s: 0.0,
         }
     };
     // Table A1's cluster per cluster: FY00/FY01 anchors, FY02..FY09 fly; cluster
@@ -270,17 +330,51 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
     .expect("the configuration is valid");
     let formation = config.formation.build().expect("the formation builds");
     let mut flying: Vec<u16> = Vec::new();
+    let mut by_cluster: Vec<Vec<u16>> = Vec::new();
     for c in &formation.clusters {
+        let mut ids = Vec::new();
         for s in c.members() {
             if !c.is_anchor(s.id) {
                 flying.push(s.id);
+                ids.push(s.id);
             }
         }
+        by_cluster.push(ids);
     }
     let compute: LogTimes = Arc::default();
     let planning: LogTimes = Arc::default();
     let mut procs = vec![spawn(Kind::Fake, common(&[]))];
-    for &id in &flying {
+    let pooling = format!("pooled:={pooled}");
+    let rate = format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}");
+    let intra = format!("use_intra_process_comms:={intra_process}");
+    if composition == ProcessPer::Cluster {
+        for ids in &by_cluster {
+            let list: Vec<String> = ids.iter().map(|id| id.to_string()).collect();
+            let own: Vec<String> = [
+                "-p".to_string(),
+                format!("uav_ids:=[{}]", list.join(",")),
+                "-p".into(),
+                "trajectory_duration_s:=0.8".into(),
+                "-p".into(),
+                pooling.clone(),
+                "-p".into(),
+                rate.clone(),
+                "-p".into(),
+                intra.clone(),
+                "--log-level".into(),
+                "debug".into(),
+            ]
+            .into();
+            let mut u = spawn(Kind::ClusterComposed, common(&own));
+            watch_log(
+                &mut u.child,
+                None,
+                vec![("answered", compute.clone()), ("planned", planning.clone())],
+            );
+            procs.push(u);
+        }
+    }
+    for &id in flying.iter().filter(|_| composition != ProcessPer::Cluster) {
         let own = |extra: &[&str]| -> Vec<String> {
             let mut v = vec![
                 "-r".to_string(),
@@ -292,11 +386,8 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
             v.extend(["--log-level".to_string(), "debug".to_string()]);
             v
         };
-        let pooling = format!("pooled:={pooled}");
         let follower_args = ["-p", "trajectory_duration_s:=0.8", "-p", &pooling];
-        let rate = format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}");
-        let intra = format!("use_intra_process_comms:={intra_process}");
-        if composed {
+        if composition == ProcessPer::Uav {
             let mut u = spawn(
                 Kind::Composed,
                 common(&own(&[
@@ -312,26 +403,30 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
             );
             watch_log(
                 &mut u.child,
-                id,
+                Some(id),
                 vec![("answered", compute.clone()), ("planned", planning.clone())],
             );
             procs.push(u);
             continue;
         }
         let mut f = spawn(Kind::Follower, common(&own(&follower_args)));
-        watch_log(&mut f.child, id, vec![("answered", compute.clone())]);
+        watch_log(&mut f.child, Some(id), vec![("answered", compute.clone())]);
         procs.push(f);
         let mut t = spawn(Kind::Trajectory, common(&own(&["-p", &rate])));
-        watch_log(&mut t.child, id, vec![("planned", planning.clone())]);
+        watch_log(&mut t.child, Some(id), vec![("planned", planning.clone())]);
         procs.push(t);
     }
-    procs.push(spawn(
-        Kind::Leader,
-        common(&["-p".into(), format!("round_period_s:={ROUND_PERIOD_S}")]),
-    ));
+    let leader_args = common(&["-p".into(), format!("round_period_s:={ROUND_PERIOD_S}")]);
 
     let runtime = tokio::runtime::Runtime::new().expect("a runtime");
     let duration_s = ROUND_PERIOD_S * (rounds as f64 + 2.0) + 2.0;
+    // Rounds start once every node and the probe have had time to discover one
+    // another, as a swarm is up before its mission starts: with many processes
+    // on 2 cores, discovery alone takes tens of seconds.
+    let warmup_s = args_value("--warmup-s")
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(0.25 * (2 + 2 * flying.len()) as f64)
+        .max(0.0);
     // (uav, round) -> bearings stamp; target stamp; first setpoint (stamp, receipt).
     let (bearings, targets, firsts, intervals, counts, answered_rounds) = runtime.block_on(async {
         let discovery = discovery_from_env(Some("LOCALHOST"), None).expect("discovery");
@@ -391,6 +486,13 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
         }
         tokio::spawn(node.spinner().expect("a spinner").spin());
         tokio::spawn(setpoint_node.spinner().expect("a spinner").spin());
+        tokio::time::sleep(Duration::from_secs_f64(warmup_s)).await;
+        let window_s = now_s();
+        for p in procs.iter_mut() {
+            p.window_s = window_s;
+            p.cpu_at_window_s = cpu_and_rss(p.child.id()).map_or(0.0, |(cpu_s, _)| cpu_s);
+        }
+        procs.push(spawn(Kind::Leader, leader_args));
         enum In {
             B(BearingMeasurement),
             T(EndpointTarget),
@@ -469,18 +571,17 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
         clusters,
         uavs: formation.clusters.iter().map(|c| c.members().count()).sum(),
         processes: procs.len(),
-        composed,
+        composition,
         rounds,
         ..Report::default()
     };
     let end_s = now_s();
     for p in &procs {
         if let Some((cpu_s, rss)) = cpu_and_rss(p.child.id()) {
-            report
-                .usage
-                .entry(p.kind)
-                .or_default()
-                .push((100.0 * cpu_s / (end_s - p.started_s), rss));
+            report.usage.entry(p.kind).or_default().push((
+                100.0 * (cpu_s - p.cpu_at_window_s) / (end_s - p.window_s),
+                rss,
+            ));
         }
     }
     for p in &mut procs {
@@ -527,6 +628,11 @@ fn run(clusters: usize, rounds: u32, composed: bool, pooled: bool, intra_process
         report.planning_ms.push(p);
         report.setpoint_ms.push((s_at - s_stamp) * 1e3);
     }
+    for &(uav, round) in bearings.keys() {
+        if round >= 2 && round <= rounds && !targets.contains_key(&(uav, round)) {
+            report.unanswered.entry(uav).or_default().push(round);
+        }
+    }
     for (round, (asked, answered)) in &answered_rounds {
         if *round >= 2 && *round <= rounds {
             report.asked += asked;
@@ -561,8 +667,8 @@ fn markdown(r: &Report) -> String {
         r.clusters,
         r.uavs,
         r.processes,
-        if r.composed {
-            "each UAV's follower and trajectory node composed in one uav_nodes process"
+        if r.composition != ProcessPer::Node {
+            r.composition.describe()
         } else {
             "one per node"
         },
@@ -622,6 +728,18 @@ fn markdown(r: &Report) -> String {
         r.answered,
         r.asked
     );
+    if !r.unanswered.is_empty() {
+        let list: Vec<String> = r
+            .unanswered
+            .iter()
+            .map(|(uav, rounds)| format!("FY{uav:02} ({} of them)", rounds.len()))
+            .collect();
+        let _ = writeln!(
+            s,
+            "Receivers that did not answer some measured rounds: {}.\n",
+            list.join(", ")
+        );
+    }
     let _ = writeln!(
         s,
         "| node | processes | CPU % mean | CPU % max | RSS MiB mean | RSS MiB max |"
@@ -654,6 +772,15 @@ fn markdown(r: &Report) -> String {
 /// Fake formation and leader, two per flying UAV, the probe's two.
 fn needs_composition(clusters: usize) -> bool {
     2 + 2 * 8 * clusters + 2 > 120
+}
+
+/// One process per node while that fits; beyond, one process per cluster.
+fn composition_for(clusters: usize) -> ProcessPer {
+    if needs_composition(clusters) {
+        ProcessPer::Cluster
+    } else {
+        ProcessPer::Node
+    }
 }
 
 fn sustained(r: &Report) -> bool {
@@ -875,7 +1002,9 @@ fn main() {
          topic on a second one, as a flight controller's bridge reads only setpoints (since \
          session 8; before, one participant read all three). Latency runs \
          from a bearing measurement's stamp (when the fake formation published it) to the \
-         probe's receipt of the first setpoint of the plan it led to.\n"
+         probe's receipt of the first setpoint of the plan it led to. The leader starts \
+         the rounds after a warm-up for discovery (`--warmup-s`, by default 0.25 s per node; \
+         since session 9), and CPU is counted from then on.\n"
     );
     // The floor and the unpooled comparison first, before the large runs load
     // the machine; their sections follow the pooled runs in the report.
@@ -884,25 +1013,33 @@ fn main() {
         comparisons.push_str(&hop_floor());
     }
     for clusters in list("--unpooled", &[1]) {
-        let unpooled = run(clusters, rounds, needs_composition(clusters), false, true);
+        let unpooled = run(clusters, rounds, composition_for(clusters), false, true);
         comparisons.push_str(&unpooled_markdown(&unpooled));
     }
     for clusters in list("--composed", &[1]) {
-        let on = run(clusters, rounds, true, true, true);
-        let off = run(clusters, rounds, true, true, false);
+        let on = run(clusters, rounds, ProcessPer::Uav, true, true);
+        let off = run(clusters, rounds, ProcessPer::Uav, true, false);
         comparisons.push_str(&composed_markdown(&on, &off));
     }
     for clusters in list("--clusters", &[1, 10]) {
         // Two participants per UAV fit the RTPS limit of 120 per host only for
         // small formations; beyond, each UAV's nodes share one process.
-        let r = run(clusters, rounds, needs_composition(clusters), true, true);
+        let r = run(clusters, rounds, composition_for(clusters), true, true);
         let text = markdown(&r);
         print!("{text}");
         md.push_str(&text);
     }
     print!("{comparisons}");
     md.push_str(&comparisons);
-    let sweep = list("--sweep", &[1, 2, 3]);
+    let sweep: Vec<(usize, ProcessPer)> = list("--sweep", &[1, 2, 3])
+        .into_iter()
+        .map(|c| (c, composition_for(c)))
+        .chain(
+            list("--sweep-per-cluster", &[1, 2, 5, 10])
+                .into_iter()
+                .map(|c| (c, ProcessPer::Cluster)),
+        )
+        .collect();
     if !sweep.is_empty() {
         let _ = writeln!(
             md,
@@ -912,24 +1049,23 @@ fn main() {
              | clusters | UAVs | processes | latency p50 / p99, ms | jitter p99, ms | lowest setpoint rate, Hz | answered | CPU % (all) | RSS MiB (all) | sustained |\n\
              |---|---|---|---|---|---|---|---|---|---|"
         );
-        for clusters in sweep {
-            let r = run(
-                clusters,
-                rounds.min(5),
-                needs_composition(clusters),
-                true,
-                true,
-            );
+        for (clusters, composition) in sweep {
+            let r = run(clusters, rounds.min(5), composition, true, true);
             let total = sorted(r.total_ms.clone());
             let jitter = sorted(r.jitter_ms.clone());
             let rates = sorted(r.rate_hz.clone());
             let cpu: f64 = r.usage.values().flatten().map(|x| x.0).sum();
             let rss: f64 = r.usage.values().flatten().map(|x| x.1).sum();
             let row = format!(
-                "| {} | {} | {} | {:.2} / {:.2} | {:.2} | {:.1} | {} / {} | {:.0} | {:.0} | {} |",
+                "| {} | {} | {} ({}) | {:.2} / {:.2} | {:.2} | {:.1} | {} / {} | {:.0} | {:.0} | {} |",
                 r.clusters,
                 r.uavs,
                 r.processes,
+                match composition {
+                    ProcessPer::Node => "one per node",
+                    ProcessPer::Uav => "one per UAV",
+                    ProcessPer::Cluster => "one per cluster",
+                },
                 percentile(&total, 0.5),
                 percentile(&total, 0.99),
                 percentile(&jitter, 0.99),

@@ -155,6 +155,47 @@ impl<'a> ParamReader<'a> {
         }
     }
 
+    /// The optional `uav_ids` parameter of a container that composes several
+    /// UAVs' nodes (`uav_nodes`): `None` when not given; else a non-empty list
+    /// of distinct UAV numbers, each in the range `uav_id` allows.
+    pub fn uav_ids(&mut self) -> Result<Option<Vec<crate::UavId>>, ConfigError> {
+        const NAME: &str = "uav_ids";
+        let max = crate::UavId::MAX as i64 - 1;
+        let ids: &[i64] = match self.take(NAME) {
+            None => return Ok(None),
+            Some(ParamValue::IntegerArray(v)) => v,
+            // `[]` reads as an empty double array (ROS 2 cannot type it either).
+            Some(ParamValue::DoubleArray(v)) if v.is_empty() => &[],
+            Some(other) => return Err(wrong_type(NAME, other, "integer[]")),
+        };
+        let out_of_range = |allowed: String| ConfigError::OutOfRange {
+            name: NAME.into(),
+            value: format!("{ids:?}"),
+            allowed,
+        };
+        if ids.is_empty() {
+            return Err(out_of_range(
+                "a non-empty list: the UAVs whose nodes this process runs".into(),
+            ));
+        }
+        let mut seen = BTreeSet::new();
+        let mut out = Vec::with_capacity(ids.len());
+        for &id in ids {
+            if !(0..=max).contains(&id) {
+                return Err(out_of_range(format!(
+                    "UAV numbers in [0, {max}]; {id} is not"
+                )));
+            }
+            if !seen.insert(id) {
+                return Err(out_of_range(format!(
+                    "distinct UAV numbers; {id} is listed twice"
+                )));
+            }
+            out.push(id as crate::UavId);
+        }
+        Ok(Some(out))
+    }
+
     /// A string from a fixed set of choices.
     pub fn choice(
         &mut self,

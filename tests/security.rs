@@ -436,6 +436,45 @@ fn a_follower_ignores_bearings_and_assignments_from_intruders() {
     );
 }
 
+/// Several UAVs' nodes on one secured participant could not hear one another
+/// (`a_secured_participant_hears_others_but_not_itself`), and pooled followers
+/// read each other: under DDS Security `uav_nodes` refuses a `uav_ids` of more
+/// than one UAV at start, before any participant exists, and names why.
+#[test]
+fn a_secured_uav_nodes_refuses_several_uavs_on_one_participant() {
+    let ks = keystore("several", 33);
+    let mut out = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
+        .args([
+            "--ros-args",
+            "-p",
+            "uav_ids:=[5, 7]",
+            "--enclave",
+            "/formation/uav",
+        ])
+        .env("ROS_SECURITY_ENABLE", "true")
+        .env("ROS_SECURITY_STRATEGY", "Enforce")
+        .env("ROS_SECURITY_KEYSTORE", &ks)
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env_remove("ROS_SECURITY_ENCLAVE_OVERRIDE")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Were it not refused, it would run: stop it after a while and fail.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while out.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = out.kill();
+    let out = out.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("uav_ids") && err.contains("[5, 7]") && err.contains("DDS Security"),
+        "{err}"
+    );
+}
+
 #[test]
 fn credentials_for_other_topics_do_not_open_ours() {
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());

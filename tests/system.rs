@@ -39,7 +39,8 @@ type Run = (
 
 /// One run of the system: `extra` parameters for every node (and
 /// `trajectory_extra` for the trajectory nodes; `composed`: the odd UAVs run
-/// their two nodes in one `uav_nodes` process), FY03's follower or the leader
+/// their two nodes in `uav_nodes` processes, FY05, FY07 and FY09 all in one),
+/// FY03's follower or the leader
 /// killed and restarted after a round, until the truth of round `rounds` (or
 /// `stop_below_m`) is seen.
 #[derive(Clone, Copy, Default)]
@@ -123,26 +124,48 @@ fn run_system_once(s: Scenario) -> Result<Run, String> {
     for id in 1..=9u16 {
         let ns = format!("__ns:=/fy{id:02}");
         let uav = format!("uav_id:={id}");
-        // Composed: the UAV's two nodes in one uav_nodes process, one participant.
+        // Composed: FY01's and FY03's two nodes each in a uav_nodes process of
+        // their own, one participant each; FY05's, FY07's and FY09's six in one
+        // more (`uav_ids`), on one participant.
         if composed && id % 2 == 1 {
-            let k = procs.spawn(
-                &format!("fy{id:02} uav_nodes"),
-                env!("CARGO_BIN_EXE_uav_nodes"),
-                &ros(&[
-                    "-r",
-                    &ns,
-                    "-p",
-                    &uav,
-                    "-p",
-                    "trajectory_duration_s:=0.8",
-                    "-p",
-                    "pool_timeout_s:=0.6",
-                    "-p",
-                    "setpoint_rate_hz:=50.0",
-                ]),
-                &env,
-            );
-            started.push((k, vec!["following as", "flying FY"]));
+            if id > 5 {
+                continue;
+            }
+            let (name, which) = if id == 5 {
+                (
+                    "fy05+fy07+fy09 uav_nodes".to_string(),
+                    "uav_ids:=[5, 7, 9]".to_string(),
+                )
+            } else {
+                (format!("fy{id:02} uav_nodes"), uav.clone())
+            };
+            let mut own = vec![
+                "-p",
+                &which,
+                "-p",
+                "trajectory_duration_s:=0.8",
+                "-p",
+                "pool_timeout_s:=0.6",
+                "-p",
+                "setpoint_rate_hz:=50.0",
+            ];
+            if id != 5 {
+                own.extend(["-r", &ns]);
+            }
+            let k = procs.spawn(&name, env!("CARGO_BIN_EXE_uav_nodes"), &ros(&own), &env);
+            let starts = if id == 5 {
+                vec![
+                    "following as FY05",
+                    "following as FY07",
+                    "following as FY09",
+                    "flying FY05",
+                    "flying FY07",
+                    "flying FY09",
+                ]
+            } else {
+                vec!["following as", "flying FY"]
+            };
+            started.push((k, starts));
             continue;
         }
         // Each UAV arrives well within the 1.5 s round; nothing is lost here, so
@@ -283,14 +306,16 @@ fn run_system_once(s: Scenario) -> Result<Run, String> {
         "stopped by their shutdown deadline: {:?}",
         procs.logged("shutdown did not finish")
     );
+    // One line per trajectory node: a process of several UAVs has several.
     let taken = (0..procs.len())
-        .filter_map(|k| {
-            let log = procs.log(k);
-            let line = log
+        .flat_map(|k| {
+            let name = procs.get_mut(k).name.clone();
+            procs
+                .log(k)
                 .lines()
-                .find(|l| l.contains("targets taken:"))?
-                .to_string();
-            Some((procs.get_mut(k).name.clone(), line))
+                .filter(|l| l.contains("targets taken:"))
+                .map(|l| (name.clone(), l.to_string()))
+                .collect::<Vec<_>>()
         })
         .collect();
     Ok((truths, jumps.into_iter().collect(), taken))
@@ -441,6 +466,16 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
         .filter(|(name, _)| name.ends_with(" uav_nodes"))
         .count();
     assert_eq!((trajectories, composed), (4, 5), "{taken:?}");
+    // The three UAVs of the one `uav_ids` process each flew in their own
+    // namespace.
+    for id in [5, 7, 9] {
+        let node = format!("[/fy{id:02}/trajectory_node]");
+        let lines = taken
+            .iter()
+            .filter(|(name, line)| name.starts_with("fy05+fy07+fy09") && line.contains(&node))
+            .count();
+        assert_eq!(lines, 1, "{node} in {taken:?}");
+    }
     // FY01 is the reference anchor: no target, nothing to take.
     for (name, line) in taken.iter().filter(|(name, _)| !name.starts_with("fy01")) {
         let (intra, dds) = counts(line);

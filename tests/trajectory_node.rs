@@ -182,6 +182,40 @@ fn uav_nodes_refuses_an_intra_process_switch_that_is_not_a_boolean() {
     );
 }
 
+/// `uav_ids` names the UAVs a composing `uav_nodes` runs: each wrong form is
+/// refused at start (exit 2) with the parameter, the value and why, before any
+/// DDS participant exists.
+#[test]
+fn uav_nodes_refuses_a_uav_list_it_cannot_run() {
+    for (params, expected) in [
+        (&["uav_ids:=[5, 7]", "uav_id:=3"][..], "both given"),
+        (&["uav_ids:=[]"], "non-empty"),
+        (&["uav_ids:=[5, 7, 5]"], "5 is listed twice"),
+        (&["uav_ids:=[5, -1]"], "-1 is not"),
+        (&["uav_ids:=5"], "integer[]"),
+        (
+            &["follower_node:uav_ids:=[5]", "trajectory_node:uav_ids:=[7]"],
+            "differs between follower_node",
+        ),
+    ] {
+        let mut args = vec!["--ros-args".to_string()];
+        for p in params {
+            args.extend(["-p".to_string(), p.to_string()]);
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
+            .args(&args)
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{params:?}: {err}");
+        assert!(
+            err.contains("uav_ids") && err.contains(expected),
+            "{params:?}: {err}"
+        );
+    }
+}
+
 /// The setpoints a stream delivers until `until_s`.
 async fn collect<S, E>(stream: &mut S, until_s: f64) -> Vec<TrajectorySetpoint>
 where

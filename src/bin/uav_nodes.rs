@@ -10,12 +10,35 @@
 //! (`src/nodes/intra.rs`): the UAV's plan does not wait for a DDS hop.
 //! `-p use_intra_process_comms:=false` leaves the trajectory node on the DDS
 //! copy alone.
+//!
+//! `-p uav_ids:=[12,13,14]` (instead of `uav_id`) composes several UAVs'
+//! nodes on the one participant, each UAV's pair in the namespace `fyNN`
+//! under the one given (`-r __ns:=`, `/` by default), as the demo names them:
+//! a simulation of many UAVs on one machine then runs a few participants
+//! instead of one per UAV (RustDDS's discovery traffic grows with the square
+//! of the participants; benches/dds_notes.md). Not under DDS Security, whose
+//! participants do not deliver to themselves.
 
 use formation_keeping::config::ParamReader;
 use formation_keeping::nodes::{follower_node, intra, trajectory_node};
+use formation_keeping::params::ParamValue;
 use formation_keeping::ros::node::{shutdown_signal, NodeSetup};
 use formation_keeping::ros::security::SecurityPlan;
+use futures::StreamExt;
 use std::process::ExitCode;
+
+/// A container's options, not the nodes' parameters (as in rclcpp); given to
+/// either node (`-p trajectory_node:use_intra_process_comms:=false`).
+const INTRA: &str = "use_intra_process_comms";
+const UAV_IDS: &str = "uav_ids";
+
+/// One UAV's two nodes and the in-process link between them.
+struct Uav {
+    follower: NodeSetup,
+    trajectory: NodeSetup,
+    handing: Option<intra::TargetSender>,
+    taking: Option<intra::TargetReceiver>,
+}
 
 fn main() -> ExitCode {
     if let Err(e) = formation_keeping::ros::dds_log::install_from_env() {
@@ -23,36 +46,18 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let argv: Vec<String> = std::env::args().skip(1).collect();
-    let setup = |name: &str| NodeSetup::from_env(&argv, name);
-    let (mut follower, mut trajectory) = match (setup("follower_node"), setup("trajectory_node")) {
-        (Ok(f), Ok(t)) => (f, t),
-        (Err(e), _) | (_, Err(e)) => {
+    let mut uavs = match compose(&argv) {
+        Ok(u) => u,
+        Err(e) => {
             eprintln!("uav_nodes: {e}");
             return ExitCode::from(2);
         }
     };
-    // A container's option, not either node's parameter (as in rclcpp); given
-    // to either node (`-p trajectory_node:use_intra_process_comms:=false`),
-    // false wins.
-    const INTRA: &str = "use_intra_process_comms";
-    let switch = |params| ParamReader::new(params).boolean(INTRA, true);
-    let intra_process = match (
-        switch(&follower.args.params),
-        switch(&trajectory.args.params),
-    ) {
-        (Ok(f), Ok(t)) => f && t,
-        (Err(e), _) | (_, Err(e)) => {
-            eprintln!("uav_nodes: {e}");
-            return ExitCode::from(2);
-        }
+    let Some(first) = uavs.first() else {
+        eprintln!("uav_nodes: no UAV to run");
+        return ExitCode::from(2);
     };
-    follower.args.params.remove(INTRA);
-    trajectory.args.params.remove(INTRA);
-    let (handing, taking) = match intra_process.then(intra::target_link) {
-        Some((tx, rx)) => (Some(tx), Some(rx)),
-        None => (None, None),
-    };
-    let context = match follower.create_context() {
+    let context = match first.follower.create_context() {
         Ok((c, notes)) => {
             for w in notes.warnings {
                 eprintln!("uav_nodes: {w}");
@@ -64,17 +69,20 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    // A secured RustDDS 0.15.1 participant never delivers its own writers'
-    // samples to its own readers (tests/security.rs
-    // `a_secured_participant_hears_others_but_not_itself`). The trajectory
-    // node's only topic from its own follower is the target: with the target
-    // handed over in the process, the nodes share one participant, secured or
-    // not; secured without it, each node gets a participant of its own
-    // (`run_composed` creates it).
-    if intra_process || !matches!(follower.security, SecurityPlan::Enclave { .. }) {
-        trajectory.context = Some(context.clone());
+    for uav in &mut uavs {
+        // A secured RustDDS 0.15.1 participant never delivers its own writers'
+        // samples to its own readers (tests/security.rs
+        // `a_secured_participant_hears_others_but_not_itself`). The trajectory
+        // node's only topic from its own follower is the target: with the
+        // target handed over in the process, the nodes share one participant,
+        // secured or not; secured without it, each node gets a participant of
+        // its own (`run_composed` creates it).
+        if uav.taking.is_some() || !matches!(uav.follower.security, SecurityPlan::Enclave { .. }) {
+            uav.trajectory.context = Some(context.clone());
+        }
+        uav.follower.context = Some(context.clone());
     }
-    follower.context = Some(context);
+    drop(context);
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -86,7 +94,7 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let outcome = runtime.block_on(async {
+    let outcome: Result<(), String> = runtime.block_on(async {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let stop = |rx: tokio::sync::watch::Receiver<bool>| async move {
             let mut rx = rx;
@@ -96,17 +104,113 @@ fn main() -> ExitCode {
             shutdown_signal().await;
             let _ = stop_tx.send(true);
         });
+        let mut nodes = futures::stream::FuturesUnordered::new();
+        for uav in uavs {
+            nodes.push(tokio::spawn(follower_node::run_composed(
+                uav.follower,
+                stop(stop_rx.clone()),
+                uav.handing,
+            )));
+            nodes.push(tokio::spawn(trajectory_node::run_composed(
+                uav.trajectory,
+                stop(stop_rx.clone()),
+                uav.taking,
+            )));
+        }
         // The first node that cannot start stops the process.
-        tokio::try_join!(
-            follower_node::run_composed(follower, stop(stop_rx.clone()), handing),
-            trajectory_node::run_composed(trajectory, stop(stop_rx), taking),
-        )
+        while let Some(ended) = nodes.next().await {
+            match ended {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(e.to_string()),
+                Err(e) => return Err(format!("a node's task ended abnormally: {e}")),
+            }
+        }
+        Ok(())
     });
     match outcome {
-        Ok(((), ())) => ExitCode::SUCCESS,
+        Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("uav_nodes: {e}");
             ExitCode::from(2)
         }
     }
+}
+
+/// Reads the command line into the UAVs to run: the one `uav_id` names, or
+/// one per `uav_ids` entry.
+fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
+    let setup = |name: &str| NodeSetup::from_env(argv, name).map_err(|e| e.to_string());
+    let (mut follower, mut trajectory) = (setup("follower_node")?, setup("trajectory_node")?);
+    let intra_switch = |params| ParamReader::new(params).boolean(INTRA, true);
+    // False wins.
+    let intra_process = intra_switch(&follower.args.params).map_err(|e| e.to_string())?
+        && intra_switch(&trajectory.args.params).map_err(|e| e.to_string())?;
+    let ids = |params| ParamReader::new(params).uav_ids();
+    let follower_ids = ids(&follower.args.params).map_err(|e| e.to_string())?;
+    let trajectory_ids = ids(&trajectory.args.params).map_err(|e| e.to_string())?;
+    for s in [&mut follower, &mut trajectory] {
+        s.args.params.remove(INTRA);
+        s.args.params.remove(UAV_IDS);
+    }
+    let link = || match intra_process.then(intra::target_link) {
+        Some((tx, rx)) => (Some(tx), Some(rx)),
+        None => (None, None),
+    };
+    let ids = match (follower_ids, trajectory_ids) {
+        (None, None) => {
+            let (handing, taking) = link();
+            return Ok(vec![Uav {
+                follower,
+                trajectory,
+                handing,
+                taking,
+            }]);
+        }
+        (Some(f), Some(t)) if f == t => f,
+        (f, t) => {
+            return Err(format!(
+                "parameter '{UAV_IDS}' differs between follower_node ({f:?}) and \
+                 trajectory_node ({t:?}): give it to both nodes alike"
+            ))
+        }
+    };
+    if follower.args.params.contains_key("uav_id") || trajectory.args.params.contains_key("uav_id")
+    {
+        return Err(format!(
+            "parameters 'uav_id' and '{UAV_IDS}' are both given: '{UAV_IDS}' names every \
+             UAV this process runs"
+        ));
+    }
+    if ids.len() > 1 && matches!(follower.security, SecurityPlan::Enclave { .. }) {
+        return Err(format!(
+            "parameter '{UAV_IDS}' = {ids:?} composes {} UAVs on one participant, but a \
+             secured RustDDS participant never delivers its own samples to its own readers \
+             and pooled followers read each other: under DDS Security run one uav_nodes \
+             per UAV",
+            ids.len()
+        ));
+    }
+    let mut uavs = Vec::with_capacity(ids.len());
+    for id in ids {
+        let mut pair = (setup("follower_node")?, setup("trajectory_node")?);
+        for s in [&mut pair.0, &mut pair.1] {
+            s.args.params.remove(INTRA);
+            s.args.params.remove(UAV_IDS);
+            s.args
+                .params
+                .insert("uav_id".into(), ParamValue::Integer(i64::from(id)));
+            s.args.namespace = match s.args.namespace.as_str() {
+                "/" => format!("/fy{id:02}"),
+                base => format!("{base}/fy{id:02}"),
+            };
+        }
+        let (handing, taking) = link();
+        uavs.push(Uav {
+            follower: pair.0,
+            trajectory: pair.1,
+            handing,
+            taking,
+        });
+    }
+    Ok(uavs)
 }
