@@ -234,3 +234,67 @@ fn composed_nodes_hand_the_target_over_in_the_process_unless_told_not_to() {
         assert!(err.contains(expected), "{switch:?}: {err}");
     }
 }
+
+/// Test idea: a node whose start never finishes (RustDDS 0.15's deadlock while
+/// creating endpoints under a discovery burst, stood in for by a start stalled
+/// with the test hook) exits with status 1 and a FATAL line naming it once its
+/// start timeout has passed, for a supervisor to start it again, instead of
+/// hanging deaf to SIGTERM; a node that starts in time runs on past it.
+#[test]
+fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
+    if !netns::enter("a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on") {
+        return;
+    }
+    let mut procs = Procs::new("start_timeout");
+    // The node that starts gets 3 s, so that a slow machine does not fail it.
+    let env = |stall: bool| {
+        let mut v = vec![("ROS_DOMAIN_ID", "26")];
+        if stall {
+            v.push(("FORMATION_KEEPING_START_TIMEOUT_S", "1"));
+            v.push(("FORMATION_KEEPING_TEST_STALL_START_S", "60"));
+        } else {
+            v.push(("FORMATION_KEEPING_START_TIMEOUT_S", "3"));
+        }
+        v
+    };
+    let spawned = std::time::Instant::now();
+    let follower = env!("CARGO_BIN_EXE_follower_node");
+    let stalled = procs.spawn(
+        "fy03 follower",
+        follower,
+        &uav_args(3, &["pooled:=false"]),
+        &env(true),
+    );
+    let healthy = procs.spawn(
+        "fy04 follower",
+        follower,
+        &uav_args(4, &["pooled:=false"]),
+        &env(false),
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(status) = procs.get_mut(stalled).child.try_wait().unwrap() {
+            break Some(status);
+        }
+        if std::time::Instant::now() > deadline {
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let log = procs.log(stalled);
+    assert_eq!(status.and_then(|s| s.code()), Some(1), "{log}");
+    assert!(
+        log.contains("[FATAL] [/fy03/follower_node]: did not finish starting within 1 s"),
+        "{log}"
+    );
+    // Well past its own 3 s: started, and still running.
+    std::thread::sleep(Duration::from_secs(5).saturating_sub(spawned.elapsed()));
+    assert!(
+        procs.get_mut(healthy).child.try_wait().unwrap().is_none(),
+        "{}",
+        procs.log(healthy)
+    );
+    assert!(procs.log(healthy).contains("following as FY04"));
+    let ended = procs.stop_one(healthy, STOP_GRACE);
+    assert!(ended.success(), "{}", procs.log(healthy));
+}

@@ -120,12 +120,56 @@ pub struct RosNode {
     log_level: LogLevel,
     /// Secured participant: pad samples (see `crate::ros::aligned`).
     pad_samples: bool,
+    /// Armed from [`RosNode::start`] until [`RosNode::spin`]: a node that
+    /// cannot finish starting exits instead of hanging.
+    start_deadline: Option<ExitDeadline>,
+}
+
+/// How long a node may take from [`RosNode::start`] to [`RosNode::spin`]
+/// (creating its DDS node, endpoints and services) unless
+/// `FORMATION_KEEPING_START_TIMEOUT_S` says otherwise. RustDDS 0.15.1 can
+/// deadlock a participant while endpoints are created under a discovery burst
+/// (its discovery thread blocks on a full notification channel while holding
+/// the discovery database's read lock, and the event loop that would drain
+/// the channel waits for that lock behind a writer: docs/reliability.md). The
+/// node's threads then never return, and it would neither run nor answer
+/// SIGTERM. So it exits, status 1, for its supervisor (`ros2 launch`'s
+/// `respawn`) to start it again.
+pub const START_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// [`START_TIMEOUT`], or `FORMATION_KEEPING_START_TIMEOUT_S` (seconds, > 0).
+fn start_timeout() -> Duration {
+    std::env::var("FORMATION_KEEPING_START_TIMEOUT_S")
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s > 0.0 && *s < 1e9)
+        .map_or(START_TIMEOUT, Duration::from_secs_f64)
 }
 
 impl RosNode {
     /// Creates the context and the node, declaring `parameters` (the validated,
     /// defaulted values) so that `ros2 param list/get` shows them.
     pub fn start(setup: &NodeSetup, parameters: &ParamMap) -> Result<Self, StartError> {
+        let timeout = start_timeout();
+        let fqn = setup.args.fqn();
+        let start_deadline = ExitDeadline::arm(timeout, move || {
+            eprintln!(
+                "[FATAL] [{fqn}]: did not finish starting within {} s (DDS endpoint \
+                 creation never returned: RustDDS 0.15 can deadlock under a discovery \
+                 burst); exiting with status 1 for a supervisor to start it again",
+                timeout.as_secs_f64()
+            );
+            std::process::exit(1);
+        });
+        // Test hook: stall the start this long (tests/node_loop.rs proves the
+        // deadline above with it).
+        if let Some(stall) = std::env::var("FORMATION_KEEPING_TEST_STALL_START_S")
+            .ok()
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .filter(|s| s.is_finite() && *s > 0.0 && *s < 1e6)
+        {
+            std::thread::sleep(Duration::from_secs_f64(stall));
+        }
         let (context, ContextNotes { warnings, .. }) = match &setup.context {
             Some(shared) => (shared.clone(), ContextNotes::default()),
             None => setup.create_context()?,
@@ -154,6 +198,7 @@ impl RosNode {
             args: setup.args.clone(),
             log_level: setup.args.log_level.unwrap_or(LogLevel::Info),
             pad_samples: matches!(setup.security, SecurityPlan::Enclave { .. }),
+            start_deadline: Some(start_deadline),
         };
         for w in warnings {
             me.log(LogLevel::Warn, &w);
@@ -266,6 +311,8 @@ impl RosNode {
             message: format!("{e:?}"),
         })?;
         tokio::spawn(spinner.spin());
+        // Started: every endpoint and service exists.
+        self.start_deadline = None;
         Ok(())
     }
 }
