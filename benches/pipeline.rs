@@ -124,7 +124,16 @@ struct Proc {
     /// if later), and its CPU seconds then: CPU is counted over that window.
     window_s: f64,
     cpu_at_window_s: f64,
+    /// Its arguments and log watch, to start it again as `ros2 launch`'s
+    /// `respawn` would, when it exits by itself (a node that could not finish
+    /// starting exits with status 1: `START_TIMEOUT` in src/ros/node.rs).
+    args: Vec<String>,
+    watch: Option<Watch>,
+    restarts: u32,
 }
+
+/// What [`watch_log`] reads from a process's log, and for which UAV.
+type Watch = (Option<u16>, Vec<(&'static str, LogTimes)>);
 
 /// Debug-log figures: (uav, round) -> milliseconds.
 type LogTimes = Arc<Mutex<BTreeMap<(u16, u32), f64>>>;
@@ -132,7 +141,9 @@ type LogTimes = Arc<Mutex<BTreeMap<(u16, u32), f64>>>;
 /// Reads "round R: ... <marker> ... in X ms" lines of a node's stderr, for
 /// `uav`, or (`None`: a process of several UAVs) the UAV of the line's node,
 /// `[/fyNN/...]`.
-fn watch_log(child: &mut Child, uav: Option<u16>, watched: Vec<(&'static str, LogTimes)>) {
+fn watch_log(p: &mut Proc, uav: Option<u16>, watched: Vec<(&'static str, LogTimes)>) {
+    p.watch = Some((uav, watched.clone()));
+    let child = &mut p.child;
     let Some(stderr) = child.stderr.take() else {
         return;
     };
@@ -243,6 +254,8 @@ struct Report {
     /// Per UAV, the measured rounds it was asked (sent bearings) and did not
     /// answer with a target.
     unanswered: BTreeMap<u16, Vec<u32>>,
+    /// Processes started again after exiting by themselves.
+    restarts: u32,
     /// Per node kind: (CPU %, RSS MiB) of each process.
     usage: BTreeMap<Kind, Vec<(f64, f64)>>,
 }
@@ -295,7 +308,22 @@ fn run(
             Kind::Trajectory => env!("CARGO_BIN_EXE_trajectory_node"),
             Kind::Composed | Kind::ClusterComposed => env!("CARGO_BIN_EXE_uav_nodes"),
         };
-        let child = Command::new(exe)
+        // `--trajectory-wrap "chrt -f 10"`: run the trajectory nodes under a
+        // command (a scheduling priority, as a flight computer would give the
+        // setpoint stream).
+        let wrap: Vec<String> = args_value("--trajectory-wrap")
+            .filter(|_| kind == Kind::Trajectory)
+            .map(|w| w.split_whitespace().map(str::to_owned).collect())
+            .unwrap_or_default();
+        let mut command = match wrap.split_first() {
+            Some((program, rest)) => {
+                let mut c = Command::new(program);
+                c.args(rest).arg(exe);
+                c
+            }
+            None => Command::new(exe),
+        };
+        let child = command
             .args(&args)
             .env("ROS_DOMAIN_ID", DOMAIN.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -308,6 +336,9 @@ fn run(
             child,
             window_s: now_s(),
             cpu_at_window_s: 0.0,
+            args,
+            watch: None,
+            restarts: 0,
         }
     };
     // Table A1's cluster per cluster: FY00/FY01 anchors, FY02..FY09 fly; cluster
@@ -367,7 +398,7 @@ fn run(
             .into();
             let mut u = spawn(Kind::ClusterComposed, common(&own));
             watch_log(
-                &mut u.child,
+                &mut u,
                 None,
                 vec![("answered", compute.clone()), ("planned", planning.clone())],
             );
@@ -402,7 +433,7 @@ fn run(
                 ])),
             );
             watch_log(
-                &mut u.child,
+                &mut u,
                 Some(id),
                 vec![("answered", compute.clone()), ("planned", planning.clone())],
             );
@@ -410,10 +441,10 @@ fn run(
             continue;
         }
         let mut f = spawn(Kind::Follower, common(&own(&follower_args)));
-        watch_log(&mut f.child, Some(id), vec![("answered", compute.clone())]);
+        watch_log(&mut f, Some(id), vec![("answered", compute.clone())]);
         procs.push(f);
         let mut t = spawn(Kind::Trajectory, common(&own(&["-p", &rate])));
-        watch_log(&mut t.child, Some(id), vec![("planned", planning.clone())]);
+        watch_log(&mut t, Some(id), vec![("planned", planning.clone())]);
         procs.push(t);
     }
     let leader_args = common(&["-p".into(), format!("round_period_s:={ROUND_PERIOD_S}")]);
@@ -529,8 +560,15 @@ fn run(
         let mut counts: BTreeMap<u16, (usize, f64, f64)> = BTreeMap::new();
         let mut answered_rounds: BTreeMap<u32, (usize, usize)> = BTreeMap::new();
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(duration_s);
+        let mut check = tokio::time::interval(Duration::from_secs(1));
         loop {
-            let next = tokio::time::timeout_at(deadline, inputs.next()).await;
+            let next = tokio::select! {
+                _ = check.tick() => {
+                    respawn_exited(&mut procs, &spawn);
+                    continue;
+                }
+                next = tokio::time::timeout_at(deadline, inputs.next()) => next,
+            };
             let Ok(Some(input)) = next else { break };
             let at = now_s();
             match input {
@@ -576,6 +614,7 @@ fn run(
         ..Report::default()
     };
     let end_s = now_s();
+    report.restarts = procs.iter().map(|p| p.restarts).sum();
     for p in &procs {
         if let Some((cpu_s, rss)) = cpu_and_rss(p.child.id()) {
             report.usage.entry(p.kind).or_default().push((
@@ -646,6 +685,29 @@ fn run(
         .map(|(n, a, b)| (*n as f64 - 1.0) / (b - a))
         .collect();
     report
+}
+
+/// Starts again every process that exited by itself (at most 3 times each).
+fn respawn_exited(procs: &mut [Proc], spawn: &dyn Fn(Kind, Vec<String>) -> Proc) {
+    for p in procs.iter_mut() {
+        let Ok(Some(status)) = p.child.try_wait() else {
+            continue;
+        };
+        if p.restarts >= 3 {
+            continue;
+        }
+        eprintln!(
+            "{} (pid {}) exited by itself ({status}): starting it again",
+            p.kind.name(),
+            p.child.id()
+        );
+        let mut again = spawn(p.kind, p.args.clone());
+        if let Some((uav, watched)) = p.watch.clone() {
+            watch_log(&mut again, uav, watched);
+        }
+        again.restarts = p.restarts + 1;
+        *p = again;
+    }
 }
 
 fn line(name: &str, v: &[f64]) -> String {
@@ -728,6 +790,15 @@ fn markdown(r: &Report) -> String {
         r.answered,
         r.asked
     );
+    if r.restarts > 0 {
+        let _ = writeln!(
+            s,
+            "Processes that exited by themselves (a node that could not finish starting \
+             within its start timeout) and were started again, as `ros2 launch`'s `respawn` \
+             does: {}.\n",
+            r.restarts
+        );
+    }
     if !r.unanswered.is_empty() {
         let list: Vec<String> = r
             .unanswered
