@@ -4,7 +4,7 @@
 # SciPy in a venv under the target directory and times the same fixes with
 # it, then renders the report (benches/report.py).
 #
-#   bash benches/run.sh                 # everything, about ten minutes
+#   bash benches/run.sh                 # everything, about fifteen minutes
 #   SKIP_DDS=1 bash benches/run.sh      # the library benches only
 #   CARGO_TARGET_DIR=/elsewhere bash benches/run.sh
 #
@@ -63,7 +63,7 @@ fi
 if [ "${SKIP_DDS:-0}" != 1 ]; then
     # Over DDS, separate processes in a private network namespace (needs root
     # for unshare), then the demo's scale; SKIP_DDS=1 keeps the last figures.
-    echo "== DDS end to end (benches/pipeline.rs), about four minutes"
+    echo "== DDS end to end (benches/pipeline.rs), about eight minutes"
     cargo bench --locked --bench pipeline -- --out "$TARGET/benchmarks_dds.md"
     echo "== demo scale"
     bash benches/demo_scale.sh "$TARGET/release/formation" > "$TARGET/demo_scale.md"
