@@ -184,35 +184,67 @@ fn uav_nodes_refuses_an_intra_process_switch_that_is_not_a_boolean() {
 
 /// `uav_ids` names the UAVs a composing `uav_nodes` runs: each wrong form is
 /// refused at start (exit 2) with the parameter, the value and why, before any
-/// DDS participant exists.
+/// DDS participant exists: a namespace above the UAVs' (their topics are
+/// absolute), and a UAV whose own parameters are wrong (FY05's section of a
+/// parameter file, which must match `/fy05/follower_node` as it would for a
+/// node of its own, gives it a negative trajectory duration).
 #[test]
 fn uav_nodes_refuses_a_uav_list_it_cannot_run() {
-    for (params, expected) in [
-        (&["uav_ids:=[5, 7]", "uav_id:=3"][..], "both given"),
-        (&["uav_ids:=[]"], "non-empty"),
-        (&["uav_ids:=[5, 7, 5]"], "5 is listed twice"),
-        (&["uav_ids:=[5, -1]"], "-1 is not"),
-        (&["uav_ids:=5"], "integer[]"),
+    let file = std::env::temp_dir().join(format!("uav_ids_{}.yaml", std::process::id()));
+    std::fs::write(
+        &file,
+        "/fy05/follower_node:\n  ros__parameters:\n    trajectory_duration_s: -1.0\n",
+    )
+    .unwrap();
+    let file = file.display().to_string();
+    for (args, expected) in [
         (
-            &["follower_node:uav_ids:=[5]", "trajectory_node:uav_ids:=[7]"],
+            &["-p", "uav_ids:=[5, 7]", "-p", "uav_id:=3"][..],
+            "both given",
+        ),
+        (&["-p", "uav_ids:=[]"], "non-empty"),
+        (&["-p", "uav_ids:=[5, 7, 5]"], "5 is listed twice"),
+        (&["-p", "uav_ids:=[5, -1]"], "-1 is not"),
+        (&["-p", "uav_ids:=5"], "integer[]"),
+        (
+            &[
+                "-p",
+                "follower_node:uav_ids:=[5]",
+                "-p",
+                "trajectory_node:uav_ids:=[7]",
+            ],
             "differs between follower_node",
         ),
+        (
+            &["-p", "uav_ids:=[5]", "-r", "__ns:=/sim"],
+            "namespace '/sim'",
+        ),
+        (&["-p", "uav_ids:=[7, 5]", "--params-file", &file], "FY05: "),
     ] {
-        let mut args = vec!["--ros-args".to_string()];
-        for p in params {
-            args.extend(["-p".to_string(), p.to_string()]);
-        }
-        let out = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
-            .args(&args)
+        let mut argv = vec!["--ros-args".to_string()];
+        argv.extend(args.iter().map(|a| a.to_string()));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
+            .args(&argv)
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .output()
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
             .unwrap();
+        // Were it not refused, it would run: stop it after a while and fail.
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        while child.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = child.kill();
+        let out = child.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{params:?}: {err}");
-        assert!(
-            err.contains("uav_ids") && err.contains(expected),
-            "{params:?}: {err}"
-        );
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(expected), "{args:?}: {err}");
+        if !expected.starts_with("FY05") {
+            assert!(err.contains("uav_ids"), "{args:?}: {err}");
+        } else {
+            assert!(err.contains("trajectory_duration_s"), "{args:?}: {err}");
+        }
     }
 }
 

@@ -11,18 +11,18 @@
 //! `-p use_intra_process_comms:=false` leaves the trajectory node on the DDS
 //! copy alone.
 //!
-//! `-p uav_ids:=[12,13,14]` (instead of `uav_id`) composes several UAVs'
-//! nodes on the one participant, each UAV's pair in the namespace `fyNN`
-//! under the one given (`-r __ns:=`, `/` by default), as the demo names them:
+//! `-p uav_ids:=[12,13,14]` (instead of `uav_id`, and without `__ns`) composes
+//! several UAVs' nodes on the one participant, each UAV's pair in the
+//! namespace `/fyNN`, as the demo names them:
 //! a simulation of many UAVs on one machine then runs a few participants
 //! instead of one per UAV (RustDDS's discovery traffic grows with the square
-//! of the participants; benches/dds_notes.md). Not under DDS Security, whose
-//! participants do not deliver to themselves.
+//! of the participants; benches/dds_notes.md). Not for more than one UAV
+//! under DDS Security, whose participants do not deliver to themselves.
 
 use formation_keeping::config::ParamReader;
 use formation_keeping::nodes::{follower_node, intra, trajectory_node};
 use formation_keeping::params::ParamValue;
-use formation_keeping::ros::node::{shutdown_signal, NodeSetup};
+use formation_keeping::ros::node::{shutdown_signal, ExitDeadline, NodeSetup, SHUTDOWN_GRACE};
 use formation_keeping::ros::security::SecurityPlan;
 use futures::StreamExt;
 use std::process::ExitCode;
@@ -131,6 +131,10 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("uav_nodes: {e}");
+            // The other nodes are still up: dropping the runtime tears their
+            // participant down, which can hang joining RustDDS's threads.
+            let _deadline = ExitDeadline::arm(SHUTDOWN_GRACE, || std::process::exit(2));
+            drop(runtime);
             ExitCode::from(2)
         }
     }
@@ -190,20 +194,49 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
             ids.len()
         ));
     }
+    // The cluster's topics are absolute (`/fyNN/...`, `/formation/...`): a
+    // namespace above the UAVs' would leave them talking to no one.
+    for s in [&follower, &trajectory] {
+        if s.args.namespace != "/" {
+            return Err(format!(
+                "parameter '{UAV_IDS}' puts each UAV's nodes in /fyNN, but {} was given \
+                 the namespace '{}': drop the __ns remapping (or run one uav_nodes per \
+                 UAV with uav_id)",
+                s.args.node_name, s.args.namespace
+            ));
+        }
+    }
     let mut uavs = Vec::with_capacity(ids.len());
     for id in ids {
-        let mut pair = (setup("follower_node")?, setup("trajectory_node")?);
+        // Parsed again with the UAV's namespace as the first rule (the first
+        // `__ns` rule wins), so that parameter files match the nodes' real
+        // names (`/fy05/follower_node:`, `/fy05/**:`), as for one UAV.
+        let mut own = argv.to_vec();
+        let rule = ["-r".to_string(), format!("__ns:=/fy{id:02}")];
+        match own.iter().position(|a| a == "--ros-args") {
+            Some(i) => {
+                own.splice(i + 1..i + 1, rule);
+            }
+            None => {
+                own.push("--ros-args".into());
+                own.extend(rule);
+            }
+        }
+        let own_setup = |name: &str| NodeSetup::from_env(&own, name).map_err(|e| e.to_string());
+        let mut pair = (own_setup("follower_node")?, own_setup("trajectory_node")?);
         for s in [&mut pair.0, &mut pair.1] {
             s.args.params.remove(INTRA);
             s.args.params.remove(UAV_IDS);
             s.args
                 .params
                 .insert("uav_id".into(), ParamValue::Integer(i64::from(id)));
-            s.args.namespace = match s.args.namespace.as_str() {
-                "/" => format!("/fy{id:02}"),
-                base => format!("{base}/fy{id:02}"),
-            };
         }
+        // Every UAV's parameters are checked before any participant exists:
+        // a process of several UAVs refuses at start (exit 2) as one of one does.
+        follower_node::follower_from_params(&pair.0.args.params)
+            .map_err(|e| format!("FY{id:02}: {e}"))?;
+        trajectory_node::TrajectoryParams::from_params(&pair.1.args.params)
+            .map_err(|e| format!("FY{id:02}: {e}"))?;
         let (handing, taking) = link();
         uavs.push(Uav {
             follower: pair.0,
