@@ -148,8 +148,11 @@ fn watch_log(p: &mut Proc, uav: Option<u16>, watched: Vec<(&'static str, LogTime
         return;
     };
     // FORMATION_KEEPING_BENCH_LOGS=DIR keeps every node process's log there.
+    static LOGS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let mut keep = std::env::var_os("FORMATION_KEEPING_BENCH_LOGS").and_then(|dir| {
-        std::fs::File::create(std::path::Path::new(&dir).join(format!("{}.log", child.id()))).ok()
+        let n = LOGS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let name = format!("{n:04}-{:?}-{}.log", p.kind, child.id());
+        std::fs::File::create(std::path::Path::new(&dir).join(name)).ok()
     });
     std::thread::spawn(move || {
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
@@ -310,7 +313,8 @@ fn run(
         };
         // `--trajectory-wrap "chrt -f 10"`: run the trajectory nodes under a
         // command (a scheduling priority, as a flight computer would give the
-        // setpoint stream).
+        // setpoint stream). One process per node only: composed trajectory
+        // nodes share their process with the followers.
         let wrap: Vec<String> = args_value("--trajectory-wrap")
             .filter(|_| kind == Kind::Trajectory)
             .map(|w| w.split_whitespace().map(str::to_owned).collect())

@@ -239,21 +239,24 @@ fn composed_nodes_hand_the_target_over_in_the_process_unless_told_not_to() {
 /// creating endpoints under a discovery burst, stood in for by a start stalled
 /// with the test hook) exits with status 1 and a FATAL line naming it once its
 /// start timeout has passed, for a supervisor to start it again, instead of
-/// hanging deaf to SIGTERM; a node that starts in time runs on past it.
+/// hanging; a node that starts in time runs on past it; and a process whose
+/// nodes are stuck starting on every tokio worker (two UAVs' nodes in one
+/// `uav_nodes`) still stops on SIGTERM, by its shutdown deadline, because the
+/// signal is awaited on a thread of its own.
 #[test]
 fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
     if !netns::enter("a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on") {
         return;
     }
     let mut procs = Procs::new("start_timeout");
-    // The node that starts gets 3 s, so that a slow machine does not fail it.
+    // The node that starts gets 10 s, so that a slow machine does not fail it.
     let env = |stall: bool| {
         let mut v = vec![("ROS_DOMAIN_ID", "26")];
         if stall {
             v.push(("FORMATION_KEEPING_START_TIMEOUT_S", "1"));
             v.push(("FORMATION_KEEPING_TEST_STALL_START_S", "60"));
         } else {
-            v.push(("FORMATION_KEEPING_START_TIMEOUT_S", "3"));
+            v.push(("FORMATION_KEEPING_START_TIMEOUT_S", "10"));
         }
         v
     };
@@ -287,8 +290,8 @@ fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
         log.contains("[FATAL] [/fy03/follower_node]: did not finish starting within 1 s"),
         "{log}"
     );
-    // Well past its own 3 s: started, and still running.
-    std::thread::sleep(Duration::from_secs(5).saturating_sub(spawned.elapsed()));
+    // Well past its own 10 s: started, and still running.
+    std::thread::sleep(Duration::from_secs(12).saturating_sub(spawned.elapsed()));
     assert!(
         procs.get_mut(healthy).child.try_wait().unwrap().is_none(),
         "{}",
@@ -297,4 +300,25 @@ fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
     assert!(procs.log(healthy).contains("following as FY04"));
     let ended = procs.stop_one(healthy, STOP_GRACE);
     assert!(ended.success(), "{}", procs.log(healthy));
+
+    let stuck = procs.spawn(
+        "fy03+fy04 uav_nodes",
+        env!("CARGO_BIN_EXE_uav_nodes"),
+        &[
+            "--ros-args".to_string(),
+            "-p".into(),
+            "uav_ids:=[3, 4]".into(),
+            "-p".into(),
+            "pooled:=false".into(),
+        ],
+        &[
+            ("ROS_DOMAIN_ID", "26"),
+            ("FORMATION_KEEPING_TEST_STALL_START_S", "60"),
+        ],
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    let ended = procs.stop_one(stuck, Duration::from_secs(15));
+    let log = procs.log(stuck);
+    assert!(ended.success(), "{ended:?}: {log}");
+    assert!(log.contains("shutdown did not finish"), "{log}");
 }

@@ -137,13 +137,23 @@ pub struct RosNode {
 /// `respawn`) to start it again.
 pub const START_TIMEOUT: Duration = Duration::from_secs(60);
 
-/// [`START_TIMEOUT`], or `FORMATION_KEEPING_START_TIMEOUT_S` (seconds, > 0).
+/// [`START_TIMEOUT`], or `FORMATION_KEEPING_START_TIMEOUT_S` (seconds, > 0;
+/// another value is reported and [`START_TIMEOUT`] used).
 fn start_timeout() -> Duration {
-    std::env::var("FORMATION_KEEPING_START_TIMEOUT_S")
-        .ok()
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .filter(|s| s.is_finite() && *s > 0.0 && *s < 1e9)
-        .map_or(START_TIMEOUT, Duration::from_secs_f64)
+    const VAR: &str = "FORMATION_KEEPING_START_TIMEOUT_S";
+    let Ok(text) = std::env::var(VAR) else {
+        return START_TIMEOUT;
+    };
+    match text.trim().parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 && s < 1e9 => Duration::from_secs_f64(s),
+        _ => {
+            eprintln!(
+                "{VAR}={text:?} is not a number of seconds in (0, 1e9); using {} s",
+                START_TIMEOUT.as_secs_f64()
+            );
+            START_TIMEOUT
+        }
+    }
 }
 
 impl RosNode {
@@ -154,15 +164,15 @@ impl RosNode {
         let fqn = setup.args.fqn();
         let start_deadline = ExitDeadline::arm(timeout, move || {
             eprintln!(
-                "[FATAL] [{fqn}]: did not finish starting within {} s (DDS endpoint \
-                 creation never returned: RustDDS 0.15 can deadlock under a discovery \
-                 burst); exiting with status 1 for a supervisor to start it again",
+                "[FATAL] [{fqn}]: did not finish starting within {} s (its DDS \
+                 endpoints were still being created: RustDDS 0.15 can deadlock there \
+                 under a discovery burst); exiting with status 1, to be started again",
                 timeout.as_secs_f64()
             );
             std::process::exit(1);
         });
-        // Test hook: stall the start this long (tests/node_loop.rs proves the
-        // deadline above with it).
+        // Test hook, never set in use: stall the start this long
+        // (tests/follower_node.rs proves the deadline above with it).
         if let Some(stall) = std::env::var("FORMATION_KEEPING_TEST_STALL_START_S")
             .ok()
             .and_then(|v| v.trim().parse::<f64>().ok())
@@ -411,7 +421,7 @@ impl ExitDeadline {
                 }
             });
         if let Err(e) = spawned {
-            eprintln!("cannot start the shutdown deadline thread: {e}");
+            eprintln!("cannot start a deadline thread: {e}");
         }
         ExitDeadline { _disarm: tx }
     }
@@ -423,18 +433,63 @@ static SHUTDOWN_DEADLINE: std::sync::OnceLock<ExitDeadline> = std::sync::OnceLoc
 /// Resolves when the process is asked to stop: Ctrl-C (SIGINT) or SIGTERM.
 /// From then on the process has [`SHUTDOWN_GRACE`] to exit by itself before
 /// it is exited.
+///
+/// The signals are awaited on a thread and runtime of their own, not on the
+/// nodes' runtime: a node stuck inside RustDDS (the start deadlock, see
+/// [`START_TIMEOUT`]) blocks the tokio workers that would otherwise handle
+/// the signal, and the process would then ignore SIGTERM.
 pub async fn shutdown_signal() {
-    wait_for_signal().await;
-    SHUTDOWN_DEADLINE.get_or_init(|| {
-        ExitDeadline::arm(SHUTDOWN_GRACE, || {
-            eprintln!(
-                "shutdown did not finish within {} s of the stop signal \
-                 (DDS threads still joining); exiting now",
-                SHUTDOWN_GRACE.as_secs_f64()
-            );
-            std::process::exit(0);
+    let mut stopped = signal_watch();
+    if stopped.wait_for(|v| *v).await.is_err() {
+        // The signal thread could not start (reported); never stop on it.
+        std::future::pending::<()>().await;
+    }
+}
+
+/// The receiver of the one signal thread, started on first use.
+fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
+    static WATCH: std::sync::OnceLock<tokio::sync::watch::Receiver<bool>> =
+        std::sync::OnceLock::new();
+    WATCH
+        .get_or_init(|| {
+            let (tx, rx) = tokio::sync::watch::channel(false);
+            let spawned = std::thread::Builder::new()
+                .name("signals".into())
+                .spawn(move || {
+                    let runtime = match tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()
+                    {
+                        Ok(r) => r,
+                        Err(e) => {
+                            eprintln!("cannot start the signal thread's runtime: {e}");
+                            return;
+                        }
+                    };
+                    runtime.block_on(wait_for_signal());
+                    SHUTDOWN_DEADLINE.get_or_init(|| {
+                        ExitDeadline::arm(SHUTDOWN_GRACE, || {
+                            eprintln!(
+                                "shutdown did not finish within {} s of the stop signal \
+                                 (DDS threads still joining, or a node stuck inside DDS); \
+                                 exiting now",
+                                SHUTDOWN_GRACE.as_secs_f64()
+                            );
+                            std::process::exit(0);
+                        })
+                    });
+                    let _ = tx.send(true);
+                    // Keep the sender (and so the watch) alive.
+                    loop {
+                        std::thread::park();
+                    }
+                });
+            if let Err(e) = spawned {
+                eprintln!("cannot start the signal thread: {e}");
+            }
+            rx
         })
-    });
+        .clone()
 }
 
 async fn wait_for_signal() {
