@@ -443,30 +443,22 @@ fn a_follower_ignores_bearings_and_assignments_from_intruders() {
 #[test]
 fn a_secured_uav_nodes_refuses_several_uavs_on_one_participant() {
     let ks = keystore("several", 33);
-    let mut out = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
-        .args([
-            "--ros-args",
-            "-p",
-            "uav_ids:=[5, 7]",
-            "--enclave",
-            "/formation/uav",
-        ])
-        .env("ROS_SECURITY_ENABLE", "true")
-        .env("ROS_SECURITY_STRATEGY", "Enforce")
-        .env("ROS_SECURITY_KEYSTORE", &ks)
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env_remove("ROS_SECURITY_ENCLAVE_OVERRIDE")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Were it not refused, it would run: stop it after a while and fail.
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    while out.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let _ = out.kill();
-    let out = out.wait_with_output().unwrap();
+    let out = procs::output_refused_within(
+        Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
+            .args([
+                "--ros-args",
+                "-p",
+                "uav_ids:=[5, 7]",
+                "--enclave",
+                "/formation/uav",
+            ])
+            .env("ROS_SECURITY_ENABLE", "true")
+            .env("ROS_SECURITY_STRATEGY", "Enforce")
+            .env("ROS_SECURITY_KEYSTORE", &ks)
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env_remove("ROS_SECURITY_ENCLAVE_OVERRIDE"),
+        Duration::from_secs(20),
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(

@@ -223,20 +223,12 @@ fn uav_nodes_refuses_a_uav_list_it_cannot_run() {
     ] {
         let mut argv = vec!["--ros-args".to_string()];
         argv.extend(args.iter().map(|a| a.to_string()));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
-            .args(&argv)
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        // Were it not refused, it would run: stop it after a while and fail.
-        let deadline = std::time::Instant::now() + Duration::from_secs(20);
-        while child.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        let _ = child.kill();
-        let out = child.wait_with_output().unwrap();
+        let out = procs::output_refused_within(
+            Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
+                .args(&argv)
+                .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+            Duration::from_secs(20),
+        );
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(expected), "{args:?}: {err}");

@@ -143,8 +143,7 @@ fn main() -> ExitCode {
 /// Reads the command line into the UAVs to run: the one `uav_id` names, or
 /// one per `uav_ids` entry.
 fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
-    let setup = |name: &str| NodeSetup::from_env(argv, name).map_err(|e| e.to_string());
-    let (mut follower, mut trajectory) = (setup("follower_node")?, setup("trajectory_node")?);
+    let (mut follower, mut trajectory) = pair(argv)?;
     let intra_switch = |params| ParamReader::new(params).boolean(INTRA, true);
     // False wins.
     let intra_process = intra_switch(&follower.args.params).map_err(|e| e.to_string())?
@@ -222,8 +221,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
                 own.extend(rule);
             }
         }
-        let own_setup = |name: &str| NodeSetup::from_env(&own, name).map_err(|e| e.to_string());
-        let mut pair = (own_setup("follower_node")?, own_setup("trajectory_node")?);
+        let mut pair = pair(&own)?;
         for s in [&mut pair.0, &mut pair.1] {
             s.args.params.remove(INTRA);
             s.args.params.remove(UAV_IDS);
@@ -246,4 +244,10 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
         });
     }
     Ok(uavs)
+}
+
+/// The follower's and the trajectory node's setups from one command line.
+fn pair(argv: &[String]) -> Result<(NodeSetup, NodeSetup), String> {
+    let setup = |name: &str| NodeSetup::from_env(argv, name).map_err(|e| e.to_string());
+    Ok((setup("follower_node")?, setup("trajectory_node")?))
 }

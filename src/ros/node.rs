@@ -141,19 +141,27 @@ pub const START_TIMEOUT: Duration = Duration::from_secs(60);
 /// another value is reported and [`START_TIMEOUT`] used).
 fn start_timeout() -> Duration {
     const VAR: &str = "FORMATION_KEEPING_START_TIMEOUT_S";
-    let Ok(text) = std::env::var(VAR) else {
-        return START_TIMEOUT;
-    };
-    match text.trim().parse::<f64>() {
-        Ok(s) if s.is_finite() && s > 0.0 && s < 1e9 => Duration::from_secs_f64(s),
-        _ => {
+    match env_seconds(VAR) {
+        None => START_TIMEOUT,
+        Some(Ok(timeout)) => timeout,
+        Some(Err(text)) => {
             eprintln!(
-                "{VAR}={text:?} is not a number of seconds in (0, 1e9); using {} s",
+                "{VAR}={text:?} is not a number of seconds in (0, 1e6); using {} s",
                 START_TIMEOUT.as_secs_f64()
             );
             START_TIMEOUT
         }
     }
+}
+
+/// An environment variable read as seconds in (0, 1e6): `None` when unset,
+/// `Err` with its text when it is something else.
+fn env_seconds(var: &str) -> Option<Result<Duration, String>> {
+    let text = std::env::var(var).ok()?;
+    Some(match text.trim().parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 && s < 1e6 => Ok(Duration::from_secs_f64(s)),
+        _ => Err(text),
+    })
 }
 
 impl RosNode {
@@ -173,12 +181,8 @@ impl RosNode {
         });
         // Test hook, never set in use: stall the start this long
         // (tests/follower_node.rs proves the deadline above with it).
-        if let Some(stall) = std::env::var("FORMATION_KEEPING_TEST_STALL_START_S")
-            .ok()
-            .and_then(|v| v.trim().parse::<f64>().ok())
-            .filter(|s| s.is_finite() && *s > 0.0 && *s < 1e6)
-        {
-            std::thread::sleep(Duration::from_secs_f64(stall));
+        if let Some(Ok(stall)) = env_seconds("FORMATION_KEEPING_TEST_STALL_START_S") {
+            std::thread::sleep(stall);
         }
         let (context, ContextNotes { warnings, .. }) = match &setup.context {
             Some(shared) => (shared.clone(), ContextNotes::default()),

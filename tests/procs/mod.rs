@@ -14,6 +14,23 @@ use std::time::{Duration, Instant};
 /// How long a node may take to exit after SIGTERM.
 pub const STOP_GRACE: Duration = Duration::from_secs(20);
 
+/// Runs `command` (stdout discarded, stderr captured) for a node that should
+/// refuse to start; one that runs instead is killed after `limit`, so that
+/// the test fails on its exit status rather than hanging.
+pub fn output_refused_within(command: &mut Command, limit: Duration) -> std::process::Output {
+    let mut child = command
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + limit;
+    while child.try_wait().unwrap().is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = child.kill();
+    child.wait_with_output().unwrap()
+}
+
 /// A UAV node's command line: `--ros-args -r __ns:=/fyNN -p uav_id:=N`, then
 /// `-p` for each of `params`.
 pub fn uav_args(uav: u16, params: &[&str]) -> Vec<String> {
