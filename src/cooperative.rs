@@ -30,7 +30,7 @@
 
 use crate::assignment::{assign, Assignment, AssignmentError, AssignmentProblem, RingUav};
 use crate::config::AssignmentConfig;
-use crate::geometry::{behind_centre_pairs, wrap_angle_rad, Cluster, UavId};
+use crate::geometry::{atan2_fast, behind_centre_pairs, wrap_angle_rad, Cluster, UavId};
 use crate::weights::{weights, Weights, WeightsError};
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use serde::Serialize;
@@ -118,7 +118,15 @@ pub struct ReceiverBearings {
 #[derive(Debug, Clone)]
 struct Group {
     receiver: usize,
-    bearings: Vec<(usize, f64)>,
+    bearings: Vec<StoredBearing>,
+}
+
+/// A bearing as the solver reads it every iteration: the transmitter's
+/// index and the bearing's unit vector `(cos, sin)`, computed once.
+#[derive(Debug, Clone, Copy)]
+struct StoredBearing {
+    transmitter: usize,
+    unit: Vector2<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -128,13 +136,6 @@ struct StoredRound {
     shift_m: Vec<Vector2<f64>>,
 }
 
-/// One linearised bearing: the (at most four) position columns it touches.
-struct Row {
-    cols: [(usize, f64); 4],
-    used: usize,
-    residual: f64,
-}
-
 /// What a solve did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SolveReport {
@@ -142,7 +143,8 @@ pub struct SolveReport {
     pub iterations: usize,
     /// Largest position step of the last iteration, metres.
     pub last_step_m: f64,
-    /// RMS of the angular residuals of the window, radians.
+    /// RMS of the angular residuals of the window, radians, where the normal
+    /// equations were last formed (within `last_step_m` of the estimate).
     pub rms_residual_rad: f64,
     /// Bearings in the window.
     pub bearings: usize,
@@ -319,13 +321,17 @@ impl ClusterEstimator {
                         message: format!("bearing from FY{tx:02} is {b}"),
                     });
                 }
-                if bearings.iter().any(|&(o, _)| o == t) {
+                if bearings.iter().any(|o: &StoredBearing| o.transmitter == t) {
                     return Err(EstimatorError::BadMeasurement {
                         receiver: rb.receiver,
                         message: format!("FY{tx:02} is listed twice"),
                     });
                 }
-                bearings.push((t, wrap_angle_rad(b)));
+                let (sin, cos) = wrap_angle_rad(b).sin_cos();
+                bearings.push(StoredBearing {
+                    transmitter: t,
+                    unit: Vector2::new(cos, sin),
+                });
             }
             // One bearing only fixes the heading: it carries no position information.
             if bearings.len() >= 2 {
@@ -368,6 +374,11 @@ impl ClusterEstimator {
                 .sum(),
         };
         let mut x = self.state_vector();
+        // The information at the last point the equations were formed, when
+        // the step from it was below the tolerance: the covariance there
+        // differs from the covariance at the final point by the order of
+        // that step over the ranges (1e-13 relative), so it is not formed again.
+        let mut converged = None;
         for it in 1..=self.config.max_iterations {
             let (h, g, rss) = self.normal_equations(&x, self.weight());
             // Prior: 1/2 x' L x - eta' x.
@@ -387,18 +398,27 @@ impl ClusterEstimator {
                 0.0
             };
             if max_step <= 1e-13 * scale {
+                converged = Some(chol);
                 break;
             }
         }
         self.set_state(&x);
-        let (h, _, rss) = self.normal_equations(&x, self.weight());
-        report.rms_residual_rad = if report.bearings > 0 {
-            (rss / report.bearings as f64).sqrt()
-        } else {
-            0.0
+        let chol = match converged {
+            Some(chol) => chol,
+            None => {
+                // Not converged: the information and residual at the last point.
+                let (h, _, rss) = self.normal_equations(&x, self.weight());
+                report.rms_residual_rad = if report.bearings > 0 {
+                    (rss / report.bearings as f64).sqrt()
+                } else {
+                    0.0
+                };
+                (&self.prior_info + h)
+                    .cholesky()
+                    .ok_or(EstimatorError::Singular)?
+            }
         };
-        let info = &self.prior_info + h;
-        self.covariance = info.cholesky().ok_or(EstimatorError::Singular)?.inverse();
+        self.covariance = chol.inverse();
         Ok(report)
     }
 
@@ -450,75 +470,81 @@ impl ClusterEstimator {
         let mut h = DMatrix::zeros(n, n);
         let mut g = DVector::zeros(n);
         let mut rss = 0.0;
-        // Per bearing: the columns it touches and their coefficients.
-        let mut rows: Vec<Row> = Vec::new();
+        // Per group, reused: each bearing's transmitter, direction, squared
+        // length and unit vector rotated by minus the bearing; then its
+        // transmitter's unknown (if not an anchor), gradient and residual.
+        let mut directions: Vec<(usize, Vector2<f64>, f64, Vector2<f64>)> = Vec::new();
+        let mut rows: Vec<(Option<usize>, Vector2<f64>, f64)> = Vec::new();
         for round in rounds {
             for group in &round.groups {
                 let p = at(group.receiver, round);
+                directions.clear();
                 rows.clear();
-                // Heading: the circular mean of (predicted direction - bearing).
-                let (mut s, mut c) = (0.0, 0.0);
-                let mut directions = Vec::with_capacity(group.bearings.len());
-                for &(t, beta) in &group.bearings {
-                    let d = at(t, round) - p;
-                    let phi = d.y.atan2(d.x);
-                    directions.push((t, d, phi, beta));
-                    s += (phi - beta).sin();
-                    c += (phi - beta).cos();
-                }
-                let psi = s.atan2(c);
-                for &(t, d, phi, beta) in &directions {
-                    let r = wrap_angle_rad(beta - (phi - psi));
-                    rss += r * r;
+                // Heading: the circular mean of (predicted direction - bearing),
+                // summed as unit vectors e^{i(phi - beta)} = (d / |d|) e^{-i beta}
+                // (no trigonometry per bearing).
+                let mut mean = Vector2::zeros();
+                for b in &group.bearings {
+                    let d = at(b.transmitter, round) - p;
                     let d2 = d.norm_squared().max(1e-18);
-                    // d phi / d p_receiver = [dy, -dx] / d^2; d phi / d q = -that.
-                    let gr = Vector2::new(d.y, -d.x) / d2;
-                    let mut cols = [(usize::MAX, 0.0); 4];
-                    let mut used = 0;
-                    if let Some(v) = self.var[group.receiver] {
-                        cols[0] = (2 * v, gr.x);
-                        cols[1] = (2 * v + 1, gr.y);
-                        used = 2;
-                    }
-                    if let Some(v) = self.var[t] {
-                        cols[used] = (2 * v, -gr.x);
-                        cols[used + 1] = (2 * v + 1, -gr.y);
-                        used += 2;
-                    }
-                    rows.push(Row {
-                        cols,
-                        used,
-                        residual: r,
-                    });
+                    let u = d / d2.sqrt();
+                    let z = Vector2::new(
+                        u.x * b.unit.x + u.y * b.unit.y,
+                        u.y * b.unit.x - u.x * b.unit.y,
+                    );
+                    mean += z;
+                    directions.push((b.transmitter, d, d2, z));
                 }
-                // Rows of J_x (the predicted bearing is phi - psi, d/dpsi = -1), then
-                // eliminate psi: H -= B B' / C, g -= B b_psi / C with B = -w sum J_x',
-                // C = w m, b_psi = -w sum r.
-                let m = rows.len() as f64;
-                let mut bsum: Vec<f64> = Vec::with_capacity(8);
-                let mut touched: Vec<usize> = Vec::with_capacity(8);
+                if mean == Vector2::zeros() {
+                    // atan2(0, 0) = 0: no heading information, psi = 0.
+                    mean = Vector2::new(1.0, 0.0);
+                }
+                // Each bearing's row of J_x touches the receiver's columns with
+                // `a = d phi / d p_receiver = [dy, -dx] / d^2` and its
+                // transmitter's with `-a`; the predicted bearing is phi - psi.
+                let mut a_sum = Vector2::zeros();
+                let mut ar_sum = Vector2::zeros();
                 let mut rsum = 0.0;
-                for row in &rows {
-                    let r = row.residual;
+                for &(t, d, d2, z) in &directions {
+                    // r = beta - (phi - psi): minus the angle of z e^{-i psi}.
+                    let r = -atan2_fast(z.y * mean.x - z.x * mean.y, z.x * mean.x + z.y * mean.y);
+                    rss += r * r;
+                    let a = Vector2::new(d.y, -d.x) / d2;
+                    a_sum += a;
+                    ar_sum += a * r;
                     rsum += r;
-                    for &(ia, va) in &row.cols[..row.used] {
-                        g[ia] += w * va * r;
-                        for &(ib, vb) in &row.cols[..row.used] {
-                            h[(ia, ib)] += w * va * vb;
-                        }
-                        if let Some(pos) = touched.iter().position(|&c| c == ia) {
-                            bsum[pos] += va;
-                        } else {
-                            touched.push(ia);
-                            bsum.push(va);
-                        }
-                    }
+                    rows.push((self.var[t], a, r));
                 }
-                // B = -w * bsum, C = w m, b_psi = -w rsum.
-                for (i, &ci) in touched.iter().enumerate() {
-                    g[ci] -= w * bsum[i] * rsum / m;
-                    for (j, &cj) in touched.iter().enumerate() {
-                        h[(ci, cj)] -= w * bsum[i] * bsum[j] / m;
+                // Eliminating psi (d/dpsi = -1 on every row, m rows) leaves
+                // H = w (sum J'J - b b' / m) and g = w (sum J' r - b sum r / m)
+                // with b = sum J', in 2x2 blocks: receiver R, transmitters T_j.
+                let m = rows.len() as f64;
+                let recv = self.var[group.receiver];
+                let b_r = a_sum;
+                if let Some(vr) = recv {
+                    let rr = rows
+                        .iter()
+                        .fold(Matrix2::zeros(), |acc, (_, a, _)| acc + a * a.transpose())
+                        - b_r * b_r.transpose() / m;
+                    add_block(&mut h, vr, vr, &(rr * w));
+                    add_pair(&mut g, vr, &((ar_sum - b_r * (rsum / m)) * w));
+                }
+                for (j, &(tj, aj, rj)) in rows.iter().enumerate() {
+                    let Some(vj) = tj else { continue };
+                    // b's block for T_j is -a_j.
+                    add_pair(&mut g, vj, &((-aj * rj + aj * (rsum / m)) * w));
+                    if let Some(vr) = recv {
+                        let rt = (-aj * aj.transpose() + b_r * aj.transpose() / m) * w;
+                        add_block(&mut h, vr, vj, &rt);
+                        add_block(&mut h, vj, vr, &rt.transpose());
+                    }
+                    for (i, &(ti, ai, _)) in rows.iter().enumerate() {
+                        let Some(vi) = ti else { continue };
+                        let mut block = -(ai * aj.transpose()) / m;
+                        if i == j {
+                            block += aj * aj.transpose();
+                        }
+                        add_block(&mut h, vi, vj, &(block * w));
                     }
                 }
             }
@@ -580,6 +606,20 @@ impl ClusterEstimator {
     pub fn is_anchor(&self, id: UavId) -> bool {
         self.index(id).map(|k| self.is_anchor[k]).unwrap_or(false)
     }
+}
+
+/// `h[2i.., 2j..] += block`: the 2x2 block of unknowns `i` and `j`.
+#[inline]
+fn add_block(h: &mut DMatrix<f64>, i: usize, j: usize, block: &Matrix2<f64>) {
+    let mut view = h.fixed_view_mut::<2, 2>(2 * i, 2 * j);
+    view += block;
+}
+
+/// `g[2i..2i + 2] += v`.
+#[inline]
+fn add_pair(g: &mut DVector<f64>, i: usize, v: &Vector2<f64>) {
+    let mut view = g.fixed_rows_mut::<2>(2 * i);
+    view += v;
 }
 
 /// Weight of a UAV's uncertainty against its known displacement in the cooperative
@@ -814,5 +854,135 @@ impl PooledCluster {
             self.estimator.apply_motion(uav, delta)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::table_a1_positions_m;
+    use proptest::prelude::*;
+
+    /// The normal equations the plain way, as the block code's reference: per
+    /// group the dense Jacobian of the bearings in the unknown positions and
+    /// the heading (angles by `atan2`, the heading by the circular mean of
+    /// sines and cosines), the heading eliminated by its Schur complement.
+    fn reference(
+        est: &ClusterEstimator,
+        x: &DVector<f64>,
+        w: f64,
+    ) -> (DMatrix<f64>, DVector<f64>, f64, f64) {
+        let n = est.prior_vec.len();
+        let mut h = DMatrix::zeros(n, n);
+        let mut g = DVector::zeros(n);
+        let mut rss = 0.0;
+        // The gradient sums terms that cancel near a solution: its rounding
+        // is relative to the terms' sizes, sum |J|' |r| w.
+        let mut g_terms = DVector::zeros(n + 1);
+        for round in &est.rounds {
+            for group in &round.groups {
+                let at = |k: usize| est.position(x, k) - round.shift_m[k];
+                let p = at(group.receiver);
+                let m = group.bearings.len();
+                let betas: Vec<f64> = group
+                    .bearings
+                    .iter()
+                    .map(|b| b.unit.y.atan2(b.unit.x))
+                    .collect();
+                let phis: Vec<f64> = group
+                    .bearings
+                    .iter()
+                    .map(|b| {
+                        let d = at(b.transmitter) - p;
+                        d.y.atan2(d.x)
+                    })
+                    .collect();
+                let (s, c) = phis.iter().zip(&betas).fold((0.0, 0.0), |(s, c), (f, b)| {
+                    (s + (f - b).sin(), c + (f - b).cos())
+                });
+                let psi = s.atan2(c);
+                // Columns: the n position unknowns, then the heading.
+                let mut jac = DMatrix::zeros(m, n + 1);
+                let mut r = DVector::zeros(m);
+                for (row, b) in group.bearings.iter().enumerate() {
+                    let d = at(b.transmitter) - p;
+                    let a = Vector2::new(d.y, -d.x) / d.norm_squared();
+                    if let Some(v) = est.var[group.receiver] {
+                        jac[(row, 2 * v)] += a.x;
+                        jac[(row, 2 * v + 1)] += a.y;
+                    }
+                    if let Some(v) = est.var[b.transmitter] {
+                        jac[(row, 2 * v)] -= a.x;
+                        jac[(row, 2 * v + 1)] -= a.y;
+                    }
+                    jac[(row, n)] = -1.0;
+                    r[row] = wrap_angle_rad(betas[row] - (phis[row] - psi));
+                }
+                rss += r.norm_squared();
+                let full_h = jac.transpose() * &jac * w;
+                let full_g = jac.transpose() * &r * w;
+                g_terms += jac.abs().transpose() * r.abs() * w;
+                let hxx = full_h.view((0, 0), (n, n));
+                let hxp = full_h.view((0, n), (n, 1));
+                let hpp = full_h[(n, n)];
+                h += hxx - hxp * hxp.transpose() / hpp;
+                g += full_g.rows(0, n) - hxp * (full_g[n] / hpp);
+            }
+        }
+        (h, g, rss, g_terms.amax())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The block form with unit vectors equals the dense reference to
+        /// rounding, anchors and shifts included, away from the solution too.
+        #[test]
+        fn block_normal_equations_equal_the_dense_reference(
+            seed in any::<u64>(),
+            rounds in 1usize..5,
+            offset_m in 0.0f64..5.0,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let cluster = Cluster::circle(0, 0, 9, 100.0).expect("the paper's circle");
+            let truth = table_a1_positions_m();
+            let mut est = ClusterEstimator::new(
+                &cluster,
+                EstimatorConfig { bearing_stddev_rad: 1e-3, ..EstimatorConfig::default() },
+            ).expect("a valid configuration");
+            for _ in 0..rounds {
+                let transmitters: Vec<UavId> = vec![0, 1, rng.random_range(2..=9)];
+                let round: Vec<ReceiverBearings> = (2..=9u16)
+                    .filter(|id| !transmitters.contains(id))
+                    .map(|receiver| {
+                        let psi: f64 = rng.random_range(-3.0..3.0);
+                        let p = truth[usize::from(receiver)];
+                        ReceiverBearings {
+                            receiver,
+                            bearings: transmitters.iter().map(|&t| {
+                                let d = truth[usize::from(t)] - p;
+                                let noise: f64 = rng.random_range(-0.01..0.01);
+                                (t, d.y.atan2(d.x) - psi + noise)
+                            }).collect(),
+                        }
+                    })
+                    .collect();
+                est.add_round(&round).expect("a well-formed round");
+                let mover: UavId = rng.random_range(2..=9);
+                let delta = Vector2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+                est.apply_motion(mover, delta).expect("a ring member moves");
+            }
+            let mut x = est.state_vector();
+            for v in x.iter_mut() {
+                *v += rng.random_range(-offset_m..=offset_m);
+            }
+            let w = est.weight();
+            let (h, g, rss) = est.normal_equations(&x, w);
+            let (h_ref, g_ref, rss_ref, g_scale) = reference(&est, &x, w);
+            let h_scale = h_ref.amax();
+            prop_assert!((&h - &h_ref).amax() <= 1e-12 * h_scale, "H off by {}", (&h - &h_ref).amax());
+            prop_assert!((&g - &g_ref).amax() <= 1e-12 * g_scale, "g off by {}", (&g - &g_ref).amax());
+            prop_assert!((rss - rss_ref).abs() <= 1e-12 * rss_ref.max(1e-300), "rss {rss} vs {rss_ref}");
+        }
     }
 }
