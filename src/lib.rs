@@ -38,6 +38,7 @@ pub mod params;
 pub mod plot;
 pub mod ros;
 pub mod ros_args;
+mod sample_stream;
 pub mod separation;
 pub mod simulation;
 pub mod trajectory;

@@ -17,6 +17,7 @@
 
 use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
 use crate::geometry::{atan2_fast, atan_taylor, to_polar, wrap_angle_rad, Polar, ATAN_TAYLOR};
+use crate::sample_stream::{self, SampleStream};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -179,13 +180,23 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
     match &problem.source {
         SampleSource::Gaussian { covariance_m2 } => {
             let l = cholesky_psd(covariance_m2);
-            for i in range.clone() {
-                let mut rng = sample_rng(seed, i);
-                let z = Vector2::new(
-                    StandardNormal.sample(&mut rng),
-                    StandardNormal.sample(&mut rng),
-                );
-                offsets_m.push(l * z);
+            // Four samples' streams at a time (see `crate::sample_stream`): the
+            // same words as `sample_rng(seed, i)`.
+            let key = sample_stream::key_words(seed);
+            let mut i = range.start;
+            while i < range.end {
+                let lanes = (range.end - i).min(4) as usize;
+                let streams = [0, 1, 2, 3].map(|k| i.wrapping_add(k));
+                let blocks = sample_stream::first_blocks(&key, streams);
+                for (block, &stream) in blocks.iter().zip(&streams).take(lanes) {
+                    let mut rng = SampleStream::new(block, seed, stream);
+                    let z = Vector2::new(
+                        StandardNormal.sample(&mut rng),
+                        StandardNormal.sample(&mut rng),
+                    );
+                    offsets_m.push(l * z);
+                }
+                i += lanes as u64;
             }
         }
         SampleSource::Resolve(original) => {
@@ -816,6 +827,46 @@ mod tests {
 
     fn ulps(a: f64, b: f64) -> u64 {
         (a.to_bits() as i64).abs_diff(b.to_bits() as i64)
+    }
+
+    proptest! {
+        /// The Gaussian samples, drawn four streams at a time, are the samples
+        /// of one `sample_rng(seed, i)` per sample, bit for bit, for any range.
+        #[test]
+        fn gaussian_samples_are_those_of_one_stream_per_sample(
+            seed in any::<u64>(),
+            start in prop_oneof![0u64..10, (u64::MAX - 20)..(u64::MAX - 12)],
+            len in 0u64..11,
+            sxx in 0.0f64..4.0,
+            syy in 0.0f64..4.0,
+            rho in -0.99f64..0.99,
+        ) {
+            let sxy = rho * (sxx * syy).sqrt();
+            let covariance_m2 = Matrix2::new(sxx, sxy, sxy, syy);
+            let problem = TargetProblem {
+                source: SampleSource::Gaussian { covariance_m2 },
+                fix_m: Vector2::new(40.0, 90.0),
+                slot_m: Vector2::new(30.0, 95.0),
+                distance_weight: 1.0,
+                angle_weight: 1.0,
+                k1: 0.5,
+                k2: 0.5,
+                constraint_probability: 0.9,
+            };
+            let drawn = draw_samples(&problem, seed, start..start + len);
+            let l = cholesky_psd(&covariance_m2);
+            let expected: Vec<Vector2<f64>> = (start..start + len)
+                .map(|i| {
+                    let mut rng = sample_rng(seed, i);
+                    l * Vector2::new(StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng))
+                })
+                .collect();
+            prop_assert_eq!(drawn.offsets_m.len(), expected.len());
+            for (a, b) in drawn.offsets_m.iter().zip(&expected) {
+                prop_assert_eq!(a.x.to_bits(), b.x.to_bits());
+                prop_assert_eq!(a.y.to_bits(), b.y.to_bits());
+            }
+        }
     }
 
     #[test]
