@@ -1096,10 +1096,25 @@ fn main() {
         let off = run(clusters, rounds, ProcessPer::Uav, true, false);
         comparisons.push_str(&composed_markdown(&on, &off));
     }
+    let forced = match args_value("--process-per").as_deref() {
+        None => None,
+        Some("node") => Some(ProcessPer::Node),
+        Some("uav") => Some(ProcessPer::Uav),
+        Some("cluster") => Some(ProcessPer::Cluster),
+        Some(other) => {
+            eprintln!("--process-per {other}: expected node, uav or cluster");
+            std::process::exit(2);
+        }
+    };
     for clusters in list("--clusters", &[1, 10]) {
         // Two participants per UAV fit the RTPS limit of 120 per host only for
         // small formations; beyond, each UAV's nodes share one process.
-        let r = run(clusters, rounds, composition_for(clusters), true, true);
+        let composition = match forced {
+            Some(ProcessPer::Node) if needs_composition(clusters) => composition_for(clusters),
+            Some(forced) => forced,
+            None => composition_for(clusters),
+        };
+        let r = run(clusters, rounds, composition, true, true);
         let text = markdown(&r);
         print!("{text}");
         md.push_str(&text);
