@@ -16,7 +16,8 @@
 //! Runs inside a private network namespace (loopback only, its own pids), like
 //! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
 //! [--sweep 1,2,5,10,20] [--unpooled 1] [--composed 1] [--hop off] [--rounds N]
-//! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--out FILE]`
+//! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--process-per node|uav|cluster]
+//! [--out FILE]`
 //! prints the figures (with the same run unpooled, and one hop between two idle
 //! processes: the transport's floor) and
 //! writes them as Markdown (default `target/benchmarks_dds.md`).
