@@ -16,8 +16,8 @@
 //! Runs inside a private network namespace (loopback only, its own pids), like
 //! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
 //! [--sweep 1,2,5,10,20] [--unpooled 1] [--composed 1] [--hop off] [--rounds N]
-//! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--process-per node|uav|cluster]
-//! [--out FILE]`
+//! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--out FILE]
+//! [--process-per node|uav|cluster (the `--clusters` runs)]`
 //! prints the figures (with the same run unpooled, and one hop between two idle
 //! processes: the transport's floor) and
 //! writes them as Markdown (default `target/benchmarks_dds.md`).
@@ -850,6 +850,16 @@ fn needs_composition(clusters: usize) -> bool {
     2 + 2 * 8 * clusters + 2 > 120
 }
 
+/// Whether `clusters` in processes of `per` stay within RTPS's 120
+/// participants per host (fake formation, leader, the probe's two).
+fn fits_rtps(per: ProcessPer, clusters: usize) -> bool {
+    match per {
+        ProcessPer::Node => !needs_composition(clusters),
+        ProcessPer::Uav => 2 + 8 * clusters + 2 <= 120,
+        ProcessPer::Cluster => true,
+    }
+}
+
 /// One process per node while that fits; beyond, one process per cluster.
 fn composition_for(clusters: usize) -> ProcessPer {
     if needs_composition(clusters) {
@@ -1063,6 +1073,18 @@ fn main() {
     let rounds: u32 = args_value("--rounds")
         .and_then(|v| v.parse().ok())
         .unwrap_or(8);
+    // `--process-per`: the composition of the main runs (`--clusters`), checked
+    // before anything runs.
+    let forced = match args_value("--process-per").as_deref() {
+        None => None,
+        Some("node") => Some(ProcessPer::Node),
+        Some("uav") => Some(ProcessPer::Uav),
+        Some("cluster") => Some(ProcessPer::Cluster),
+        Some(other) => {
+            eprintln!("--process-per {other}: expected node, uav or cluster");
+            std::process::exit(2);
+        }
+    };
     let out = args_value("--out").unwrap_or_else(|| {
         concat!(env!("CARGO_MANIFEST_DIR"), "/target/benchmarks_dds.md").to_string()
     });
@@ -1097,21 +1119,18 @@ fn main() {
         let off = run(clusters, rounds, ProcessPer::Uav, true, false);
         comparisons.push_str(&composed_markdown(&on, &off));
     }
-    let forced = match args_value("--process-per").as_deref() {
-        None => None,
-        Some("node") => Some(ProcessPer::Node),
-        Some("uav") => Some(ProcessPer::Uav),
-        Some("cluster") => Some(ProcessPer::Cluster),
-        Some(other) => {
-            eprintln!("--process-per {other}: expected node, uav or cluster");
-            std::process::exit(2);
-        }
-    };
     for clusters in list("--clusters", &[1, 10]) {
         // Two participants per UAV fit the RTPS limit of 120 per host only for
-        // small formations; beyond, each UAV's nodes share one process.
+        // small formations; beyond, each cluster's nodes share one process.
         let composition = match forced {
-            Some(ProcessPer::Node) if needs_composition(clusters) => composition_for(clusters),
+            Some(asked) if !fits_rtps(asked, clusters) => {
+                eprintln!(
+                    "{clusters} clusters as {} need more participants than RTPS allows: \
+                     one process per cluster instead",
+                    asked.describe()
+                );
+                composition_for(clusters)
+            }
             Some(forced) => forced,
             None => composition_for(clusters),
         };

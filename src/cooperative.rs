@@ -951,8 +951,18 @@ mod tests {
                 EstimatorConfig { bearing_stddev_rad: 1e-3, ..EstimatorConfig::default() },
             ).expect("a valid configuration");
             for _ in 0..rounds {
-                let transmitters: Vec<UavId> = vec![0, 1, rng.random_range(2..=9)];
-                let round: Vec<ReceiverBearings> = (2..=9u16)
+                // Any 2 to 5 transmitters, anchors or not, and every other
+                // member (anchors too) a receiver: groups with several
+                // non-anchor transmitters and with anchor receivers.
+                let mut transmitters: Vec<UavId> = Vec::new();
+                let count = rng.random_range(2..=5);
+                while transmitters.len() < count {
+                    let t: UavId = rng.random_range(0..=9);
+                    if !transmitters.contains(&t) {
+                        transmitters.push(t);
+                    }
+                }
+                let round: Vec<ReceiverBearings> = (0..=9u16)
                     .filter(|id| !transmitters.contains(id))
                     .map(|receiver| {
                         let psi: f64 = rng.random_range(-3.0..3.0);

@@ -6,9 +6,10 @@
 //! always two 64-bit words, but `ChaCha12Rng` computes four 64-byte blocks
 //! (32 words of 64 bits) when it is first asked. Here the first block of four
 //! streams is computed at once, one stream per lane of a 4 x 32-bit vector,
-//! and a sample reads its 8 words from it; a sample that needs more (a
-//! ziggurat rejection chain past 8 words, about one in a million) goes on
-//! from word 16 of a real `ChaCha12Rng`. The words are the same, bit for bit,
+//! and a sample reads its 16 words from it; a request the block cannot
+//! serve (a ziggurat rejection chain past 8 64-bit words, about one in a
+//! million, or any `fill_bytes`) goes on from the same word of a real
+//! `ChaCha12Rng`. The words are the same, bit for bit,
 //! as `ChaCha12Rng` gives for the stream (a test checks it against
 //! `rand_chacha`).
 
@@ -149,7 +150,9 @@ impl RngCore for SampleStream<'_> {
     }
 
     fn fill_bytes(&mut self, dst: &mut [u8]) {
-        self.rest().fill_bytes(dst)
+        if !dst.is_empty() {
+            self.rest().fill_bytes(dst)
+        }
     }
 }
 
