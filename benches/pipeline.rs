@@ -843,21 +843,26 @@ fn markdown(r: &Report) -> String {
     s
 }
 
-/// Whether one process per node would exceed the RTPS participant limit (120
-/// per domain and host; the probe is one more).
-/// Fake formation and leader, two per flying UAV, the probe's two.
-fn needs_composition(clusters: usize) -> bool {
-    2 + 2 * 8 * clusters + 2 > 120
+/// DDS participants of `clusters` in processes of `per`: the fake formation,
+/// the leader and the probe's two, plus the flying UAVs' (8 per cluster).
+fn participants(per: ProcessPer, clusters: usize) -> usize {
+    4 + clusters
+        * match per {
+            ProcessPer::Node => 2 * 8,
+            ProcessPer::Uav => 8,
+            ProcessPer::Cluster => 1,
+        }
 }
 
-/// Whether `clusters` in processes of `per` stay within RTPS's 120
-/// participants per host (fake formation, leader, the probe's two).
+/// Whether `clusters` in processes of `per` stay within the RTPS limit of 120
+/// participants per domain and host.
 fn fits_rtps(per: ProcessPer, clusters: usize) -> bool {
-    match per {
-        ProcessPer::Node => !needs_composition(clusters),
-        ProcessPer::Uav => 2 + 8 * clusters + 2 <= 120,
-        ProcessPer::Cluster => true,
-    }
+    participants(per, clusters) <= 120
+}
+
+/// Whether one process per node would exceed the RTPS participant limit.
+fn needs_composition(clusters: usize) -> bool {
+    !fits_rtps(ProcessPer::Node, clusters)
 }
 
 /// One process per node while that fits; beyond, one process per cluster.

@@ -392,11 +392,7 @@ impl ClusterEstimator {
                 .fold(0.0, f64::max);
             report.iterations = it;
             report.last_step_m = max_step;
-            report.rms_residual_rad = if report.bearings > 0 {
-                (rss / report.bearings as f64).sqrt()
-            } else {
-                0.0
-            };
+            report.rms_residual_rad = rms_rad(rss, report.bearings);
             if max_step <= 1e-13 * scale {
                 converged = Some(chol);
                 break;
@@ -408,11 +404,7 @@ impl ClusterEstimator {
             None => {
                 // Not converged: the information and residual at the last point.
                 let (h, _, rss) = self.normal_equations(&x, self.weight());
-                report.rms_residual_rad = if report.bearings > 0 {
-                    (rss / report.bearings as f64).sqrt()
-                } else {
-                    0.0
-                };
+                report.rms_residual_rad = rms_rad(rss, report.bearings);
                 (&self.prior_info + h)
                     .cholesky()
                     .ok_or(EstimatorError::Singular)?
@@ -503,6 +495,7 @@ impl ClusterEstimator {
                 // `a = d phi / d p_receiver = [dy, -dx] / d^2` and its
                 // transmitter's with `-a`; the predicted bearing is phi - psi.
                 let mut a_sum = Vector2::zeros();
+                let mut aa_sum = Matrix2::zeros();
                 let mut ar_sum = Vector2::zeros();
                 let mut rsum = 0.0;
                 for &(t, d, d2, z) in &directions {
@@ -511,6 +504,7 @@ impl ClusterEstimator {
                     rss += r * r;
                     let a = Vector2::new(d.y, -d.x) / d2;
                     a_sum += a;
+                    aa_sum += a * a.transpose();
                     ar_sum += a * r;
                     rsum += r;
                     rows.push((self.var[t], a, r));
@@ -522,10 +516,7 @@ impl ClusterEstimator {
                 let recv = self.var[group.receiver];
                 let b_r = a_sum;
                 if let Some(vr) = recv {
-                    let rr = rows
-                        .iter()
-                        .fold(Matrix2::zeros(), |acc, (_, a, _)| acc + a * a.transpose())
-                        - b_r * b_r.transpose() / m;
+                    let rr = aa_sum - b_r * b_r.transpose() / m;
                     add_block(&mut h, vr, vr, &(rr * w));
                     add_pair(&mut g, vr, &((ar_sum - b_r * (rsum / m)) * w));
                 }
@@ -605,6 +596,15 @@ impl ClusterEstimator {
     /// True for the two anchors.
     pub fn is_anchor(&self, id: UavId) -> bool {
         self.index(id).map(|k| self.is_anchor[k]).unwrap_or(false)
+    }
+}
+
+/// RMS of `bearings` residuals whose squares sum to `rss` (0 for none).
+fn rms_rad(rss: f64, bearings: usize) -> f64 {
+    if bearings > 0 {
+        (rss / bearings as f64).sqrt()
+    } else {
+        0.0
     }
 }
 

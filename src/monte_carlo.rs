@@ -17,10 +17,8 @@
 
 use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
 use crate::geometry::{atan2_fast, atan_taylor, to_polar, wrap_angle_rad, Polar, ATAN_TAYLOR};
-use crate::sample_stream::{self, SampleStream};
+use crate::sample_stream::{self, sample_rng, SampleStream};
 use nalgebra::{Matrix2, Vector2};
-use rand::SeedableRng;
-use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -306,14 +304,6 @@ fn predicted_sign(request: &FixRequest, at: Vector2<f64>, a: Source, b: Source) 
         }
         _ => 1.0,
     }
-}
-
-/// Sample `i` of `seed`: its own ChaCha stream, so that samples can be drawn in
-/// any split and in any order.
-fn sample_rng(seed: u64, i: u64) -> ChaCha12Rng {
-    let mut rng = ChaCha12Rng::seed_from_u64(seed);
-    rng.set_stream(i);
-    rng
 }
 
 /// Draws `samples` samples of `seed` and chooses the target.

@@ -23,6 +23,14 @@ const BLOCK_WORDS: usize = 16;
 /// ChaCha12: six double rounds.
 const DOUBLE_ROUNDS: usize = 6;
 
+/// Sample `i` of `seed`: its own ChaCha stream, so that samples can be drawn in
+/// any split and in any order.
+pub(crate) fn sample_rng(seed: u64, i: u64) -> ChaCha12Rng {
+    let mut rng = ChaCha12Rng::seed_from_u64(seed);
+    rng.set_stream(i);
+    rng
+}
+
 /// The key of `ChaCha12Rng::seed_from_u64(seed)`, as eight little-endian words.
 pub(crate) fn key_words(seed: u64) -> [u32; 8] {
     let bytes = ChaCha12Rng::seed_from_u64(seed).get_seed();
@@ -120,8 +128,7 @@ impl<'a> SampleStream<'a> {
     fn rest(&mut self) -> &mut ChaCha12Rng {
         let (seed, stream, pos) = (self.seed, self.stream, self.pos);
         self.rest.get_or_insert_with(|| {
-            let mut rng = ChaCha12Rng::seed_from_u64(seed);
-            rng.set_stream(stream);
+            let mut rng = sample_rng(seed, stream);
             rng.set_word_pos(pos as u128);
             rng
         })
