@@ -20,3 +20,10 @@ float64 objective
 # values per transmitter in transmitter_ids order (empty: not known), so that
 # receivers weight their transmitters by how well the formation knows them.
 float64[] transmitter_covariances
+# The targets this leader heard from the cluster's members since its previous
+# assignment, in the order they arrived, each of an earlier round than this one
+# (its move, target - start, was flown after that round's bearings). Pooled
+# followers learn the other members' moves from here instead of each reading
+# every member's target topic: one message a round for the cluster rather than
+# n(n-1) deliveries in the round's burst. Anchors never appear.
+EndpointTarget[] member_targets

@@ -594,6 +594,11 @@ pub struct LeaderAssignment {
     /// Row-major 2x2 covariance of each transmitter's believed position, m^2, four
     /// values per transmitter (empty: not known).
     pub transmitter_covariances: Vec<f64>,
+    /// The targets the leader heard from the cluster's members since its
+    /// previous assignment, in arrival order: each a move flown after the
+    /// bearings of its (earlier) round. Pooled followers learn the other
+    /// members' moves from here.
+    pub member_targets: Vec<EndpointTarget>,
 }
 
 /// `formation_keeping/PositionFix`: a bearing-only position fix.
@@ -703,6 +708,7 @@ fields: [
     "angle_weight": "float64",
     "objective": "float64",
     "transmitter_covariances": "float64[]",
+    "member_targets": "EndpointTarget[]",
 ]);
 impl_wire_type!(PositionFix, PACKAGE, "PositionFix",
 fields: [
@@ -1218,7 +1224,10 @@ impl LeaderAssignment {
     /// is a transmitter of the round, an empty or too long transmitter list,
     /// a plan listing its own receiver, a transmitter not in
     /// `transmitter_ids`, a transmitter listed twice, and a first
-    /// transmitter other than the centre UAV `transmitter_ids[0]`.
+    /// transmitter other than the centre UAV `transmitter_ids[0]`; more
+    /// member targets than `limits.max_plans`, an invalid one (as
+    /// [`EndpointTarget::validate`]), one of this round or later, and two of
+    /// one UAV and round.
     pub fn validate_with(&self, limits: &Limits) -> Result<(), WireError> {
         self.header.validate_at("header")?;
         let Some(&centre) = self.transmitter_ids.first() else {
@@ -1336,7 +1345,37 @@ impl LeaderAssignment {
         }
         check_unique(self.plans.iter().map(|p| p.receiver_id), false, |p| {
             format!("plans[{p}].receiver_id")
-        })
+        })?;
+        check_max_len(
+            self.member_targets.len(),
+            limits.max_plans,
+            "member_targets",
+        )?;
+        for (i, t) in self.member_targets.iter().enumerate() {
+            let field = format!("member_targets[{i}]");
+            t.validate_at(&field)?;
+            if t.round >= self.round {
+                return Err(WireError::Invalid {
+                    field: format!("{field}.round"),
+                    value: t.round.to_string(),
+                    reason: format!(
+                        "a relayed target answers an earlier round than this one ({})",
+                        self.round
+                    ),
+                });
+            }
+        }
+        let mut seen: HashMap<(UavId, u32), usize> = HashMap::new();
+        for (i, t) in self.member_targets.iter().enumerate() {
+            if let Some(first) = seen.insert((t.uav_id, t.round), i) {
+                return Err(WireError::Duplicate {
+                    field: format!("member_targets[{i}]"),
+                    value: format!("FY{:02} round {}", t.uav_id, t.round),
+                    first: format!("member_targets[{first}]"),
+                });
+            }
+        }
+        Ok(())
     }
 }
 
@@ -1396,25 +1435,31 @@ impl EndpointTarget {
     /// or negative `expected_cost`; a `constraint_probability` that is
     /// non-finite or outside `[0, 1]`; `samples == 0`.
     pub fn validate(&self) -> Result<(), WireError> {
-        self.header.validate_at("header")?;
-        check_uav_id(self.uav_id, || "uav_id".to_owned())?;
-        check_point(&self.start, "start")?;
-        check_point(&self.target, "target")?;
-        self.arrival_time.validate_at("arrival_time")?;
-        check_non_negative(self.expected_cost, "expected_cost")?;
+        self.validate_at("")
+    }
+
+    /// [`Self::validate`], naming fields under `prefix` (a relayed target).
+    fn validate_at(&self, prefix: &str) -> Result<(), WireError> {
+        self.header.validate_at(&join(prefix, "header"))?;
+        check_uav_id(self.uav_id, || join(prefix, "uav_id"))?;
+        check_point(&self.start, &join(prefix, "start"))?;
+        check_point(&self.target, &join(prefix, "target"))?;
+        self.arrival_time
+            .validate_at(&join(prefix, "arrival_time"))?;
+        check_non_negative(self.expected_cost, &join(prefix, "expected_cost"))?;
         check_finite(self.constraint_probability, || {
-            "constraint_probability".to_owned()
+            join(prefix, "constraint_probability")
         })?;
         if !(0.0..=1.0).contains(&self.constraint_probability) {
             return Err(WireError::OutOfRange {
-                field: "constraint_probability".to_owned(),
+                field: join(prefix, "constraint_probability"),
                 value: self.constraint_probability.to_string(),
                 expected: "[0, 1]".to_owned(),
             });
         }
         if self.samples == 0 {
             return Err(WireError::OutOfRange {
-                field: "samples".to_owned(),
+                field: join(prefix, "samples"),
                 value: "0".to_owned(),
                 expected: ">= 1".to_owned(),
             });

@@ -340,6 +340,30 @@ fn an_independent_dds_peer_reads_every_message_type_we_publish() {
             0.0,
             2.5,
         ],
+        // Nested structs in a sequence: a string of odd length before the
+        // u16, and a Time after the Points.
+        member_targets: vec![
+            EndpointTarget {
+                header: header(1_700_000_100, 7, "fy05/é"),
+                uav_id: 5,
+                round: 4_000_000_000,
+                start: Point::new(-1.5, 2.25, 0.0),
+                target: Point::new(1.0 / 3.0, -2.0 / 3.0, 0.0),
+                arrival_time: Time {
+                    sec: 1_700_000_101,
+                    nanosec: 5,
+                },
+                expected_cost: 0.125,
+                constraint_probability: 0.5,
+                samples: 1000,
+            },
+            EndpointTarget {
+                uav_id: 8,
+                round: 3_999_999_999,
+                samples: 1,
+                ..EndpointTarget::default()
+            },
+        ],
     };
     let bearings = BearingMeasurement {
         header: header(-2, 300_000_000, "fy03/α"),

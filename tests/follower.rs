@@ -436,3 +436,114 @@ fn a_restarted_follower_takes_earlier_rounds_targets_as_history() {
     // Moves of the rounds it pools are taken.
     assert_eq!(f.on_target(&moved(4, 42)), Ok(()));
 }
+
+/// As `bearings_of`, with the receiver `moved_m` away from its Table A1 position.
+fn bearings_moved(receiver: u16, round: u32, moved_m: (f64, f64)) -> BearingMeasurement {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let me =
+        table_a1_positions_m()[receiver as usize] + nalgebra::Vector2::new(moved_m.0, moved_m.1);
+    let mut m = bearings_of(receiver, round);
+    for b in &mut m.bearings {
+        let d = c.slot(b.transmitter_id).unwrap().position_m - me;
+        b.bearing = (d.y.atan2(d.x) - 0.3)
+            .sin()
+            .atan2((d.y.atan2(d.x) - 0.3).cos());
+    }
+    m
+}
+
+fn member_target(
+    uav: u16,
+    round: u32,
+    moved_m: (f64, f64),
+) -> formation_keeping::wire::EndpointTarget {
+    formation_keeping::wire::EndpointTarget {
+        uav_id: uav,
+        round,
+        samples: 1,
+        start: Point::new(10.0, 20.0, 0.0),
+        target: Point::new(10.0 + moved_m.0, 20.0 + moved_m.1, 0.0),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn pooled_followers_take_the_other_members_moves_from_the_assignment() {
+    // FY04 flies (6, -3) m after round 1; round 2 measures it there.
+    let moved = (6.0, -3.0);
+    let run = |relayed: bool, direct: bool| {
+        let mut f = pooled(10.0);
+        f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+        assert!(f.on_bearings(bearings_of(3, 1), 0.0).is_err());
+        let first = f.on_bearings(bearings_of(4, 1), 0.0).unwrap().unwrap();
+        if direct {
+            f.on_target(&member_target(4, 1, moved)).unwrap();
+        }
+        let mut a = pooled_assignment(2);
+        if relayed {
+            // FY03's own target comes back too: its own move is already taken,
+            // and this one (a kilometre) would show if it were applied again.
+            a.member_targets = vec![
+                member_target(4, 1, moved),
+                member_target(3, 1, (1000.0, 0.0)),
+            ];
+            assert_eq!(first.target.unwrap().round, 1);
+        }
+        assert_eq!(f.on_assignment(a, 1.0), Ok(None));
+        assert!(f.on_bearings(bearings_of(3, 2), 1.0).is_err());
+        let out = f
+            .on_bearings(bearings_moved(4, 2, moved), 1.0)
+            .unwrap()
+            .expect("answered once FY04 is in");
+        assert_eq!(
+            out.fix.status,
+            PositionFix::STATUS_OK,
+            "{}",
+            out.fix.message
+        );
+        (
+            out.fix.position,
+            out.fix.covariance,
+            out.target.unwrap().target,
+        )
+    };
+    let by_relay = run(true, false);
+    assert_eq!(by_relay, run(false, true), "the relayed move is the move");
+    let unmoved = run(false, false);
+    assert_ne!(
+        by_relay.0, unmoved.0,
+        "without FY04's move its round-2 bearings contradict round 1"
+    );
+}
+
+#[test]
+fn pooled_followers_refuse_an_assignment_relaying_a_non_member_or_an_anchor() {
+    for (uav, expected) in [
+        (42u16, FollowerError::UnknownUav(42)),
+        (
+            1,
+            FollowerError::Estimator("FY01 is an anchor and does not move".into()),
+        ),
+    ] {
+        let mut f = pooled(10.0);
+        let mut a = pooled_assignment(2);
+        a.member_targets = vec![
+            member_target(4, 1, (1.0, 0.0)),
+            member_target(uav, 1, (1.0, 0.0)),
+        ];
+        assert_eq!(f.on_assignment(a, 0.0), Err(expected));
+        // Nothing was taken: the round's bearings still wait for an assignment.
+        assert_eq!(
+            f.on_bearings(bearings_of(3, 2), 0.0),
+            Err(FollowerError::NoAssignment(2))
+        );
+    }
+    // A relayed target that breaks the wire contract refuses the assignment
+    // as any invalid field does, by name.
+    let mut f = pooled(10.0);
+    let mut a = pooled_assignment(2);
+    a.member_targets = vec![member_target(4, 2, (1.0, 0.0))];
+    assert!(
+        matches!(f.on_assignment(a, 0.0), Err(FollowerError::Invalid(m)) if m.contains("member_targets[0].round")),
+    );
+}

@@ -31,8 +31,9 @@ fn run_nodes(config: &PlanConfig, rounds: u32, pooled: bool) -> Vec<FormationErr
 /// As `run_nodes`; with `cut = Some((uav, rounds))` that UAV's link is down in
 /// those rounds (as tests/partition.rs does over DDS): its follower hears
 /// nothing (the world still measures its bearings, the others pool them), its
-/// answers and setpoints reach nobody. When the link is back it hears what
-/// transient local redelivers: every member's newest target; with
+/// answers and setpoints reach nobody. When the link is back it hears the
+/// next assignment, which relays the members' moves of the round before (its
+/// `member_targets`: a follower takes no target topic); with
 /// `resend_missed`, first what the reliable writers still hold for it, as
 /// RustDDS resends after a partition (tests/partition.rs): every missed
 /// round's assignment and bearings, in order, measured back then.
@@ -51,8 +52,6 @@ fn run_nodes_with_cut(
         cut.as_ref()
             .is_some_and(|(u, r)| *u == uav && r.contains(&round))
     };
-    let mut newest_targets: BTreeMap<u16, formation_keeping::wire::EndpointTarget> =
-        BTreeMap::new();
     let noise_rad = config.simulation.bearing_noise_deg.to_radians();
     let mut leader = Leader::new(config.clone(), noise_rad, "formation").unwrap();
     let mut fake = FakeFormation::new(config, "formation").unwrap();
@@ -99,12 +98,6 @@ fn run_nodes_with_cut(
                         fake.on_fix(&out.fix);
                         let Some(t) = out.target else { continue };
                         leader.on_target(&t).unwrap();
-                        newest_targets.insert(t.uav_id, t.clone());
-                        for (&id, f) in followers.iter_mut() {
-                            if id != *uav {
-                                let _ = f.on_target(&t);
-                            }
-                        }
                         // Its arrival time is past: flown if the tracker takes it.
                         let tracker = trackers.get_mut(&t.uav_id).unwrap();
                         if tracker.on_target(&t, now).is_ok() {
@@ -113,13 +106,6 @@ fn run_nodes_with_cut(
                                 fake.on_setpoint(&sp);
                             }
                         }
-                    }
-                    // Back: transient local redelivers the newest targets.
-                    let f = followers.get_mut(uav).unwrap();
-                    // Before the assignment those far ahead of the UAV's last
-                    // round are refused (the node logs them); heard all the same.
-                    for t in newest_targets.values().filter(|t| t.uav_id != *uav) {
-                        let _ = f.on_target(t);
                     }
                 }
             }
@@ -173,14 +159,9 @@ fn run_nodes_with_cut(
             for out in outputs {
                 fake.on_fix(&out.fix);
                 let t = out.target.expect("a target");
+                // The followers learn it from the leader's next assignment
+                // (`member_targets`), as the nodes do.
                 leader.on_target(&t).unwrap();
-                newest_targets.insert(t.uav_id, t.clone());
-                for (&id, f) in followers.iter_mut() {
-                    if is_cut(id, a.round) {
-                        continue;
-                    }
-                    f.on_target(&t).unwrap();
-                }
                 let tracker = trackers.get_mut(&t.uav_id).unwrap();
                 tracker.on_target(&t, now).unwrap();
                 let arrival = t.arrival_time.as_secs_f64();
@@ -343,8 +324,56 @@ fn a_restarted_leader_goes_on_from_the_rounds_the_uavs_flew() {
         a[0].round, 9,
         "after round 7, skipping 8 (maybe published, unanswered)"
     );
-    assert_eq!(leader.next_round(101.5).unwrap()[0].round, 10);
+    // Its first assignment relays them: followers that ran through the
+    // restart still learn the moves of the last rounds. Relayed once.
+    let relayed: Vec<(u16, u32)> = a[0]
+        .member_targets
+        .iter()
+        .map(|t| (t.uav_id, t.round))
+        .collect();
+    assert_eq!(relayed, [(3, 6), (4, 7), (5, 7)]);
+    assert_eq!(a[0].validate(), Ok(()));
+    let next = leader.next_round(101.5).unwrap();
+    assert_eq!(next[0].round, 10);
+    assert!(next[0].member_targets.is_empty());
     // A leader that starts with nothing to resume numbers from 1.
     let mut fresh = Leader::new(config, 0.0, "formation").unwrap();
     assert_eq!(fresh.next_round(0.0).unwrap()[0].round, 1);
+}
+
+#[test]
+fn the_leader_relays_each_members_target_once_in_its_next_assignment() {
+    let config = config(0.0, 0);
+    let mut leader = Leader::new(config, 0.0, "formation").unwrap();
+    assert_eq!(leader.next_round(100.0).unwrap()[0].round, 1);
+    let target = |uav: u16, round: u32| formation_keeping::wire::EndpointTarget {
+        uav_id: uav,
+        round,
+        samples: 1,
+        target: formation_keeping::wire::Point::new(0.5, 0.0, 0.0),
+        ..Default::default()
+    };
+    for (uav, round) in [(5u16, 1u32), (3, 1), (5, 1)] {
+        // The second (5, 1) is DDS delivering it again.
+        leader.on_target(&target(uav, round)).unwrap();
+    }
+    // A round not planned yet, and an anchor (the reference FY01), move nothing.
+    assert!(leader.on_target(&target(4, 2)).is_err());
+    assert!(leader.on_target(&target(1, 1)).is_err());
+    let a = leader.next_round(101.5).unwrap();
+    let relayed: Vec<(u16, u32)> = a[0]
+        .member_targets
+        .iter()
+        .map(|t| (t.uav_id, t.round))
+        .collect();
+    assert_eq!(relayed, [(5, 1), (3, 1)], "in arrival order, once each");
+    assert_eq!(a[0].validate(), Ok(()));
+    // Relayed once: the round after carries only what came since.
+    leader.on_target(&target(4, 2)).unwrap();
+    let b = leader.next_round(103.0).unwrap();
+    assert_eq!(b[0].member_targets.len(), 1);
+    assert_eq!(
+        (b[0].member_targets[0].uav_id, b[0].member_targets[0].round),
+        (4, 2)
+    );
 }

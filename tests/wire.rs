@@ -521,6 +521,17 @@ impl Sample for LeaderAssignment {
             transmitter_covariances: vec![
                 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.25, 0.1, 0.1, 0.5,
             ],
+            member_targets: vec![
+                EndpointTarget {
+                    round: 6,
+                    ..EndpointTarget::sample()
+                },
+                EndpointTarget {
+                    uav_id: 5,
+                    round: 6,
+                    ..EndpointTarget::sample()
+                },
+            ],
         }
     }
 }
@@ -2976,6 +2987,57 @@ fn leader_assignment_covariances_must_be_four_per_transmitter_and_psd() {
     let mut a = LeaderAssignment::sample();
     a.transmitter_covariances.clear();
     assert!(a.validate().is_ok(), "empty means not known");
+}
+
+#[test]
+fn leader_assignment_member_targets_must_be_valid_earlier_and_once_each() {
+    assert_eq!(LeaderAssignment::sample().validate(), Ok(()));
+    // A relayed target is checked as a target, named by its place.
+    let mut a = LeaderAssignment::sample();
+    a.member_targets[1].target.y = f64::NAN;
+    rejected(a.validate(), "member_targets[1].target.y", "NaN");
+    let mut a = LeaderAssignment::sample();
+    a.member_targets[0].arrival_time.nanosec = 1_000_000_000;
+    rejected(
+        a.validate(),
+        "member_targets[0].arrival_time.nanosec",
+        "1000000000",
+    );
+    let mut a = LeaderAssignment::sample();
+    a.member_targets[1].samples = 0;
+    rejected(a.validate(), "member_targets[1].samples", "0");
+    // It answers an earlier round: one of this round (or later) is no move yet.
+    let mut a = LeaderAssignment::sample();
+    a.member_targets[1].round = a.round;
+    rejected(a.validate(), "member_targets[1].round", "7");
+    // One UAV's move of one round once.
+    let mut a = LeaderAssignment::sample();
+    a.member_targets[1].uav_id = a.member_targets[0].uav_id;
+    let e = a.validate().unwrap_err();
+    assert!(
+        matches!(&e, WireError::Duplicate { field, first, .. }
+            if field == "member_targets[1]" && first == "member_targets[0]"),
+        "{e}"
+    );
+    // The same UAV's moves of two rounds are two moves.
+    a.member_targets[1].round = 5;
+    assert_eq!(a.validate(), Ok(()));
+    // At most as many as plans.
+    let mut a = LeaderAssignment::sample();
+    a.member_targets = (0..=formation_keeping::wire::MAX_PLANS as u32)
+        .map(|r| EndpointTarget {
+            round: r % 7,
+            uav_id: 1 + (r / 7) as u16,
+            ..EndpointTarget::sample()
+        })
+        .collect();
+    assert!(
+        matches!(a.validate(), Err(WireError::TooLong { ref field, .. }) if field == "member_targets"),
+        "{:?}",
+        a.validate()
+    );
+    a.member_targets.pop();
+    assert_eq!(a.validate(), Ok(()));
 }
 
 #[test]

@@ -6,8 +6,9 @@
 //!
 //! - **pooled** (the default, the `cooperative` scheme of `formation plan`): the
 //!   UAV hears every cluster member's bearings of the round (they are broadcast on
-//!   `/fyNN/bearings`) and every member's targets (`/fyNN/target`, the displacement
-//!   each flies), and runs the same [`ClusterEstimator`] as the leader. Its fix is
+//!   `/fyNN/bearings`) and every member's move (the targets the leader heard,
+//!   relayed in its next assignment as `member_targets`: the displacement each
+//!   flew), and runs the same [`ClusterEstimator`] as the leader. Its fix is
 //!   its pooled estimate, filtered across rounds; its target is a Monte Carlo draw
 //!   from that estimate's covariance with the same seed stream as `formation plan`,
 //!   so the nodes replay the offline plan. A round is pooled when every receiver
@@ -341,9 +342,37 @@ impl Follower {
                 });
             }
         }
+        // The other members' moves the leader relays (pooled mode): checked
+        // before anything is taken, so a refused assignment changes nothing.
+        // This UAV's own move is its own to record.
+        let me = self.settings.uav_id;
+        let relayed: Vec<EndpointTarget> = if self.settings.pooled {
+            assignment
+                .member_targets
+                .iter()
+                .filter(|t| t.uav_id != me)
+                .cloned()
+                .collect()
+        } else {
+            Vec::new()
+        };
+        for t in &relayed {
+            self.check_mover(t.uav_id)?;
+        }
         self.first_round.get_or_insert(assignment.round);
         self.assignment = Some(assignment);
-        self.try_answer(now_s, false)
+        // A move the estimator cannot take (a displacement that overflows) is
+        // reported, but neither stops the others nor loses the round's answer.
+        let mut refused = None;
+        for t in &relayed {
+            if let Err(e) = self.on_target(t) {
+                refused.get_or_insert(e);
+            }
+        }
+        match (self.try_answer(now_s, false), refused) {
+            (Ok(None), Some(e)) => Err(e),
+            (answer, _) => answer,
+        }
     }
 
     /// Takes a member's bearings of a round (only this UAV's own in own mode).
@@ -412,22 +441,15 @@ impl Follower {
     }
 
     /// Takes a member's target: the displacement it flies after its bearings of
-    /// that round (pooled mode; ignored in own mode).
+    /// that round (pooled mode; ignored in own mode). The node takes them from
+    /// the assignments' `member_targets` ([`Self::on_assignment`] calls this).
     pub fn on_target(&mut self, t: &EndpointTarget) -> Result<(), FollowerError> {
         if !self.settings.pooled {
             return Ok(());
         }
         t.validate()
             .map_err(|e| FollowerError::Invalid(e.to_string()))?;
-        if self.cluster.slot(t.uav_id).is_none() {
-            return Err(FollowerError::UnknownUav(t.uav_id));
-        }
-        if self.cluster.is_anchor(t.uav_id) {
-            return Err(FollowerError::Estimator(format!(
-                "FY{:02} is an anchor and does not move",
-                t.uav_id
-            )));
-        }
+        self.check_mover(t.uav_id)?;
         self.heard_round(t.round);
         // A follower (re)started in a running formation first hears the
         // transient-local targets of rounds flown before it: history its
@@ -448,6 +470,19 @@ impl Follower {
         self.pool_mut()?
             .on_move(t.uav_id, t.round, delta)
             .map_err(|e| FollowerError::Estimator(e.to_string()))
+    }
+
+    /// A member of the cluster that can move (not an anchor).
+    fn check_mover(&self, uav: UavId) -> Result<(), FollowerError> {
+        if self.cluster.slot(uav).is_none() {
+            return Err(FollowerError::UnknownUav(uav));
+        }
+        if self.cluster.is_anchor(uav) {
+            return Err(FollowerError::Estimator(format!(
+                "FY{uav:02} is an anchor and does not move"
+            )));
+        }
+        Ok(())
     }
 
     /// Answers a waiting round once `pool_timeout_s` has passed since its first

@@ -2,8 +2,9 @@
 //!
 //! Subscribes `/formation/leaders` (`LeaderAssignment`, transient local) and
 //! `bearings` (`BearingMeasurement`), and with `pooled: true` (the default) also
-//! every other cluster member's `/fyNN/bearings` and `/fyNN/target`, to run the
-//! pooled estimator (see [`crate::nodes::follower`]); publishes
+//! every other cluster member's `/fyNN/bearings`, to run the pooled estimator
+//! with the members' moves that the assignments relay (`member_targets`; see
+//! [`crate::nodes::follower`]); publishes
 //! `/formation/fixes` (`PositionFix`, with a status for every round it answers)
 //! and `target` (`EndpointTarget`, transient local). Run it in the UAV's namespace
 //! (`-r __ns:=/fy03 -p uav_id:=3`); the formation comes from the shared
@@ -170,11 +171,11 @@ pub async fn run_composed(
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
     let leaders =
         ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::leaders(clusters))?;
-    // Its own bearings first, then (pooled) every other member's bearings and
-    // targets (the centre and the reference are anchors and never publish
-    // targets, which costs nothing).
+    // Its own bearings first, then (pooled) every other member's bearings. The
+    // members' moves come relayed in the assignments (`member_targets`), not
+    // from each member's target topic: that would be n(n-1) deliveries in every
+    // round's burst, while the moves are only needed by the next round.
     let mut shared_subs = vec![ros.subscribe::<BearingMeasurement>("bearings", &qos::BEARINGS)?];
-    let mut target_subs = Vec::new();
     if follower.is_pooled() {
         for uav in follower.cluster_ids() {
             if uav == params.uav_id {
@@ -183,8 +184,6 @@ pub async fn run_composed(
             shared_subs.push(
                 ros.subscribe::<BearingMeasurement>(&uav_topic(uav, "bearings"), &qos::BEARINGS)?,
             );
-            target_subs
-                .push(ros.subscribe::<EndpointTarget>(&uav_topic(uav, "target"), &qos::TARGET)?);
         }
     }
     let fixes = ros.publisher::<PositionFix>("/formation/fixes", &qos::FIXES)?;
@@ -204,7 +203,7 @@ pub async fn run_composed(
     );
 
     let mut leader_stream = Box::pin(leaders.async_stream());
-    let mut inputs = uav_inputs(&shared_subs, &target_subs);
+    let mut inputs = uav_inputs(&shared_subs, &[]);
     let mut tick = tokio::time::interval(Duration::from_millis(TICK_MS));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tokio::pin!(stop);

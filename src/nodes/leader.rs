@@ -15,6 +15,7 @@ use crate::cooperative::{
 use crate::geometry::{Cluster, UavId};
 use crate::wire::{
     BearingMeasurement, EndpointTarget, Header, LeaderAssignment, ListenPlan, Point, Time,
+    MAX_PLANS,
 };
 use nalgebra::{Matrix2, Vector2};
 use thiserror::Error;
@@ -60,6 +61,8 @@ struct ClusterState {
     pool: PooledCluster,
     /// Bearings of the open round.
     bearings: Vec<ReceiverBearings>,
+    /// Targets taken since the last assignment, to relay in the next one.
+    relay: Vec<EndpointTarget>,
 }
 
 /// The leader of one or more clusters.
@@ -99,6 +102,7 @@ impl Leader {
                         ClusterEstimator::new(c, ec).map_err(|e| e.to_string())?,
                     ),
                     bearings: Vec::new(),
+                    relay: Vec::new(),
                 })
             })
             .collect::<Result<Vec<_>, String>>()?;
@@ -171,11 +175,27 @@ impl Leader {
         Ok(())
     }
 
-    /// Takes a UAV's target: the displacement it flies, once per UAV and round.
+    /// Takes a UAV's target: the displacement it flies, once per UAV and round;
+    /// relayed to the cluster in the next assignment (`member_targets`).
     pub fn on_target(&mut self, t: &EndpointTarget) -> Result<(), LeaderError> {
         t.validate()
             .map_err(|e| LeaderError::Invalid(e.to_string()))?;
         let ci = self.cluster_index(t.uav_id)?;
+        if self.clusters[ci].cluster.is_anchor(t.uav_id) {
+            return Err(LeaderError::Cluster {
+                cluster_id: self.clusters[ci].cluster.cluster_id,
+                message: format!("FY{:02} is an anchor and does not move", t.uav_id),
+            });
+        }
+        // A target of a round not planned yet answers nothing (a restarted
+        // leader, at round 0, takes every round as history below).
+        if self.round > 0 && t.round > self.round {
+            return Err(LeaderError::WrongRound {
+                current: self.round,
+                got: t.round,
+            });
+        }
+        self.relay(ci, t);
         if self.round == 0 {
             // Before this leader's first round, a target is from a round another
             // (an earlier run of this) leader planned, already flown: resume the
@@ -193,6 +213,22 @@ impl Leader {
                 cluster_id: state.cluster.cluster_id,
                 message: e.to_string(),
             })
+    }
+
+    /// Keeps `t` for the cluster's next assignment: once per UAV and round
+    /// (DDS may deliver a target again), the newest [`MAX_PLANS`] at most.
+    fn relay(&mut self, ci: usize, t: &EndpointTarget) {
+        let relay = &mut self.clusters[ci].relay;
+        if relay
+            .iter()
+            .any(|r| r.uav_id == t.uav_id && r.round == t.round)
+        {
+            return;
+        }
+        if relay.len() == MAX_PLANS {
+            relay.remove(0);
+        }
+        relay.push(t.clone());
     }
 
     /// Closes the open round (pooling its bearings, then its moves) and plans the
@@ -216,7 +252,8 @@ impl Leader {
         self.round = self.round.saturating_add(1);
         let stamp = Time::from_secs_f64(now_s).unwrap_or_default();
         let mut out = Vec::with_capacity(self.clusters.len());
-        for state in &self.clusters {
+        for state in &mut self.clusters {
+            let member_targets = std::mem::take(&mut state.relay);
             let cluster_error = |message: String| LeaderError::Cluster {
                 cluster_id: state.cluster.cluster_id,
                 message,
@@ -282,6 +319,7 @@ impl Leader {
                         .collect::<Result<Vec<_>, _>>()?
                         .concat()
                 },
+                member_targets,
             });
         }
         Ok(out)

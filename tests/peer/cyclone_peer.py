@@ -270,6 +270,20 @@ class ListenPlan(IdlStruct, typename="formation_keeping::msg::dds_::ListenPlan_"
 
 @final
 @dataclass
+class EndpointTarget(IdlStruct, typename="formation_keeping::msg::dds_::EndpointTarget_"):
+    header: Header
+    uav_id: uint16
+    round: uint32
+    start: Point
+    target: Point
+    arrival_time: Time
+    expected_cost: float64
+    constraint_probability: float64
+    samples: uint32
+
+
+@final
+@dataclass
 class LeaderAssignment(IdlStruct, typename="formation_keeping::msg::dds_::LeaderAssignment_"):
     header: Header
     round: uint32
@@ -281,6 +295,7 @@ class LeaderAssignment(IdlStruct, typename="formation_keeping::msg::dds_::Leader
     angle_weight: float64
     objective: float64
     transmitter_covariances: sequence[float64]
+    member_targets: sequence[EndpointTarget]
 
 
 @final
@@ -297,20 +312,6 @@ class PositionFix(IdlStruct, typename="formation_keeping::msg::dds_::PositionFix
     gdop: float64
     transmitter_ids: sequence[uint16]
     message: str
-
-
-@final
-@dataclass
-class EndpointTarget(IdlStruct, typename="formation_keeping::msg::dds_::EndpointTarget_"):
-    header: Header
-    uav_id: uint16
-    round: uint32
-    start: Point
-    target: Point
-    arrival_time: Time
-    expected_cost: float64
-    constraint_probability: float64
-    samples: uint32
 
 
 @final
