@@ -1099,7 +1099,8 @@ fn main() {
         "## Over DDS: separate processes on loopback\n\n\
          `cargo bench --bench pipeline` (benches/pipeline.rs): release node executables, \
          one process per node, the demo's parameters (round every {ROUND_PERIOD_S} s, \
-         trajectories of 0.8 s, setpoints at {SETPOINT_RATE_HZ} Hz, 1000 Monte Carlo samples, \
+         the clusters' assignments spread over half of it (`cluster_stagger_fraction`, since \
+         session 11), trajectories of 0.8 s, setpoints at {SETPOINT_RATE_HZ} Hz, 1000 Monte Carlo samples, \
          Table A1 clusters with 0.1 deg bearing noise), inside a private network namespace. A probe \
          subscribes every bearings and target topic on one participant, and every setpoint \
          topic on a second one, as a flight controller's bridge reads only setpoints (since \

@@ -442,6 +442,7 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
     "setpoint_rate_hz",
     "frame_id",
     "round_period_s",
+    "cluster_stagger_fraction",
     "trajectory_duration_s",
     "pooled",
     "pool_timeout_s",

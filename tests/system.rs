@@ -562,3 +562,81 @@ fn a_follower_killed_and_restarted_rejoins_the_formation() {
         "the formation converged, FY03 included: {rounds:?}"
     );
 }
+
+/// Test idea: a leader of two clusters publishes cluster 1's assignment of a
+/// round `cluster_stagger_fraction / 2` of the round period after cluster
+/// 0's (stamped when it goes out), and with the fraction at 0 both at once
+/// (the same stamp). Each cluster's round is then a burst of its own.
+#[test]
+fn the_leader_spreads_the_clusters_rounds_over_the_period() {
+    if !netns::enter("the_leader_spreads_the_clusters_rounds_over_the_period") {
+        return;
+    }
+    let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml");
+    for (domain, fraction) in [(44u16, "0.6"), (45, "0.0")] {
+        let mut procs = Procs::new("leader_stagger");
+        let domain_text = domain.to_string();
+        let args: Vec<String> = [
+            "--ros-args",
+            "--params-file",
+            params,
+            "-p",
+            "formation.clusters:=2",
+            "-p",
+            "round_period_s:=1.0",
+            "-p",
+            &format!("cluster_stagger_fraction:={fraction}"),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let leader = procs.spawn(
+            "leader",
+            env!("CARGO_BIN_EXE_leader_assignment_node"),
+            &args,
+            &[("ROS_DOMAIN_ID", domain_text.as_str())],
+        );
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        let seen = runtime.block_on(async {
+            let mut peer = DdsPeer::new(domain, "tester");
+            let sub = peer.subscription::<formation_keeping::wire::LeaderAssignment>(
+                "/formation",
+                "leaders",
+                &qos::leaders(2),
+            );
+            peer.spin();
+            let mut stream = Box::pin(sub.async_stream());
+            let mut seen = Vec::new();
+            // Rounds 2 and 3 whole (round 1 may be half history by the time
+            // this reader matches).
+            while seen.iter().filter(|(r, _, _)| *r >= 2).count() < 4 {
+                match tokio::time::timeout(Duration::from_secs(15), stream.next()).await {
+                    Ok(Some(Ok((a, _)))) => {
+                        seen.push((a.round, a.cluster_id, a.header.stamp.as_secs_f64()))
+                    }
+                    other => panic!("no assignment: {other:?}"),
+                }
+            }
+            seen
+        });
+        let ended = procs.stop_one(leader, procs::STOP_GRACE);
+        assert!(ended.success(), "{}", procs.log(leader));
+        for round in [2u32, 3] {
+            let stamp = |cluster: u16| {
+                seen.iter()
+                    .find(|(r, c, _)| *r == round && *c == cluster)
+                    .map(|(_, _, s)| *s)
+                    .unwrap_or_else(|| panic!("round {round} cluster {cluster}: {seen:?}"))
+            };
+            let (first, second) = (stamp(0), stamp(1));
+            if fraction == "0.0" {
+                assert_eq!(first, second, "planned and published together: {seen:?}");
+            } else {
+                // 0.6 x 1 s / 2 clusters after the round started (its timer
+                // never fires early; cluster 0 was stamped when planned, just
+                // after the start).
+                assert!(second - first >= 0.25, "{seen:?}");
+            }
+        }
+    }
+}

@@ -1,7 +1,9 @@
 //! `leader_assignment_node`: runs the rounds of the configured formation. Every
 //! `round_period_s` it closes the open round (pooling the bearings every receiver
 //! published and the displacements of their targets) and publishes the next
-//! round's assignment on `/formation/leaders` (reliable, transient local).
+//! round's assignment on `/formation/leaders` (reliable, transient local),
+//! each cluster's in its own slot of the period (`cluster_stagger_fraction`,
+//! see [`publish_offsets_s`]).
 //!
 //! Subscribes every member's `/fyNN/bearings` and `/fyNN/target`.
 //!
@@ -38,6 +40,10 @@ use std::time::Duration;
 pub struct LeaderParams {
     /// Seconds between rounds.
     pub round_period_s: f64,
+    /// Fraction of the round period over which the clusters' assignments are
+    /// spread: cluster `k` of `n` is published `k / n` of it after the round
+    /// starts (0: all at once). See [`publish_offsets_s`].
+    pub cluster_stagger_fraction: f64,
     /// 1-sigma bearing noise the pooled estimator assumes, degrees.
     pub bearing_noise_deg: f64,
     /// RViz markers and fix poses (`None`: `viz.enabled` is false).
@@ -49,6 +55,7 @@ impl LeaderParams {
     pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
         let mut r = ParamReader::new(map);
         let round_period_s = r.double("round_period_s", 2.0, 0.05, 3600.0)?;
+        let cluster_stagger_fraction = r.double("cluster_stagger_fraction", 0.5, 0.0, 0.9)?;
         let bearing_noise_deg = r.double("bearing_noise_deg", 0.0, 0.0, 10.0)?;
         let viz_enabled = r.boolean("viz.enabled", true)?;
         let ellipse_k_sigma = r.double("viz.ellipse_k_sigma", 3.0, 0.1, 10.0)?;
@@ -56,6 +63,7 @@ impl LeaderParams {
         r.finish_sharing(PACKAGE_PARAMETERS)?;
         Ok(Self {
             round_period_s,
+            cluster_stagger_fraction,
             bearing_noise_deg,
             viz: viz_enabled.then_some(VizConfig {
                 ellipse_k_sigma,
@@ -70,6 +78,10 @@ impl LeaderParams {
         m.insert(
             "round_period_s".into(),
             ParamValue::Double(self.round_period_s),
+        );
+        m.insert(
+            "cluster_stagger_fraction".into(),
+            ParamValue::Double(self.cluster_stagger_fraction),
         );
         m.insert(
             "bearing_noise_deg".into(),
@@ -87,6 +99,21 @@ impl LeaderParams {
         );
         m
     }
+}
+
+/// When each of a round's `clusters` assignments is published, seconds after
+/// the round starts: cluster `k` at `k * fraction * period_s / clusters`.
+///
+/// Every cluster's round is a burst of work and traffic: bearings to every
+/// member, then every follower's pooled estimate and Monte Carlo target, then
+/// every trajectory. Published at once, the bursts of all clusters land on
+/// the same cores and links together and each cluster waits for all of them;
+/// spread out, each cluster's burst has them to itself, as a radio schedule
+/// that gives each cluster its own slot would. The rest of the period (at
+/// least a tenth of it) is left for the last cluster's answers.
+pub fn publish_offsets_s(clusters: usize, period_s: f64, fraction: f64) -> Vec<f64> {
+    let spacing_s = fraction * period_s / clusters.max(1) as f64;
+    (0..clusters).map(|k| k as f64 * spacing_s).collect()
 }
 
 /// The next item of `stream`, or never when there is none (a disabled input).
@@ -252,35 +279,79 @@ pub async fn run_until(
     let mut refused = 0u64;
     let mut counted_in = SampleCounts::new();
     let mut counted_out = SampleCounts::new();
+    // Assignments of the round waiting for their cluster's slot (see
+    // `publish_offsets_s`), in publishing order.
+    let mut waiting: std::collections::VecDeque<(tokio::time::Instant, LeaderAssignment)> =
+        Default::default();
+    let publish = |a: LeaderAssignment, counted_out: &mut SampleCounts| {
+        let tx: Vec<String> = a
+            .transmitter_ids
+            .iter()
+            .map(|id| format!("FY{id:02}"))
+            .collect();
+        ros.log(
+            LogLevel::Info,
+            &format!(
+                "round {} cluster {}: transmitters {}",
+                a.round,
+                a.cluster_id,
+                tx.join(" ")
+            ),
+        );
+        match leaders.publish(a) {
+            Ok(()) => counted_out.add("/formation/leaders"),
+            Err(e) => ros.log(LogLevel::Warn, &format!("assignment not published: {e:?}")),
+        }
+    };
     loop {
+        let slot = waiting.front().map(|(at, _)| *at);
         tokio::select! {
             _ = &mut stop => break,
-            _ = tick.tick() => match leader.next_round(now_s()) {
-                Ok(assignments) => {
-                    for a in &assignments {
-                        let tx: Vec<String> = a.transmitter_ids.iter().map(|id| format!("FY{id:02}")).collect();
-                        ros.log(LogLevel::Info, &format!("round {} cluster {}: transmitters {}", a.round, a.cluster_id, tx.join(" ")));
-                        match leaders.publish(a.clone()) {
-                            Ok(()) => counted_out.add("/formation/leaders"),
-                            Err(e) => ros.log(LogLevel::Warn, &format!("assignment not published: {e:?}")),
-                        }
-                    }
-                    if let Some((config, markers, poses, _)) = &viz {
-                        let stamp = assignments.first().map(|a| a.header.stamp).unwrap_or_default();
-                        let snapshot = board.snapshot(&leader, &assignments, "formation", stamp);
-                        let out = build_markers(&snapshot, config);
-                        for reason in &out.skipped {
-                            ros.log(LogLevel::Debug, &format!("marker: {reason}"));
-                        }
-                        if let Err(e) = markers.publish(out.markers) {
-                            ros.log(LogLevel::Warn, &format!("markers not published: {e:?}"));
-                        }
-                        if let Err(e) = poses.publish(build_fix_poses(&snapshot)) {
-                            ros.log(LogLevel::Warn, &format!("fix poses not published: {e:?}"));
-                        }
-                    }
+            _ = tokio::time::sleep_until(slot.unwrap_or_else(tokio::time::Instant::now)), if slot.is_some() => {
+                if let Some((_, mut a)) = waiting.pop_front() {
+                    // Stamped when it goes out.
+                    a.header.stamp = Time::from_secs_f64(now_s()).unwrap_or(a.header.stamp);
+                    publish(a, &mut counted_out);
                 }
-                Err(e) => ros.log(LogLevel::Error, &format!("round {} not planned: {e}", leader.round() + 1)),
+            },
+            _ = tick.tick() => {
+                // A round still waiting goes out first: it relays moves the
+                // followers need, and the next round supersedes it.
+                for (_, a) in waiting.drain(..) {
+                    publish(a, &mut counted_out);
+                }
+                let started = tokio::time::Instant::now();
+                match leader.next_round(now_s()) {
+                    Ok(assignments) => {
+                        let offsets_s = publish_offsets_s(
+                            assignments.len(),
+                            params.round_period_s,
+                            params.cluster_stagger_fraction,
+                        );
+                        for (a, offset_s) in assignments.iter().zip(offsets_s) {
+                            if offset_s > 0.0 {
+                                waiting.push_back((started + Duration::from_secs_f64(offset_s), a.clone()));
+                            } else {
+                                publish(a.clone(), &mut counted_out);
+                            }
+                        }
+                        if let Some((config, markers, poses, _)) = &viz {
+                            let stamp = assignments.first().map(|a| a.header.stamp).unwrap_or_default();
+                            let snapshot = board.snapshot(&leader, &assignments, "formation", stamp);
+                            let out = build_markers(&snapshot, config);
+                            for reason in &out.skipped {
+                                ros.log(LogLevel::Debug, &format!("marker: {reason}"));
+                            }
+                            if let Err(e) = markers.publish(out.markers) {
+                                ros.log(LogLevel::Warn, &format!("markers not published: {e:?}"));
+                            }
+                            if let Err(e) = poses.publish(build_fix_poses(&snapshot)) {
+                                ros.log(LogLevel::Warn, &format!("fix poses not published: {e:?}"));
+                            }
+                        }
+                    }
+                    Err(e) => ros.log(LogLevel::Error, &format!("round {} not planned: {e}", leader.round() + 1)),
+                }
             },
             Some(received) = next_or_pending(&mut fix_stream) => match received {
                 // Fixes only feed the markers: a bad one is skipped quietly.
@@ -311,4 +382,45 @@ pub async fn run_until(
     ros.log(LogLevel::Info, &shutdown_line(&counted_in, &counted_out));
     ros.log(LogLevel::Info, "shutting down");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clusters_are_spread_evenly_over_the_fraction_of_the_period() {
+        assert_eq!(publish_offsets_s(1, 1.5, 0.5), [0.0]);
+        assert_eq!(publish_offsets_s(4, 2.0, 0.5), [0.0, 0.25, 0.5, 0.75]);
+        assert_eq!(publish_offsets_s(3, 1.5, 0.0), [0.0, 0.0, 0.0]);
+        assert!(publish_offsets_s(0, 1.5, 0.5).is_empty());
+        // The last cluster leaves at least a tenth of the period for answers.
+        let last = *publish_offsets_s(1000, 1.5, 0.9).last().unwrap();
+        assert!(last < 0.9 * 1.5, "{last}");
+    }
+
+    #[test]
+    fn the_stagger_fraction_is_read_and_checked() {
+        let params = |v: ParamValue| {
+            let mut m = ParamMap::new();
+            m.insert("cluster_stagger_fraction".into(), v);
+            LeaderParams::from_params(&m)
+        };
+        assert_eq!(
+            LeaderParams::from_params(&ParamMap::new())
+                .unwrap()
+                .cluster_stagger_fraction,
+            0.5
+        );
+        assert_eq!(
+            params(ParamValue::Double(0.0))
+                .unwrap()
+                .cluster_stagger_fraction,
+            0.0
+        );
+        for bad in [0.95, -0.1, f64::NAN] {
+            let e = params(ParamValue::Double(bad)).unwrap_err().to_string();
+            assert!(e.contains("cluster_stagger_fraction"), "{e}");
+        }
+    }
 }
