@@ -813,6 +813,12 @@ impl PooledCluster {
         round: u32,
         delta_m: Vector2<f64>,
     ) -> Result<(), EstimatorError> {
+        // Older than the moves remembered, it cannot be told from a copy of
+        // one already taken (a restarted leader relays every member's newest
+        // target, however old): too late to chain in order anyway.
+        if round < self.pooled_round.saturating_sub(MOVES_REMEMBERED_ROUNDS) {
+            return Ok(());
+        }
         if !self.taken.insert((uav, round)) {
             return Ok(());
         }
@@ -930,6 +936,31 @@ mod tests {
             }
         }
         (h, g, rss, g_terms.amax())
+    }
+
+    #[test]
+    fn a_move_older_than_those_remembered_is_not_taken_again() {
+        let cluster = Cluster::circle(0, 0, 9, 100.0).unwrap();
+        let estimator = ClusterEstimator::new(&cluster, EstimatorConfig::default()).unwrap();
+        let mut pool = PooledCluster::new(estimator);
+        let at = |pool: &PooledCluster| pool.estimator().estimate(3).unwrap().0;
+        pool.pool(1, &[]).unwrap();
+        let before = at(&pool);
+        pool.on_move(3, 1, Vector2::new(1.0, 0.0)).unwrap();
+        assert_eq!(at(&pool), before + Vector2::new(1.0, 0.0));
+        // A copy within the rounds remembered counts once.
+        pool.on_move(3, 1, Vector2::new(1.0, 0.0)).unwrap();
+        assert_eq!(at(&pool), before + Vector2::new(1.0, 0.0));
+        for round in 2..=20 {
+            pool.pool(round, &[]).unwrap();
+        }
+        // Past them (a restarted leader relays every member's newest target,
+        // however old), it is still a copy, not a new move.
+        pool.on_move(3, 1, Vector2::new(1.0, 0.0)).unwrap();
+        assert_eq!(at(&pool), before + Vector2::new(1.0, 0.0));
+        // A move of a recent round is taken.
+        pool.on_move(3, 20, Vector2::new(0.0, 2.0)).unwrap();
+        assert_eq!(at(&pool), before + Vector2::new(1.0, 2.0));
     }
 
     proptest! {

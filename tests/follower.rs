@@ -547,3 +547,32 @@ fn pooled_followers_refuse_an_assignment_relaying_a_non_member_or_an_anchor() {
         matches!(f.on_assignment(a, 0.0), Err(FollowerError::Invalid(m)) if m.contains("member_targets[0].round")),
     );
 }
+
+#[test]
+fn a_move_of_a_round_before_the_estimators_first_is_history_also_later() {
+    // A restarted leader relays every member's newest target, however old.
+    let old = member_target(4, 41, (7.0, 0.0));
+    let run = |relay_old: bool| {
+        let mut f = pooled(10.0);
+        f.on_assignment(pooled_assignment(42), 0.0).unwrap();
+        assert!(f.on_bearings(bearings_of(3, 42), 0.0).is_err());
+        f.on_bearings(bearings_of(4, 42), 0.0).unwrap().unwrap();
+        let mut a = pooled_assignment(43);
+        if relay_old {
+            a.member_targets = vec![old.clone()];
+        }
+        assert_eq!(f.on_assignment(a, 1.0), Ok(None));
+        assert!(f.on_bearings(bearings_of(3, 43), 1.0).is_err());
+        let out = f.on_bearings(bearings_of(4, 43), 1.0).unwrap().unwrap();
+        (
+            out.fix.position,
+            out.fix.covariance,
+            out.target.unwrap().target,
+        )
+    };
+    assert_eq!(
+        run(true),
+        run(false),
+        "round 41 was flown before round 42's bearings"
+    );
+}

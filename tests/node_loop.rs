@@ -370,10 +370,25 @@ fn the_leader_relays_each_members_target_once_in_its_next_assignment() {
     assert_eq!(a[0].validate(), Ok(()));
     // Relayed once: the round after carries only what came since.
     leader.on_target(&target(4, 2)).unwrap();
-    let b = leader.next_round(103.0).unwrap();
+    let mut b = leader.next_round(103.0).unwrap();
     assert_eq!(b[0].member_targets.len(), 1);
     assert_eq!(
         (b[0].member_targets[0].uav_id, b[0].member_targets[0].round),
         (4, 2)
     );
+    // Published later than planned (the node's stagger), an assignment takes
+    // the targets heard since, once each, and the next round does not repeat
+    // them.
+    leader.on_target(&target(3, 2)).unwrap();
+    leader.on_target(&target(4, 2)).unwrap();
+    leader.top_up_relay(&mut b[0]);
+    let relayed: Vec<(u16, u32)> = b[0]
+        .member_targets
+        .iter()
+        .map(|t| (t.uav_id, t.round))
+        .collect();
+    assert_eq!(relayed, [(4, 2), (3, 2)]);
+    assert_eq!(b[0].validate(), Ok(()));
+    let c = leader.next_round(104.5).unwrap();
+    assert!(c[0].member_targets.is_empty(), "{:?}", c[0].member_targets);
 }

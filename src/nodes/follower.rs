@@ -454,9 +454,10 @@ impl Follower {
         // A follower (re)started in a running formation first hears the
         // transient-local targets of rounds flown before it: history its
         // estimator, starting from the slots, never saw. Moves count from the
-        // first round it was assigned.
+        // first round it was assigned, also later (a restarted leader relays
+        // every member's newest target, however old).
         let first = self.first_round.unwrap_or(u32::MAX);
-        if self.pool.as_ref().is_none_or(|p| p.pooled_round() == 0) && t.round < first {
+        if t.round < first {
             return Ok(());
         }
         let current = self.current_round();
@@ -642,9 +643,9 @@ impl Follower {
     }
 
     /// A UAV cut off from the formation for some rounds (a lost link) misses
-    /// their bearings and all but the newest of every member's targets
-    /// (transient local keeps the last one): the displacements flown meanwhile
-    /// are lost to it, and chaining its old rounds to new ones with them
+    /// their bearings and the members' moves relayed in their assignments
+    /// (transient local keeps only the latest): the displacements flown
+    /// meanwhile are lost to it, and chaining its old rounds to new ones with them
     /// missing would bias its estimate. When it pools `round` after a gap in
     /// which members were heard (their bearings or targets of a gap round
     /// arrived late, even if refused as stale; a round the leader skipped

@@ -252,8 +252,7 @@ impl Leader {
         self.round = self.round.saturating_add(1);
         let stamp = Time::from_secs_f64(now_s).unwrap_or_default();
         let mut out = Vec::with_capacity(self.clusters.len());
-        for state in &mut self.clusters {
-            let member_targets = std::mem::take(&mut state.relay);
+        for state in &self.clusters {
             let cluster_error = |message: String| LeaderError::Cluster {
                 cluster_id: state.cluster.cluster_id,
                 message,
@@ -319,9 +318,44 @@ impl Leader {
                         .collect::<Result<Vec<_>, _>>()?
                         .concat()
                 },
-                member_targets,
+                // Filled below, once every cluster is planned.
+                member_targets: Vec::new(),
             });
         }
+        // Nothing can fail from here: a round that is not planned keeps its
+        // relays for the next.
+        for (state, a) in self.clusters.iter_mut().zip(&mut out) {
+            a.member_targets = std::mem::take(&mut state.relay);
+        }
         Ok(out)
+    }
+
+    /// Adds to `a` (an assignment of this leader, about to be published later
+    /// than it was planned, as the node's stagger does) the targets of its
+    /// cluster heard since it was planned, of rounds before its own, so that
+    /// each target goes out in the first assignment published after it
+    /// arrived. A target `a` already lists is not listed twice.
+    pub fn top_up_relay(&mut self, a: &mut LeaderAssignment) {
+        let Some(state) = self
+            .clusters
+            .iter_mut()
+            .find(|c| c.cluster.cluster_id == a.cluster_id)
+        else {
+            return;
+        };
+        let (now, later): (Vec<EndpointTarget>, Vec<EndpointTarget>) =
+            std::mem::take(&mut state.relay)
+                .into_iter()
+                .partition(|t| t.round < a.round);
+        state.relay = later;
+        for t in now {
+            let listed = a
+                .member_targets
+                .iter()
+                .any(|m| m.uav_id == t.uav_id && m.round == t.round);
+            if !listed && a.member_targets.len() < MAX_PLANS {
+                a.member_targets.push(t);
+            }
+        }
     }
 }

@@ -309,15 +309,19 @@ pub async fn run_until(
             _ = &mut stop => break,
             _ = tokio::time::sleep_until(slot.unwrap_or_else(tokio::time::Instant::now)), if slot.is_some() => {
                 if let Some((_, mut a)) = waiting.pop_front() {
-                    // Stamped when it goes out.
+                    // Stamped when it goes out, with the targets heard since
+                    // it was planned.
                     a.header.stamp = Time::from_secs_f64(now_s()).unwrap_or(a.header.stamp);
+                    leader.top_up_relay(&mut a);
                     publish(a, &mut counted_out);
                 }
             },
             _ = tick.tick() => {
                 // A round still waiting goes out first: it relays moves the
                 // followers need, and the next round supersedes it.
-                for (_, a) in waiting.drain(..) {
+                for (_, mut a) in waiting.drain(..) {
+                    a.header.stamp = Time::from_secs_f64(now_s()).unwrap_or(a.header.stamp);
+                    leader.top_up_relay(&mut a);
                     publish(a, &mut counted_out);
                 }
                 let started = tokio::time::Instant::now();
