@@ -116,6 +116,14 @@ pub fn publish_offsets_s(clusters: usize, period_s: f64, fraction: f64) -> Vec<f
     (0..clusters).map(|k| k as f64 * spacing_s).collect()
 }
 
+/// An assignment published after it was planned (in its cluster's slot):
+/// stamped when it goes out, with the targets heard since it was planned.
+fn going_out_late(leader: &mut Leader, mut a: LeaderAssignment) -> LeaderAssignment {
+    a.header.stamp = Time::from_secs_f64(now_s()).unwrap_or(a.header.stamp);
+    leader.top_up_relay(&mut a);
+    a
+}
+
 /// The next item of `stream`, or never when there is none (a disabled input).
 pub async fn next_or_pending<S: Stream + Unpin>(stream: &mut Option<S>) -> Option<S::Item> {
     match stream {
@@ -308,21 +316,15 @@ pub async fn run_until(
         tokio::select! {
             _ = &mut stop => break,
             _ = tokio::time::sleep_until(slot.unwrap_or_else(tokio::time::Instant::now)), if slot.is_some() => {
-                if let Some((_, mut a)) = waiting.pop_front() {
-                    // Stamped when it goes out, with the targets heard since
-                    // it was planned.
-                    a.header.stamp = Time::from_secs_f64(now_s()).unwrap_or(a.header.stamp);
-                    leader.top_up_relay(&mut a);
-                    publish(a, &mut counted_out);
+                if let Some((_, a)) = waiting.pop_front() {
+                    publish(going_out_late(&mut leader, a), &mut counted_out);
                 }
             },
             _ = tick.tick() => {
                 // A round still waiting goes out first: it relays moves the
                 // followers need, and the next round supersedes it.
-                for (_, mut a) in waiting.drain(..) {
-                    a.header.stamp = Time::from_secs_f64(now_s()).unwrap_or(a.header.stamp);
-                    leader.top_up_relay(&mut a);
-                    publish(a, &mut counted_out);
+                for (_, a) in waiting.drain(..) {
+                    publish(going_out_late(&mut leader, a), &mut counted_out);
                 }
                 let started = tokio::time::Instant::now();
                 match leader.next_round(now_s()) {
