@@ -238,6 +238,60 @@ fn watch(stop_below_m: f64, last_round: u32) -> Seen {
     })
 }
 
+/// The processes whose log (`log_dir/<name>.log`) lacks one of the lines it
+/// logs once its nodes have started, each named with the lines it lacks.
+fn not_started(log_dir: &str) -> Vec<String> {
+    let mut expected: Vec<(String, Vec<String>)> = vec![
+        ("fake_formation_node".into(), vec!["simulating".into()]),
+        ("leader_assignment_node".into(), vec!["leading".into()]),
+    ];
+    for id in 1..=9u16 {
+        expected.push((
+            format!("fy{id:02}"),
+            vec![
+                format!("following as FY{id:02}"),
+                format!("flying FY{id:02}"),
+            ],
+        ));
+    }
+    expected
+        .into_iter()
+        .filter_map(|(name, lines)| {
+            let log = std::fs::read_to_string(format!("{log_dir}/{name}.log")).unwrap_or_default();
+            let missing: Vec<String> = lines
+                .into_iter()
+                .filter(|l| !log.lines().any(|line| line.contains(l.as_str())))
+                .collect();
+            (!missing.is_empty()).then(|| format!("{name} (no {missing:?})"))
+        })
+        .collect()
+}
+
+/// The last lines of every process's log, for a failure message.
+fn log_tails(log_dir: &str) -> String {
+    let mut names: Vec<String> = std::fs::read_dir(log_dir)
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".log"))
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    let mut out = String::new();
+    for name in names {
+        let text = std::fs::read_to_string(format!("{log_dir}/{name}")).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        out.push_str(&format!("--- {name}\n"));
+        for l in &lines[lines.len().saturating_sub(8)..] {
+            out.push_str(l);
+            out.push('\n');
+        }
+    }
+    out
+}
+
 /// Each UAV's distance from its slot in a truth.
 fn errors_m(t: &FormationTruth) -> BTreeMap<u16, f64> {
     let formation = PlanConfig::table_a1().unwrap().formation.build().unwrap();
@@ -296,8 +350,10 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
             &["-p", "round_period_s:=1.5"],
         ),
     ));
-    // A second attempt only if the first saw no truth at all: the RustDDS 0.15
-    // participant stall at start (docs/reliability.md), not the partition.
+    // Another attempt (three at most) only if this one saw no truth at all, or
+    // a process never logged its start lines: the RustDDS 0.15 participant
+    // stall and endpoint deadlock at start (docs/reliability.md), not the
+    // partition. A UAV whose node never started would never answer.
     let mut attempt = 0;
     let seen = loop {
         attempt += 1;
@@ -320,12 +376,25 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
         for mut host in [uav_host, ground] {
             let _ = host.wait();
         }
-        if !seen.truths.is_empty() || attempt == 2 {
+        let stalled = not_started(log_dir);
+        if (!seen.truths.is_empty() && stalled.is_empty()) || attempt == 3 {
+            assert!(
+                stalled.is_empty(),
+                "processes never started, 3 times: {stalled:?}\n{}",
+                log_tails(log_dir)
+            );
             break seen;
         }
-        println!(
-            "attempt {attempt}: no truth within {FIRST_TRUTH_WAIT:?}; starting the hosts again"
-        );
+        if seen.truths.is_empty() {
+            println!(
+                "attempt {attempt}: no truth within {FIRST_TRUTH_WAIT:?}; starting the hosts again"
+            );
+        } else {
+            println!(
+                "attempt {attempt}: never started: {stalled:?}; starting the hosts again\n{}",
+                log_tails(log_dir)
+            );
+        }
     };
     let fy03_log = std::fs::read_to_string(logs.join("fy03.log")).unwrap_or_default();
     let rounds: Vec<(u32, f64)> = seen
@@ -375,8 +444,9 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
         );
         assert!(
             others.is_subset(&answered(r)),
-            "round {r}: every other receiver answered ({others:?} vs {:?})",
-            answered(r)
+            "round {r}: every other receiver answered ({others:?} vs {:?}); the logs:\n{}",
+            answered(r),
+            log_tails(log_dir)
         );
         assert!(
             !seen
