@@ -92,6 +92,9 @@ fn start_host(address: &str, commands: &[(String, u32, Vec<String>)], log_dir: &
          ip route add 224.0.0.0/4 dev eth0 || exit 3\n",
         quoted(&ready)
     );
+    // A marker left by an earlier attempt's host would let the test move the
+    // veth's end before this host's namespace exists: into the test's own.
+    let _ = std::fs::remove_file(&ready);
     for (name, delay_s, argv) in commands {
         let line: Vec<String> = argv.iter().map(|a| quoted(a)).collect();
         script.push_str(&format!(
@@ -267,8 +270,8 @@ fn not_started(log_dir: &str) -> Vec<String> {
         .collect()
 }
 
-/// The last lines of every process's log, for a failure message.
-fn log_tails(log_dir: &str) -> String {
+/// The names of the processes' logs in `log_dir`, sorted.
+fn log_names(log_dir: &str) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(log_dir)
         .map(|entries| {
             entries
@@ -279,8 +282,13 @@ fn log_tails(log_dir: &str) -> String {
         })
         .unwrap_or_default();
     names.sort();
+    names
+}
+
+/// The last lines of every process's log, for a failure message.
+fn log_tails(log_dir: &str) -> String {
     let mut out = String::new();
-    for name in names {
+    for name in log_names(log_dir) {
         let text = std::fs::read_to_string(format!("{log_dir}/{name}")).unwrap_or_default();
         let lines: Vec<&str> = text.lines().collect();
         out.push_str(&format!("--- {name}\n"));
@@ -360,6 +368,10 @@ fn a_uav_cut_off_and_reconnected_rejoins_while_the_others_keep_their_rounds() {
         for end in ["vh03", "vh00"] {
             // Left by the first attempt's hosts until their namespaces are gone.
             let _ = Command::new("ip").args(["link", "del", end]).status();
+        }
+        // An earlier attempt's logs must not be read as this one's.
+        for name in log_names(log_dir) {
+            let _ = std::fs::remove_file(format!("{log_dir}/{name}"));
         }
         let uav_host = start_host("10.77.0.3", &[uav_nodes(CUT_UAV, params)], log_dir);
         connect(&uav_host, "vh03");
