@@ -11,6 +11,10 @@
 //! `-p use_intra_process_comms:=false` leaves the trajectory node on the DDS
 //! copy alone.
 //!
+//! The followers run on two tokio workers, the trajectory nodes on a third
+//! (thread `setpoints`): a 50 Hz setpoint timer then never waits for a
+//! follower's pooled round and Monte Carlo target to yield a worker.
+//!
 //! `-p uav_ids:=[12,13,14]` (instead of `uav_id`, and without `__ns`) composes
 //! several UAVs' nodes on the one participant, each UAV's pair in the
 //! namespace `/fyNN`, as the demo names them:
@@ -94,6 +98,24 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
+    // The trajectory nodes' 50 Hz setpoint timers on a worker of their own: on
+    // the followers' two, a timer that falls due while both run a follower's
+    // pooled round and Monte Carlo target (about 0.5 ms each, eight of them in
+    // a cluster's burst) waits for one to finish, since tokio does not
+    // preempt a task; the kernel does preempt a thread.
+    let setpoint_runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("setpoints")
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("uav_nodes: cannot start the setpoints' async runtime: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let setpoints = setpoint_runtime.handle().clone();
     let outcome: Result<(), String> = runtime.block_on(async {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let stop = |rx: tokio::sync::watch::Receiver<bool>| async move {
@@ -111,11 +133,9 @@ fn main() -> ExitCode {
                 stop(stop_rx.clone()),
                 uav.handing,
             )));
-            nodes.push(tokio::spawn(trajectory_node::run_composed(
-                uav.trajectory,
-                stop(stop_rx.clone()),
-                uav.taking,
-            )));
+            let trajectory =
+                trajectory_node::run_composed(uav.trajectory, stop(stop_rx.clone()), uav.taking);
+            nodes.push(setpoints.spawn(trajectory));
         }
         // The first node that cannot start stops the process.
         while let Some(ended) = nodes.next().await {
@@ -134,6 +154,7 @@ fn main() -> ExitCode {
             // The other nodes are still up: dropping the runtime tears their
             // participant down, which can hang joining RustDDS's threads.
             let _deadline = ExitDeadline::arm(SHUTDOWN_GRACE, || std::process::exit(2));
+            drop(setpoint_runtime);
             drop(runtime);
             ExitCode::from(2)
         }
