@@ -261,10 +261,8 @@ fn not_started(log_dir: &str) -> Vec<String> {
         .into_iter()
         .filter_map(|(name, lines)| {
             let log = std::fs::read_to_string(format!("{log_dir}/{name}.log")).unwrap_or_default();
-            let missing: Vec<String> = lines
-                .into_iter()
-                .filter(|l| !log.lines().any(|line| line.contains(l.as_str())))
-                .collect();
+            let texts: Vec<&str> = lines.iter().map(String::as_str).collect();
+            let missing = procs::missing_lines(&log, &texts);
             (!missing.is_empty()).then(|| format!("{name} (no {missing:?})"))
         })
         .collect()
@@ -287,17 +285,10 @@ fn log_names(log_dir: &str) -> Vec<String> {
 
 /// The last lines of every process's log, for a failure message.
 fn log_tails(log_dir: &str) -> String {
-    let mut out = String::new();
-    for name in log_names(log_dir) {
-        let text = std::fs::read_to_string(format!("{log_dir}/{name}")).unwrap_or_default();
-        let lines: Vec<&str> = text.lines().collect();
-        out.push_str(&format!("--- {name}\n"));
-        for l in &lines[lines.len().saturating_sub(8)..] {
-            out.push_str(l);
-            out.push('\n');
-        }
-    }
-    out
+    log_names(log_dir)
+        .iter()
+        .map(|name| procs::log_tail(name, std::path::Path::new(&format!("{log_dir}/{name}")), 8))
+        .collect()
 }
 
 /// Each UAV's distance from its slot in a truth.

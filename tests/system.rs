@@ -215,7 +215,7 @@ fn run_system_once(s: Scenario) -> Result<Run, String> {
     for k in 0..procs.len() {
         let p = procs.get_mut(k);
         if p.name.ends_with("uav_nodes") {
-            let threads = thread_names(p.child.id());
+            let threads = p.thread_names();
             assert!(
                 threads.iter().any(|t| t == "setpoints"),
                 "{}: a thread `setpoints` for the trajectory nodes, among {threads:?}",
@@ -354,41 +354,6 @@ fn replan_jump_m(before: &TrajectorySetpoint, after: &TrajectorySetpoint) -> f64
         before.jerk.y,
     );
     (after.position.x - x).hypot(after.position.y - y)
-}
-
-/// The names of the threads of this test's child `pid` (`/proc/<pid>/task/*/comm`).
-/// The test runs in a pid namespace of its own while `/proc` is the host's,
-/// so the child is found by its parent (this process) and its pid in the
-/// namespace (the last of `NSpid`).
-fn thread_names(pid: u32) -> Vec<String> {
-    let me = std::fs::read_link("/proc/self")
-        .map(|p| p.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let host_pid = std::fs::read_dir("/proc").ok().and_then(|entries| {
-        entries.filter_map(|e| e.ok()).find_map(|e| {
-            let status = std::fs::read_to_string(e.path().join("status")).ok()?;
-            let field = |name: &str| {
-                status
-                    .lines()
-                    .find_map(|l| l.strip_prefix(name))
-                    .map(|v| v.split_whitespace().map(str::to_string).collect::<Vec<_>>())
-            };
-            let parent = field("PPid:")?;
-            let ns_pids = field("NSpid:")?;
-            (parent.first() == Some(&me) && ns_pids.last() == Some(&pid.to_string()))
-                .then(|| e.file_name())
-        })
-    });
-    let Some(Ok(tasks)) =
-        host_pid.map(|p| std::fs::read_dir(format!("/proc/{}/task", p.to_string_lossy())))
-    else {
-        return Vec::new();
-    };
-    tasks
-        .filter_map(|t| t.ok())
-        .filter_map(|t| std::fs::read_to_string(t.path().join("comm")).ok())
-        .map(|c| c.trim().to_string())
-        .collect()
 }
 
 #[test]

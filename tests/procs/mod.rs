@@ -7,7 +7,7 @@
 
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
@@ -58,6 +58,44 @@ pub struct Proc {
     exe: String,
     args: Vec<String>,
     envs: Vec<(String, String)>,
+}
+
+impl Proc {
+    /// The names of its threads (`/proc/<pid>/task/*/comm`). A test runs in a
+    /// pid namespace of its own (tests/netns) while `/proc` is the host's, so
+    /// the process is found by its parent (this test) and its pid in the
+    /// namespace (the last of `NSpid`).
+    pub fn thread_names(&self) -> Vec<String> {
+        let me = std::fs::read_link("/proc/self")
+            .map(|p| p.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let host_pid = std::fs::read_dir("/proc").ok().and_then(|entries| {
+            entries.filter_map(|e| e.ok()).find_map(|e| {
+                let status = std::fs::read_to_string(e.path().join("status")).ok()?;
+                let field = |name: &str| {
+                    status
+                        .lines()
+                        .find_map(|l| l.strip_prefix(name))
+                        .map(|v| v.split_whitespace().map(str::to_string).collect::<Vec<_>>())
+                };
+                let parent = field("PPid:")?;
+                let ns_pids = field("NSpid:")?;
+                (parent.first() == Some(&me)
+                    && ns_pids.last() == Some(&self.child.id().to_string()))
+                .then(|| e.file_name())
+            })
+        });
+        let Some(Ok(tasks)) =
+            host_pid.map(|p| std::fs::read_dir(format!("/proc/{}/task", p.to_string_lossy())))
+        else {
+            return Vec::new();
+        };
+        tasks
+            .filter_map(|t| t.ok())
+            .filter_map(|t| std::fs::read_to_string(t.path().join("comm")).ok())
+            .map(|c| c.trim().to_string())
+            .collect()
+    }
 }
 
 /// How a node ended when it was stopped.
@@ -268,10 +306,7 @@ impl Procs {
         loop {
             let missing: Vec<String> = expected
                 .iter()
-                .filter(|(k, texts)| {
-                    let log = self.log(*k);
-                    !texts.iter().all(|t| log.lines().any(|l| l.contains(t)))
-                })
+                .filter(|(k, texts)| !missing_lines(&self.log(*k), texts).is_empty())
                 .map(|(k, _)| self.list[*k].name.clone())
                 .collect();
             if missing.is_empty() || Instant::now() >= deadline {
@@ -283,19 +318,33 @@ impl Procs {
 
     /// The last lines of every process's log, for a failure message.
     pub fn logs(&self) -> String {
-        let mut out = String::new();
-        for p in &self.list {
-            let text = std::fs::read_to_string(&p.log).unwrap_or_default();
-            let lines: Vec<&str> = text.lines().collect();
-            let tail = &lines[lines.len().saturating_sub(12)..];
-            out.push_str(&format!("--- {} ({})\n", p.name, p.log.display()));
-            for l in tail {
-                out.push_str(l);
-                out.push('\n');
-            }
-        }
-        out
+        self.list
+            .iter()
+            .map(|p| log_tail(&format!("{} ({})", p.name, p.log.display()), &p.log, 12))
+            .collect()
     }
+}
+
+/// The texts of `texts` that no line of `log` contains.
+pub fn missing_lines<'a>(log: &str, texts: &[&'a str]) -> Vec<&'a str> {
+    texts
+        .iter()
+        .copied()
+        .filter(|t| !log.lines().any(|l| l.contains(t)))
+        .collect()
+}
+
+/// The last `lines` lines of the log at `path` under a `--- title` line, for a
+/// failure message.
+pub fn log_tail(title: &str, path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let all: Vec<&str> = text.lines().collect();
+    let mut out = format!("--- {title}\n");
+    for l in &all[all.len().saturating_sub(lines)..] {
+        out.push_str(l);
+        out.push('\n');
+    }
+    out
 }
 
 impl Drop for Procs {
