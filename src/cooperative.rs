@@ -1023,7 +1023,13 @@ mod tests {
             let h_scale = h_ref.amax();
             prop_assert!((&h - &h_ref).amax() <= 1e-12 * h_scale, "H off by {}", (&h - &h_ref).amax());
             prop_assert!((&g - &g_ref).amax() <= 1e-12 * g_scale, "g off by {}", (&g - &g_ref).amax());
-            prop_assert!((rss - rss_ref).abs() <= 1e-12 * rss_ref.max(1e-300), "rss {rss} vs {rss_ref}");
+            // The reference's residuals are differences of angles of order
+            // 1 rad, each rounded to about 8 pi eps absolute: near the
+            // solution (residuals of 1e-4 rad) that is 1e-12 of a residual,
+            // so its rss carries 2 sqrt(rows rss) times that (at most 100
+            // rows: 4 rounds of k transmitters heard by 10 - k receivers).
+            let rounding = 2.0 * (100.0 * rss_ref).sqrt() * 8.0 * std::f64::consts::PI * f64::EPSILON;
+            prop_assert!((rss - rss_ref).abs() <= 1e-12 * rss_ref + rounding, "rss {rss} vs {rss_ref}");
         }
     }
 }
