@@ -32,17 +32,54 @@ fn remainder_of_turn(angle: f64, turn: f64) -> f64 {
 
 /// `atan2(y, x)`, the angle of the vector `(x, y)`, faster for small angles:
 /// when `x > 0` and `|y| <= x / 8` (the residual of a bearing near its
-/// prediction, a sample near its slot's direction) the arctangent of `y / x`
-/// is its odd Taylor polynomial to t^17, whose remainder (< t^19 / 19 <
-/// 6e-18 t) is below the rounding of the result; elsewhere it is `atan2`.
-/// Within a few ulp of `y.atan2(x)` everywhere (a property test checks it).
+/// prediction, a sample near its slot's direction) the arctangent of `t = y /
+/// x` is its odd Taylor polynomial, to as many terms as [`atan_terms`] says
+/// `|t|` needs: 4 up to [`ATAN_4_TERMS_MAX`] (0.54 deg, where the residuals of
+/// a converging fix with 0.1 deg bearings sit), 6 up to [`ATAN_6_TERMS_MAX`]
+/// (2.6 deg), else all 9 (to t^17, whose remainder < t^19 / 19 < 6e-18 t at
+/// 1/8). The first term left out stays under an eighth of the result's last
+/// place, so the shorter Horner chains cost no accuracy. Elsewhere it is
+/// `atan2`. Within a few ulp of `y.atan2(x)` everywhere (property tests check
+/// it, also near each tier's bound).
 #[inline]
 pub fn atan2_fast(y: f64, x: f64) -> f64 {
     if x > 0.0 && y.abs() <= 0.125 * x {
-        atan_taylor(y / x, ATAN_TAYLOR.len(), |c| c)
+        let t = y / x;
+        let a = t.abs();
+        if a <= ATAN_4_TERMS_MAX {
+            atan_taylor(t, 4, |c| c)
+        } else if a <= ATAN_6_TERMS_MAX {
+            atan_taylor(t, 6, |c| c)
+        } else {
+            atan_taylor(t, ATAN_TAYLOR.len(), |c| c)
+        }
     } else {
         y.atan2(x)
     }
+}
+
+/// Largest `|t|` whose arctangent series [`atan_terms`] takes to 4 terms.
+pub(crate) const ATAN_4_TERMS_MAX: f64 = 9.428e-3;
+/// Largest `|t|` whose arctangent series [`atan_terms`] takes to 6 terms.
+pub(crate) const ATAN_6_TERMS_MAX: f64 = 4.6018e-2;
+
+/// Terms of the arctangent's series that `|t| <= t_max <= 1/8` needs: the first
+/// left out, `|t|^(2k+1) / (2k+1) <= |t| t_max^(2k) / (2k+1)`, stays under
+/// `2^-57 |t|`, an eighth of the result's last place. `None` past 1/8.
+pub(crate) fn atan_terms(t_max: f64) -> Option<usize> {
+    // NaN fails this too.
+    if t_max.is_nan() || t_max > 0.125 {
+        return None;
+    }
+    let t2 = t_max * t_max;
+    let mut power = t2;
+    for k in 1..ATAN_TAYLOR.len() {
+        if power <= f64::EPSILON / 32.0 * (2 * k + 1) as f64 {
+            return Some(k);
+        }
+        power *= t2;
+    }
+    Some(ATAN_TAYLOR.len())
 }
 
 /// Odd Taylor coefficients of the arctangent, `(-1)^j / (2j + 1)`, to t^17.
@@ -687,6 +724,42 @@ mod tests {
                 );
             }
         }
+    }
+
+    proptest::proptest! {
+        /// Each of the fast arctangent's tiers (4, 6 and 9 terms) is atan to
+        /// 2 ulp, on every scale of small angle and right at and past each
+        /// tier's bound, where its first omitted term is largest.
+        #[test]
+        fn atan2_fast_tiers_are_atan(
+            log2_t in -40.0f64..-3.0,
+            negative in proptest::bool::ANY,
+            nudge in -1e-6f64..1e-6,
+        ) {
+            let sign = if negative { -1.0 } else { 1.0 };
+            let candidates = [
+                sign * 2f64.powf(log2_t),
+                sign * ATAN_4_TERMS_MAX * (1.0 + nudge),
+                sign * ATAN_6_TERMS_MAX * (1.0 + nudge),
+                sign * 0.125 * (1.0 - nudge.abs()),
+            ];
+            for t in candidates {
+                // x = 1: y / x is t exactly, so both see the same argument.
+                let (got, want) = (atan2_fast(t, 1.0), t.atan());
+                let ulps = (got.to_bits() as i64 - want.to_bits() as i64).unsigned_abs();
+                proptest::prop_assert!(ulps <= 2, "atan2_fast({t}, 1) = {got}, atan = {want}: {ulps} ulp");
+            }
+        }
+    }
+
+    #[test]
+    fn atan2_fast_tiers_are_the_terms_their_bounds_need() {
+        // Each tier's bound needs no more terms than the tier takes, and a
+        // little past it the next term is needed: the bounds are tight.
+        assert_eq!(atan_terms(ATAN_4_TERMS_MAX), Some(4));
+        assert_eq!(atan_terms(ATAN_4_TERMS_MAX * 1.001), Some(5));
+        assert_eq!(atan_terms(ATAN_6_TERMS_MAX), Some(6));
+        assert_eq!(atan_terms(ATAN_6_TERMS_MAX * 1.001), Some(7));
     }
 
     proptest::proptest! {

@@ -16,7 +16,7 @@
 //! This module knows nothing about rounds, messages or time.
 
 use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
-use crate::geometry::{atan2_fast, atan_taylor, to_polar, wrap_angle_rad, Polar, ATAN_TAYLOR};
+use crate::geometry::{atan2_fast, atan_taylor, atan_terms, to_polar, wrap_angle_rad, Polar};
 use crate::sample_stream::{self, sample_rng, SampleStream};
 use nalgebra::{Matrix2, Vector2};
 use rand_distr::{Distribution, StandardNormal};
@@ -516,25 +516,6 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
 /// the compiler keeps the lanes in vector registers.
 const LANES: usize = 4;
 
-/// Terms of the arctangent's series that `|t| <= t_max <= 1/8` needs: the first
-/// left out, `|t|^(2k+1) / (2k+1) <= |t| t_max^(2k) / (2k+1)`, stays under
-/// `2^-57 |t|`, an eighth of the result's last place. `None` past 1/8.
-fn atan_terms(t_max: f64) -> Option<usize> {
-    // NaN fails this too.
-    if t_max.is_nan() || t_max > 0.125 {
-        return None;
-    }
-    let t2 = t_max * t_max;
-    let mut power = t2;
-    for k in 1..ATAN_TAYLOR.len() {
-        if power <= f64::EPSILON / 32.0 * (2 * k + 1) as f64 {
-            return Some(k);
-        }
-        power *= t2;
-    }
-    Some(ATAN_TAYLOR.len())
-}
-
 /// Sums over the samples of their deviations from the slot after a move.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct DeviationSums {
@@ -812,7 +793,7 @@ fn cholesky_psd(c: &Matrix2<f64>) -> Matrix2<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::wrap_angle_deg;
+    use crate::geometry::{wrap_angle_deg, ATAN_TAYLOR};
     use proptest::prelude::*;
 
     fn ulps(a: f64, b: f64) -> u64 {
