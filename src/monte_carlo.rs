@@ -17,7 +17,7 @@
 
 use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
 use crate::geometry::{atan2_fast, atan_taylor, atan_terms, to_polar, wrap_angle_rad, Polar};
-use crate::sample_stream::{self, sample_rng, SampleStream};
+use crate::sample_stream::{self, SampleStream};
 use nalgebra::{Matrix2, Vector2};
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
@@ -206,8 +206,19 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
                 .collect();
             let mut request = original.clone();
             request.prior_m = problem.fix_m;
+            // Two blocks of four samples' streams at a time (see
+            // `crate::sample_stream`): the same words as `sample_rng(seed, i)`.
+            let key = sample_stream::key_words(seed);
+            let mut blocks = [[0u32; 32]; 4];
             for i in range.clone() {
-                let mut rng = sample_rng(seed, i);
+                let lane = (i - range.start) % 4;
+                if lane == 0 {
+                    blocks = sample_stream::first_two_blocks(
+                        &key,
+                        [0, 1, 2, 3].map(|k| i.wrapping_add(k)),
+                    );
+                }
+                let mut rng = SampleStream::from_words(&blocks[lane as usize], seed, i);
                 let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
                 // Transmitters first, then the measurements, in a fixed order: the
                 // draw of sample i depends on nothing but (seed, i).
@@ -794,6 +805,7 @@ fn cholesky_psd(c: &Matrix2<f64>) -> Matrix2<f64> {
 mod tests {
     use super::*;
     use crate::geometry::{wrap_angle_deg, ATAN_TAYLOR};
+    use crate::sample_stream::sample_rng;
     use proptest::prelude::*;
 
     fn ulps(a: f64, b: f64) -> u64 {
@@ -832,6 +844,84 @@ mod tests {
                     l * Vector2::new(StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng))
                 })
                 .collect();
+            prop_assert_eq!(drawn.offsets_m.len(), expected.len());
+            for (a, b) in drawn.offsets_m.iter().zip(&expected) {
+                prop_assert_eq!(a.x.to_bits(), b.x.to_bits());
+                prop_assert_eq!(a.y.to_bits(), b.y.to_bits());
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// The re-solved samples, their noise read two blocks of four streams
+        /// at a time, are those of one `sample_rng(seed, i)` per sample, bit
+        /// for bit, for any range (also past the two blocks: five transmitters
+        /// with uncertain positions draw fifteen normals).
+        #[test]
+        fn resolved_samples_are_those_of_one_stream_per_sample(
+            seed in any::<u64>(),
+            start in prop_oneof![0u64..10, (u64::MAX - 20)..(u64::MAX - 12)],
+            len in 0u64..11,
+            n_tx in 3usize..=5,
+            spread_m2 in prop_oneof![Just(0.0), 0.01f64..1.0],
+        ) {
+            use crate::fix::{FixOptions, Transmitter};
+            let receiver = Vector2::new(75.0, 63.0);
+            let transmitters: Vec<Transmitter> = (0..n_tx as u16)
+                .map(|id| {
+                    let at = if id == 0 {
+                        Vector2::zeros()
+                    } else {
+                        Polar::from_deg(100.0, 40.0 * f64::from(id) + 60.0).to_cartesian()
+                    };
+                    Transmitter { covariance_m2: Matrix2::identity() * spread_m2, ..Transmitter::exact(id, at) }
+                })
+                .collect();
+            let bearings: Vec<Bearing> = transmitters
+                .iter()
+                .map(|t| {
+                    let d = t.position_m - receiver;
+                    Bearing { source: Source::Known(t.id), bearing_rad: d.y.atan2(d.x) - 0.3 }
+                })
+                .collect();
+            let sigma = 1e-3;
+            let request = FixRequest {
+                transmitters,
+                observation: Observation::Bearings(bearings),
+                prior_m: receiver,
+                receiver_id: Some(9),
+                options: FixOptions { bearing_stddev_rad: sigma, ..FixOptions::default() },
+            };
+            let problem = TargetProblem {
+                source: SampleSource::Resolve(request.clone()),
+                fix_m: receiver,
+                slot_m: Vector2::new(70.0, 70.0),
+                distance_weight: 1.0,
+                angle_weight: 1.0,
+                k1: 0.5,
+                k2: 0.5,
+                constraint_probability: 0.9,
+            };
+            let drawn = draw_samples(&problem, seed, start..start + len);
+            let mut expected = Vec::new();
+            for i in start..start + len {
+                let mut rng = sample_rng(seed, i);
+                let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+                let mut r = request.clone();
+                for t in &mut r.transmitters {
+                    let z = Vector2::new(normal(), normal());
+                    t.position_m += cholesky_psd(&t.covariance_m2) * z;
+                }
+                if let Observation::Bearings(b) = &mut r.observation {
+                    for x in b.iter_mut() {
+                        x.bearing_rad = wrap_angle_rad(x.bearing_rad + sigma * normal());
+                    }
+                }
+                if let Ok(fix) = solve(&r) {
+                    expected.push(receiver - fix.position_m);
+                }
+            }
             prop_assert_eq!(drawn.offsets_m.len(), expected.len());
             for (a, b) in drawn.offsets_m.iter().zip(&expected) {
                 prop_assert_eq!(a.x.to_bits(), b.x.to_bits());

@@ -60,6 +60,25 @@ fn quarter_round(x: &mut [u32x4; BLOCK_WORDS], a: usize, b: usize, c: usize, d: 
 
 /// Block 0 (counter 0) of ChaCha12 with `key` for four streams, one per lane.
 pub(crate) fn first_blocks(key: &[u32; 8], streams: [u64; 4]) -> [[u32; BLOCK_WORDS]; 4] {
+    blocks_at(key, streams, 0)
+}
+
+/// Blocks 0 and 1 of four streams, each stream's 32 words in order: a
+/// re-solved sample draws a normal per bearing and two per transmitter,
+/// nine to twelve words with three or four transmitters.
+pub(crate) fn first_two_blocks(key: &[u32; 8], streams: [u64; 4]) -> [[u32; 2 * BLOCK_WORDS]; 4] {
+    let (b0, b1) = (blocks_at(key, streams, 0), blocks_at(key, streams, 1));
+    let mut out = [[0u32; 2 * BLOCK_WORDS]; 4];
+    for ((o, first), second) in out.iter_mut().zip(&b0).zip(&b1) {
+        let (lo, hi) = o.split_at_mut(BLOCK_WORDS);
+        lo.copy_from_slice(first);
+        hi.copy_from_slice(second);
+    }
+    out
+}
+
+/// Block `counter` of ChaCha12 with `key` for four streams, one per lane.
+fn blocks_at(key: &[u32; 8], streams: [u64; 4], counter: u64) -> [[u32; BLOCK_WORDS]; 4] {
     let splat = u32x4::splat;
     let lane = |f: fn(u64) -> u32| u32x4::new(streams.map(f));
     let input: [u32x4; BLOCK_WORDS] = [
@@ -77,8 +96,8 @@ pub(crate) fn first_blocks(key: &[u32; 8], streams: [u64; 4]) -> [[u32; BLOCK_WO
         splat(key[6]),
         splat(key[7]),
         // The 64-bit block counter, then the 64-bit stream.
-        splat(0),
-        splat(0),
+        splat(counter as u32),
+        splat((counter >> 32) as u32),
         lane(|s| s as u32),
         lane(|s| (s >> 32) as u32),
     ];
@@ -102,10 +121,10 @@ pub(crate) fn first_blocks(key: &[u32; 8], streams: [u64; 4]) -> [[u32; BLOCK_WO
     out
 }
 
-/// One sample's stream: its first block, then (rarely) a `ChaCha12Rng` from
-/// where the block ends.
+/// One sample's stream: its first block or blocks, then (rarely) a
+/// `ChaCha12Rng` from where they end.
 pub(crate) struct SampleStream<'a> {
-    block: &'a [u32; BLOCK_WORDS],
+    block: &'a [u32],
     pos: usize,
     seed: u64,
     stream: u64,
@@ -115,6 +134,12 @@ pub(crate) struct SampleStream<'a> {
 impl<'a> SampleStream<'a> {
     /// Stream `stream` of `seed`, whose first block is `block`.
     pub(crate) fn new(block: &'a [u32; BLOCK_WORDS], seed: u64, stream: u64) -> Self {
+        Self::from_words(block, seed, stream)
+    }
+
+    /// Stream `stream` of `seed`, whose first words are `block` (whole
+    /// blocks from block 0: [`first_blocks`] or [`first_two_blocks`]).
+    pub(crate) fn from_words(block: &'a [u32], seed: u64, stream: u64) -> Self {
         Self {
             block,
             pos: 0,
@@ -137,21 +162,23 @@ impl<'a> SampleStream<'a> {
 
 impl RngCore for SampleStream<'_> {
     fn next_u32(&mut self) -> u32 {
-        if self.rest.is_none() && self.pos < BLOCK_WORDS {
-            let w = self.block[self.pos];
-            self.pos += 1;
-            return w;
+        if self.rest.is_none() {
+            if let Some(&w) = self.block.get(self.pos) {
+                self.pos += 1;
+                return w;
+            }
         }
         self.rest().next_u32()
     }
 
     fn next_u64(&mut self) -> u64 {
         // As rand_core's block generator: the low word first.
-        if self.rest.is_none() && self.pos + 1 < BLOCK_WORDS {
-            let lo = u64::from(self.block[self.pos]);
-            let hi = u64::from(self.block[self.pos + 1]);
-            self.pos += 2;
-            return (hi << 32) | lo;
+        if self.rest.is_none() {
+            if let (Some(&lo), Some(&hi)) = (self.block.get(self.pos), self.block.get(self.pos + 1))
+            {
+                self.pos += 2;
+                return (u64::from(hi) << 32) | u64::from(lo);
+            }
         }
         self.rest().next_u64()
     }
@@ -177,13 +204,15 @@ mod tests {
         fn the_streams_are_chacha12_rng_bit_for_bit(
             seed in any::<u64>(),
             first in any::<u64>(),
-            calls in proptest::collection::vec(0u8..3, 1..40),
+            calls in proptest::collection::vec(0u8..3, 1..60),
         ) {
             let key = key_words(seed);
             let streams = [first, first.wrapping_add(1), first.wrapping_add(2), u64::MAX - first];
             let blocks = first_blocks(&key, streams);
-            for (block, &stream) in blocks.iter().zip(&streams) {
-                let mut ours = SampleStream::new(block, seed, stream);
+            let two = first_two_blocks(&key, streams);
+            let words = blocks.iter().map(|b| &b[..]).chain(two.iter().map(|b| &b[..]));
+            for (block, &stream) in words.zip(streams.iter().cycle()) {
+                let mut ours = SampleStream::from_words(block, seed, stream);
                 let mut theirs = ChaCha12Rng::seed_from_u64(seed);
                 theirs.set_stream(stream);
                 for &call in &calls {
