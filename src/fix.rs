@@ -621,17 +621,54 @@ impl FixError {
 /// Solves one passive fix; identifies anonymous transmitters when there are
 /// any (see the module documentation and [`FixOptions`]).
 pub fn solve(request: &FixRequest) -> Result<Fix, FixError> {
-    let opts = &request.options;
-    opts.validate()?;
-    check_finite("prior_m.x", request.prior_m.x)?;
-    check_finite("prior_m.y", request.prior_m.y)?;
-    let index = TransmitterIndex::new(&request.transmitters)?;
-    if let Observation::Bearings(b) = &request.observation {
-        if b.len() <= STACK_NODES && b.iter().all(|x| matches!(x.source, Source::Known(_))) {
-            return solve_known_bearings(request, b, &index);
+    let index = checked_index(request)?;
+    solve_indexed(request, &index)
+}
+
+/// The checks of [`solve`] that do not look at the observation: options,
+/// prior, transmitters (finite, symmetric positive semi-definite
+/// covariances, unique ids).
+pub(crate) fn check_request(request: &FixRequest) -> Result<(), FixError> {
+    checked_index(request).map(|_| ())
+}
+
+/// [`solve`] for a request that passed [`check_request`] and has since
+/// changed only in its transmitters' positions and its bearings or angles (a
+/// Monte Carlo re-solve: the same ids, covariances, options and prior). The
+/// positions are checked to be finite; the rest of [`check_request`]'s
+/// checks are not repeated. The result is [`solve`]'s, bit for bit.
+pub(crate) fn solve_perturbed(request: &FixRequest) -> Result<Fix, FixError> {
+    for t in &request.transmitters {
+        for (axis, value) in [("x", t.position_m.x), ("y", t.position_m.y)] {
+            if !value.is_finite() {
+                return Err(InputError::NonFinite {
+                    quantity: format!("transmitter FY{:02} position_m.{axis}", t.id),
+                    value,
+                }
+                .into());
+            }
         }
     }
-    solve_with_template(request, &index)
+    solve_indexed(
+        request,
+        &TransmitterIndex::checked_before(&request.transmitters),
+    )
+}
+
+fn checked_index(request: &FixRequest) -> Result<TransmitterIndex<'_>, FixError> {
+    request.options.validate()?;
+    check_finite("prior_m.x", request.prior_m.x)?;
+    check_finite("prior_m.y", request.prior_m.y)?;
+    TransmitterIndex::new(&request.transmitters)
+}
+
+fn solve_indexed(request: &FixRequest, index: &TransmitterIndex<'_>) -> Result<Fix, FixError> {
+    if let Observation::Bearings(b) = &request.observation {
+        if b.len() <= STACK_NODES && b.iter().all(|x| matches!(x.source, Source::Known(_))) {
+            return solve_known_bearings(request, b, index);
+        }
+    }
+    solve_with_template(request, index)
 }
 
 /// [`solve`] through the template: every observation kind, any length.
@@ -866,6 +903,26 @@ impl<'t> TransmitterIndex<'t> {
             transmitters,
             sorted,
         })
+    }
+
+    /// The index of transmitters that [`TransmitterIndex::new`] accepted
+    /// before (the same ids; positions since moved), without its checks.
+    fn checked_before(transmitters: &'t [Transmitter]) -> Self {
+        let sorted = if transmitters.len() <= STACK_NODES {
+            Vec::new()
+        } else {
+            let mut sorted: Vec<(UavId, usize)> = transmitters
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (t.id, i))
+                .collect();
+            sorted.sort_unstable();
+            sorted
+        };
+        Self {
+            transmitters,
+            sorted,
+        }
     }
 
     fn find(&self, id: UavId) -> Option<usize> {
@@ -2479,6 +2536,93 @@ mod tests {
             }
         }
         assert_eq!(checked, 3, "the three good cases, unless FY05 receives");
+    }
+
+    /// A checked request whose positions and measurements then moved solves
+    /// through `solve_perturbed` exactly as through `solve`: fixes, refusals
+    /// and their messages, on the stack path, the template path (angles),
+    /// more transmitters than the stack holds (the sorted index), and a
+    /// position moved to infinity.
+    #[test]
+    fn perturbed_solves_are_solve_bit_for_bit() {
+        let slot = |k: u16| {
+            let a = f64::from(k) * 30.0_f64.to_radians();
+            Vector2::new(100.0 * a.cos(), 100.0 * a.sin())
+        };
+        let truth = Vector2::new(37.0, 52.0);
+        let mut compared = 0;
+        for n in [3u16, 4, 12] {
+            let base: Vec<Transmitter> = (0..n)
+                .map(|k| {
+                    let mut t = Transmitter::exact(k, slot(k));
+                    t.covariance_m2 = Matrix2::new(0.2, 0.05, 0.05, 0.1);
+                    t
+                })
+                .collect();
+            let bearings: Vec<Bearing> = base
+                .iter()
+                .map(|t| {
+                    let d = t.position_m - truth;
+                    Bearing {
+                        source: Source::Known(t.id),
+                        bearing_rad: d.y.atan2(d.x) - 0.7,
+                    }
+                })
+                .collect();
+            let angles = vec![
+                Angle {
+                    a: Source::Known(0),
+                    b: Source::Known(1),
+                    angle_rad: 0.9,
+                },
+                Angle {
+                    a: Source::Known(0),
+                    b: Source::Known(2),
+                    angle_rad: 1.6,
+                },
+                Angle {
+                    a: Source::Known(1),
+                    b: Source::Known(2),
+                    angle_rad: 0.7,
+                },
+            ];
+            for observation in [Observation::Bearings(bearings), Observation::Angles(angles)] {
+                let original = FixRequest {
+                    transmitters: base.clone(),
+                    observation,
+                    prior_m: truth + Vector2::new(1.0, -2.0),
+                    receiver_id: Some(99),
+                    options: FixOptions::default(),
+                };
+                check_request(&original).unwrap();
+                for step in 0..6 {
+                    let mut moved = original.clone();
+                    for (i, t) in moved.transmitters.iter_mut().enumerate() {
+                        let e = 0.37 * f64::from(step) * (i as f64 + 1.0).sin();
+                        t.position_m += Vector2::new(e, -0.5 * e);
+                    }
+                    match &mut moved.observation {
+                        Observation::Bearings(b) => {
+                            for (i, x) in b.iter_mut().enumerate() {
+                                x.bearing_rad += 1e-3 * f64::from(step) * (i as f64).cos();
+                            }
+                        }
+                        Observation::Angles(a) => a[0].angle_rad += 0.01 * f64::from(step),
+                    }
+                    if step == 5 {
+                        moved.transmitters[1].position_m.x = f64::INFINITY;
+                    }
+                    let (fast, slow) = (solve_perturbed(&moved), solve(&moved));
+                    assert_eq!(
+                        format!("{fast:?}"),
+                        format!("{slow:?}"),
+                        "n {n} step {step}"
+                    );
+                    compared += usize::from(fast.is_ok());
+                }
+            }
+        }
+        assert!(compared >= 20, "only {compared} of the cases solved");
     }
 
     /// The Cholesky factor of the accumulated normal equations is the Givens

@@ -15,7 +15,7 @@
 //!
 //! This module knows nothing about rounds, messages or time.
 
-use crate::fix::{solve, Angle, Bearing, FixRequest, Observation, Source};
+use crate::fix::{check_request, solve_perturbed, Angle, Bearing, FixRequest, Observation, Source};
 use crate::geometry::{atan2_fast, atan_taylor, atan_terms, to_polar, wrap_angle_rad, Polar};
 use crate::sample_stream::{self, SampleStream};
 use nalgebra::{Matrix2, Vector2};
@@ -206,6 +206,17 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
                 .collect();
             let mut request = original.clone();
             request.prior_m = problem.fix_m;
+            // What the noise cannot change is checked once: a request that
+            // fails here fails every sample the same way.
+            if let Err(e) = check_request(&request) {
+                return SampleSet {
+                    seed,
+                    offsets_m,
+                    failed: range.end.saturating_sub(range.start) as usize,
+                    first_failure: (range.end > range.start).then(|| e.to_string()),
+                    range,
+                };
+            }
             // Two blocks of four samples' streams at a time (see
             // `crate::sample_stream`): the same words as `sample_rng(seed, i)`.
             let key = sample_stream::key_words(seed);
@@ -269,7 +280,7 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
                     }
                     _ => {}
                 }
-                match solve(&request) {
+                match solve_perturbed(&request) {
                     // The re-solved fix scatters about the fix as the fix scatters
                     // about the truth, so the truth scatters about the fix the other
                     // way round.
@@ -804,6 +815,7 @@ fn cholesky_psd(c: &Matrix2<f64>) -> Matrix2<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fix::solve;
     use crate::geometry::{wrap_angle_deg, ATAN_TAYLOR};
     use crate::sample_stream::sample_rng;
     use proptest::prelude::*;
