@@ -885,28 +885,17 @@ impl<'t> TransmitterIndex<'t> {
             if let Some(id) = repeated {
                 return Err(InputError::RepeatedTransmitter { id }.into());
             }
-            return Ok(Self {
-                transmitters,
-                sorted: Vec::new(),
-            });
         }
-        let mut sorted: Vec<(UavId, usize)> = transmitters
-            .iter()
-            .enumerate()
-            .map(|(i, t)| (t.id, i))
-            .collect();
-        sorted.sort_unstable();
-        if let Some(w) = sorted.windows(2).find(|w| w[0].0 == w[1].0) {
+        let index = Self::checked_before(transmitters);
+        if let Some(w) = index.sorted.windows(2).find(|w| w[0].0 == w[1].0) {
             return Err(InputError::RepeatedTransmitter { id: w[0].0 }.into());
         }
-        Ok(Self {
-            transmitters,
-            sorted,
-        })
+        Ok(index)
     }
 
-    /// The index of transmitters that [`TransmitterIndex::new`] accepted
-    /// before (the same ids; positions since moved), without its checks.
+    /// The index without any check: for transmitters that
+    /// [`TransmitterIndex::new`] accepted before (the same ids; positions
+    /// since moved), and for `new` itself once it has checked them.
     fn checked_before(transmitters: &'t [Transmitter]) -> Self {
         let sorted = if transmitters.len() <= STACK_NODES {
             Vec::new()

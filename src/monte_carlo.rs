@@ -820,6 +820,24 @@ mod tests {
     use crate::sample_stream::sample_rng;
     use proptest::prelude::*;
 
+    /// A problem with equal weights, k1 = k2 = 0.5 and probability 0.9.
+    fn even_problem(
+        source: SampleSource,
+        fix_m: Vector2<f64>,
+        slot_m: Vector2<f64>,
+    ) -> TargetProblem {
+        TargetProblem {
+            source,
+            fix_m,
+            slot_m,
+            distance_weight: 1.0,
+            angle_weight: 1.0,
+            k1: 0.5,
+            k2: 0.5,
+            constraint_probability: 0.9,
+        }
+    }
+
     fn ulps(a: f64, b: f64) -> u64 {
         (a.to_bits() as i64).abs_diff(b.to_bits() as i64)
     }
@@ -838,16 +856,11 @@ mod tests {
         ) {
             let sxy = rho * (sxx * syy).sqrt();
             let covariance_m2 = Matrix2::new(sxx, sxy, sxy, syy);
-            let problem = TargetProblem {
-                source: SampleSource::Gaussian { covariance_m2 },
-                fix_m: Vector2::new(40.0, 90.0),
-                slot_m: Vector2::new(30.0, 95.0),
-                distance_weight: 1.0,
-                angle_weight: 1.0,
-                k1: 0.5,
-                k2: 0.5,
-                constraint_probability: 0.9,
-            };
+            let problem = even_problem(
+                SampleSource::Gaussian { covariance_m2 },
+                Vector2::new(40.0, 90.0),
+                Vector2::new(30.0, 95.0),
+            );
             let drawn = draw_samples(&problem, seed, start..start + len);
             let l = cholesky_psd(&covariance_m2);
             let expected: Vec<Vector2<f64>> = (start..start + len)
@@ -905,16 +918,11 @@ mod tests {
                 receiver_id: Some(9),
                 options: FixOptions { bearing_stddev_rad: sigma, ..FixOptions::default() },
             };
-            let problem = TargetProblem {
-                source: SampleSource::Resolve(request.clone()),
-                fix_m: receiver,
-                slot_m: Vector2::new(70.0, 70.0),
-                distance_weight: 1.0,
-                angle_weight: 1.0,
-                k1: 0.5,
-                k2: 0.5,
-                constraint_probability: 0.9,
-            };
+            let problem = even_problem(
+                SampleSource::Resolve(request.clone()),
+                receiver,
+                Vector2::new(70.0, 70.0),
+            );
             let drawn = draw_samples(&problem, seed, start..start + len);
             let mut expected = Vec::new();
             for i in start..start + len {
