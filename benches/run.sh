@@ -32,6 +32,16 @@ fi
 
 echo "== machine"
 cpu="$(lscpu 2>/dev/null | sed -n 's/^Model name:[[:space:]]*//p' | head -n 1)"
+# A VM's model name ("AMD EPYC") does not tell its hosts apart, and the same
+# code reads up to 2x apart on two of them: the family, model and caches do.
+lscpu_field() { lscpu 2>/dev/null | sed -n "s/^$1:[[:space:]]*//p" | head -n 1; }
+family="$(lscpu_field 'CPU family')"
+model="$(lscpu_field 'Model')"
+l2="$(lscpu_field 'L2 cache')"
+l3="$(lscpu_field 'L3 cache')"
+if [ -n "$family$model" ]; then
+    cpu="${cpu:-unknown} (family ${family:-?}, model ${model:-?}; L2 ${l2:-?}, L3 ${l3:-?})"
+fi
 cores="$(nproc)"
 rustc_version="$(rustc --version)"
 load="$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo unknown)"
