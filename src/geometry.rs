@@ -43,9 +43,11 @@ fn remainder_of_turn(angle: f64, turn: f64) -> f64 {
 /// it, also near each tier's bound).
 #[inline]
 pub fn atan2_fast(y: f64, x: f64) -> f64 {
-    if x > 0.0 && y.abs() <= 0.125 * x {
-        let t = y / x;
-        let a = t.abs();
+    // The bound on the quotient itself: `|y| <= x / 8` can hold while y / x
+    // rounds past 1/8 (x subnormal), and inf / inf is NaN, which fails it.
+    let t = y / x;
+    let a = t.abs();
+    if x > 0.0 && a <= 0.125 {
         if a <= ATAN_4_TERMS_MAX {
             atan_taylor(t, 4, |c| c)
         } else if a <= ATAN_6_TERMS_MAX {
@@ -794,6 +796,12 @@ mod tests {
         assert!(atan2_fast(1.0, f64::NAN).is_nan());
         assert_eq!(atan2_fast(1.0, f64::INFINITY), 0.0);
         assert_eq!(atan2_fast(0.0, -1.0), PI);
+        // Infinite both: atan2's answer, not the series of a NaN quotient.
+        assert_eq!(atan2_fast(f64::INFINITY, f64::INFINITY), PI / 4.0);
+        assert_eq!(atan2_fast(-f64::INFINITY, f64::INFINITY), -PI / 4.0);
+        // Subnormal x: |y| <= x / 8 by a rounded x / 8, but y / x is 0.2.
+        let (y, x) = (f64::from_bits(1), f64::from_bits(5));
+        assert_eq!(atan2_fast(y, x), y.atan2(x));
     }
 
     #[test]

@@ -207,7 +207,9 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
             let mut request = original.clone();
             request.prior_m = problem.fix_m;
             // What the noise cannot change is checked once: a request that
-            // fails here fails every sample the same way.
+            // fails here fails every sample, with the message naming the
+            // request's bad field (before the noise, so an infinite
+            // covariance is named as such, not as the position it moved).
             if let Err(e) = check_request(&request) {
                 return SampleSet {
                     seed,
@@ -881,14 +883,14 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(32))]
         /// The re-solved samples, their noise read two blocks of four streams
         /// at a time, are those of one `sample_rng(seed, i)` per sample, bit
-        /// for bit, for any range (also past the two blocks: five transmitters
-        /// with uncertain positions draw fifteen normals).
+        /// for bit, for any range (also past the two blocks: six transmitters
+        /// draw eighteen normals, 36 of the blocks' 32 words).
         #[test]
         fn resolved_samples_are_those_of_one_stream_per_sample(
             seed in any::<u64>(),
             start in prop_oneof![0u64..10, (u64::MAX - 20)..(u64::MAX - 12)],
             len in 0u64..11,
-            n_tx in 3usize..=5,
+            n_tx in 3usize..=6,
             spread_m2 in prop_oneof![Just(0.0), 0.01f64..1.0],
         ) {
             use crate::fix::{FixOptions, Transmitter};
@@ -948,6 +950,44 @@ mod tests {
                 prop_assert_eq!(a.y.to_bits(), b.y.to_bits());
             }
         }
+    }
+
+    #[test]
+    fn a_request_that_fails_its_checks_fails_every_sample_with_the_reason() {
+        use crate::fix::{FixOptions, Transmitter};
+        let mut bad = Transmitter::exact(1, Vector2::new(100.0, 0.0));
+        bad.covariance_m2[(0, 0)] = f64::INFINITY;
+        let request = FixRequest {
+            transmitters: vec![
+                Transmitter::exact(0, Vector2::zeros()),
+                bad,
+                Transmitter::exact(2, Vector2::new(0.0, 100.0)),
+            ],
+            observation: Observation::Bearings(
+                [(0, 1.0), (1, 2.0), (2, 3.0)]
+                    .map(|(id, b)| Bearing {
+                        source: Source::Known(id),
+                        bearing_rad: b,
+                    })
+                    .to_vec(),
+            ),
+            prior_m: Vector2::new(50.0, 50.0),
+            receiver_id: None,
+            options: FixOptions {
+                bearing_stddev_rad: 1e-3,
+                ..FixOptions::default()
+            },
+        };
+        let problem = even_problem(
+            SampleSource::Resolve(request),
+            Vector2::new(50.0, 50.0),
+            Vector2::new(60.0, 60.0),
+        );
+        let set = draw_samples(&problem, 7, 3..10);
+        assert_eq!((set.drawn(), set.failed(), set.offsets_m.len()), (7, 7, 0));
+        let reason = set.first_failure.expect("a reason");
+        assert!(reason.contains("FY01 covariance_m2.xx"), "{reason}");
+        assert!(draw_samples(&problem, 7, 4..4).first_failure.is_none());
     }
 
     #[test]

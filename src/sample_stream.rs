@@ -65,7 +65,8 @@ pub(crate) fn first_blocks(key: &[u32; 8], streams: [u64; 4]) -> [[u32; BLOCK_WO
 
 /// Blocks 0 and 1 of four streams, each stream's 32 words in order: a
 /// re-solved sample draws a normal per bearing and two per transmitter,
-/// nine to twelve words with three or four transmitters.
+/// nine to twelve 64-bit words (18 to 24 of these 32-bit words) with three
+/// or four transmitters.
 pub(crate) fn first_two_blocks(key: &[u32; 8], streams: [u64; 4]) -> [[u32; 2 * BLOCK_WORDS]; 4] {
     let (b0, b1) = (blocks_at(key, streams, 0), blocks_at(key, streams, 1));
     let mut out = [[0u32; 2 * BLOCK_WORDS]; 4];

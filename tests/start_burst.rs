@@ -80,7 +80,13 @@ fn two_cluster_processes_started_together_start_every_node() {
             .iter()
             .map(|(k, lines)| (*k, lines.iter().map(String::as_str).collect()))
             .collect();
+        let began = std::time::Instant::now();
         let missing = procs.wait_started(&expected_refs, Duration::from_secs(45));
+        // The margin to the 45 s, for a slow machine's log.
+        println!(
+            "trial {trial}: started in {:.2} s",
+            began.elapsed().as_secs_f64()
+        );
         let unfinished: Vec<String> = expected_refs
             .iter()
             .zip(&names)

@@ -127,14 +127,16 @@ pub struct RosNode {
 
 /// How long a node may take from [`RosNode::start`] to [`RosNode::spin`]
 /// (creating its DDS node, endpoints and services) unless
-/// `FORMATION_KEEPING_START_TIMEOUT_S` says otherwise. RustDDS 0.15.1 can
-/// deadlock a participant while endpoints are created under a discovery burst
-/// (its discovery thread blocks on a full notification channel while holding
-/// the discovery database's read lock, and the event loop that would drain
-/// the channel waits for that lock behind a writer: docs/reliability.md). The
-/// node's threads then never return, and it would neither run nor answer
-/// SIGTERM. So it exits, status 1, for its supervisor (`ros2 launch`'s
-/// `respawn`) to start it again.
+/// `FORMATION_KEEPING_START_TIMEOUT_S` says otherwise. Published RustDDS
+/// 0.15.1 deadlocked a participant while endpoints were created under a
+/// discovery burst (its discovery thread blocked on a full notification
+/// channel while holding the discovery database's read lock, and the event
+/// loop that would drain the channel waited for that lock behind a writer);
+/// the vendored copy this package builds has that fixed
+/// (vendor/rustdds/PATCHED.md, docs/reliability.md). The deadline stays as a
+/// guard against any other stall: a node whose threads never return would
+/// neither run nor answer SIGTERM, so it exits, status 1, for its supervisor
+/// (`ros2 launch`'s `respawn`) to start it again.
 pub const START_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// [`START_TIMEOUT`], or `FORMATION_KEEPING_START_TIMEOUT_S` (seconds, > 0;
