@@ -9,7 +9,9 @@
 //!   the follower's computation (pooled estimate, fix, Monte Carlo; its debug
 //!   log), target transport (the rest), planning (the trajectory node's debug
 //!   log) and setpoint transport (probe receipt - setpoint stamp);
-//! - the setpoint stream's jitter at 50 Hz (receipt intervals against 20 ms);
+//! - the setpoint stream's jitter at 50 Hz (receipt intervals against 20 ms),
+//!   and the same between the setpoints' stamps (the trajectory node's own
+//!   timing, without the transport to the probe);
 //! - each node's CPU and resident memory (from /proc);
 //! - a sweep over formation sizes, to see where 50 Hz cannot be sustained.
 //!
@@ -250,6 +252,9 @@ struct Report {
     setpoint_ms: Vec<f64>,
     /// |interval - 20 ms| between setpoints of one plan, ms.
     jitter_ms: Vec<f64>,
+    /// The same between their stamps: the trajectory node's own timing,
+    /// without the transport to the probe.
+    stamp_jitter_ms: Vec<f64>,
     /// Setpoints received per UAV per second while streaming.
     rate_hz: Vec<f64>,
     /// Receivers that answered / receivers asked, over the measured rounds.
@@ -560,8 +565,9 @@ fn run(
         let mut bearings: BTreeMap<(u16, u32), f64> = BTreeMap::new();
         let mut targets: BTreeMap<(u16, u32), (f64, f64)> = BTreeMap::new();
         let mut firsts: BTreeMap<(u16, u32), (f64, f64)> = BTreeMap::new();
-        let mut last: BTreeMap<u16, (u32, f64)> = BTreeMap::new();
-        let mut intervals: Vec<f64> = Vec::new();
+        let mut last: BTreeMap<u16, (u32, f64, f64)> = BTreeMap::new();
+        // |interval - 20 ms| between receipts and between stamps.
+        let mut intervals: Vec<(f64, f64)> = Vec::new();
         let mut counts: BTreeMap<u16, (usize, f64, f64)> = BTreeMap::new();
         let mut answered_rounds: BTreeMap<u32, (usize, usize)> = BTreeMap::new();
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(duration_s);
@@ -592,12 +598,14 @@ fn run(
                     firsts
                         .entry((s.uav_id, s.round))
                         .or_insert((s.header.stamp.as_secs_f64(), at));
-                    if let Some((round, prev)) = last.get(&s.uav_id) {
-                        if *round == s.round {
-                            intervals.push(((at - prev) * 1e3 - 1e3 / SETPOINT_RATE_HZ).abs());
+                    let stamp = s.header.stamp.as_secs_f64();
+                    if let Some(&(round, prev, prev_stamp)) = last.get(&s.uav_id) {
+                        if round == s.round {
+                            let off = |dt_s: f64| (dt_s * 1e3 - 1e3 / SETPOINT_RATE_HZ).abs();
+                            intervals.push((off(at - prev), off(stamp - prev_stamp)));
                         }
                     }
-                    last.insert(s.uav_id, (s.round, at));
+                    last.insert(s.uav_id, (s.round, at, stamp));
                 }
             }
         }
@@ -683,7 +691,8 @@ fn run(
             report.answered += answered;
         }
     }
-    report.jitter_ms = intervals;
+    report.jitter_ms = intervals.iter().map(|i| i.0).collect();
+    report.stamp_jitter_ms = intervals.iter().map(|i| i.1).collect();
     report.rate_hz = counts
         .values()
         .filter(|(n, a, b)| *n > 1 && b > a)
@@ -784,6 +793,14 @@ fn markdown(r: &Report) -> String {
         line(
             "setpoint jitter at 50 Hz, abs(interval - 20 ms)",
             &r.jitter_ms
+        )
+    );
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "  the same between the setpoints' stamps (the node's own timing)",
+            &r.stamp_jitter_ms
         )
     );
     let rates = sorted(r.rate_hz.clone());
