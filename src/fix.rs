@@ -639,15 +639,13 @@ pub(crate) fn check_request(request: &FixRequest) -> Result<(), FixError> {
 /// checks are not repeated. The result is [`solve`]'s, bit for bit.
 pub(crate) fn solve_perturbed(request: &FixRequest) -> Result<Fix, FixError> {
     for t in &request.transmitters {
-        for (axis, value) in [("x", t.position_m.x), ("y", t.position_m.y)] {
-            if !value.is_finite() {
-                return Err(InputError::NonFinite {
-                    quantity: format!("transmitter FY{:02} position_m.{axis}", t.id),
-                    value,
-                }
-                .into());
-            }
-        }
+        check_transmitter_finite(
+            t.id,
+            &[
+                ("position_m.x", t.position_m.x),
+                ("position_m.y", t.position_m.y),
+            ],
+        )?;
     }
     solve_indexed(
         request,
@@ -797,6 +795,19 @@ pub fn cramer_rao_bound(
 // Validation and problem set-up
 // ---------------------------------------------------------------------------
 
+/// The first of a transmitter's named numbers that is not finite, as an
+/// error naming the transmitter and the field (formatted only then).
+fn check_transmitter_finite(id: UavId, fields: &[(&str, f64)]) -> Result<(), FixError> {
+    match fields.iter().find(|(_, v)| !v.is_finite()) {
+        Some(&(what, value)) => Err(InputError::NonFinite {
+            quantity: format!("transmitter FY{id:02} {what}"),
+            value,
+        }
+        .into()),
+        None => Ok(()),
+    }
+}
+
 fn check_finite(quantity: &str, value: f64) -> Result<(), FixError> {
     if value.is_finite() {
         Ok(())
@@ -833,27 +844,18 @@ impl<'t> TransmitterIndex<'t> {
             let id = t.id;
             let c = &t.covariance_m2;
             let (xx, xy, yx, yy) = (c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]);
-            // One test for all six numbers; the search only names the culprit.
             let (px, py) = (t.position_m.x, t.position_m.y);
-            let finite = [px, py, xx, xy, yx, yy].iter().all(|v| v.is_finite());
-            if !finite {
-                for (what, v) in [
+            check_transmitter_finite(
+                id,
+                &[
                     ("position_m.x", px),
                     ("position_m.y", py),
                     ("covariance_m2.xx", xx),
                     ("covariance_m2.xy", xy),
                     ("covariance_m2.yx", yx),
                     ("covariance_m2.yy", yy),
-                ] {
-                    if !v.is_finite() {
-                        return Err(InputError::NonFinite {
-                            quantity: format!("transmitter FY{id:02} {what}"),
-                            value: v,
-                        }
-                        .into());
-                    }
-                }
-            }
+                ],
+            )?;
             let scale = xx.abs().max(yy.abs()).max(xy.abs()).max(yx.abs());
             if (xy - yx).abs() > 1e-9 * scale {
                 return Err(InputError::AsymmetricCovariance { id, xy, yx }.into());

@@ -41,15 +41,16 @@ fn two_cluster_processes_started_together_start_every_node() {
     };
     for trial in 1..=TRIALS {
         let mut procs = Procs::new("start_burst");
-        let mut expected: Vec<(usize, Vec<String>)> = Vec::new();
-        let mut names = vec!["fake formation".to_string()];
+        // Each process: its index, its name and the lines it logs once started.
+        let mut expected: Vec<(usize, String, Vec<String>)> = Vec::new();
+        let name = "fake formation".to_string();
         let k = procs.spawn(
-            "fake formation",
+            &name,
             env!("CARGO_BIN_EXE_fake_formation_node"),
             &ros(&[]),
             &env,
         );
-        expected.push((k, vec!["simulating".to_string()]));
+        expected.push((k, name, vec!["simulating".to_string()]));
         for cluster in 0..2u16 {
             let ids: Vec<u16> = (2..=9).map(|i| 10 * cluster + i).collect();
             let list = ids
@@ -58,9 +59,9 @@ fn two_cluster_processes_started_together_start_every_node() {
                 .collect::<Vec<_>>()
                 .join(", ");
             let which = format!("uav_ids:=[{list}]");
-            names.push(format!("cluster {cluster} uav_nodes"));
+            let name = format!("cluster {cluster} uav_nodes");
             let k = procs.spawn(
-                &format!("cluster {cluster} uav_nodes"),
+                &name,
                 env!("CARGO_BIN_EXE_uav_nodes"),
                 &ros(&["-p", &which]),
                 &env,
@@ -74,11 +75,11 @@ fn two_cluster_processes_started_together_start_every_node() {
                     ]
                 })
                 .collect();
-            expected.push((k, lines));
+            expected.push((k, name, lines));
         }
         let expected_refs: Vec<(usize, Vec<&str>)> = expected
             .iter()
-            .map(|(k, lines)| (*k, lines.iter().map(String::as_str).collect()))
+            .map(|(k, _, lines)| (*k, lines.iter().map(String::as_str).collect()))
             .collect();
         let began = std::time::Instant::now();
         let missing = procs.wait_started(&expected_refs, Duration::from_secs(45));
@@ -89,8 +90,8 @@ fn two_cluster_processes_started_together_start_every_node() {
         );
         let unfinished: Vec<String> = expected_refs
             .iter()
-            .zip(&names)
-            .map(|((k, lines), name)| {
+            .zip(&expected)
+            .map(|((k, lines), (_, name, _))| {
                 let absent = procs::missing_lines(&procs.log(*k), lines);
                 format!("{name}: {absent:?}")
             })
