@@ -89,18 +89,73 @@ fn two_nodes_talk_over_loopback_in_a_private_namespace() {
                 value: 1.5,
             })
             .unwrap();
-        let mut stream = Box::pin(subscription.async_stream());
-        let got = tokio::time::timeout(Duration::from_secs(10), stream.next())
-            .await
-            .expect("a sample arrives within 10 s")
-            .expect("the stream is open")
-            .expect("the sample decodes");
         assert_eq!(
-            got.0,
+            first_sample(&subscription).await,
             Probe {
                 round: 7,
                 value: 1.5
             }
         );
     });
+}
+
+/// Open file descriptors of this process.
+fn open_fds() -> usize {
+    std::fs::read_dir("/proc/self/fd")
+        .expect("/proc/self/fd lists this process's descriptors")
+        .count()
+}
+
+#[test]
+fn endpoints_hold_no_file_descriptors_of_their_own() {
+    // RustDDS 0.15.1 made a socket pair for every DataReader's and DataWriter's
+    // poll channel (four descriptors a reader, two a writer): the one-process
+    // 100-UAV demo stopped at the descriptor limit. The vendored copy makes it
+    // only for a caller that registers the channel with a poll; the async API
+    // never does.
+    if !netns::enter("endpoints_hold_no_file_descriptors_of_their_own") {
+        return;
+    }
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let mut peer = DdsPeer::with(18, &localhost_discovery(), "/fy01", "many");
+        peer.spin();
+        let before = open_fds();
+        let mut kept = Vec::new();
+        for k in 0..50 {
+            let name = format!("probe{k}");
+            kept.push((
+                peer.publisher::<Probe>("/formation", &name, &qos::LEADERS),
+                peer.subscription::<Probe>("/formation", &name, &qos::LEADERS),
+            ));
+        }
+        let grown = open_fds().saturating_sub(before);
+        println!("100 endpoints (50 writers, 50 readers) added {grown} descriptors");
+        // Before: 300. Now none, but leave room for what the runtime opens.
+        assert!(grown < 10, "100 endpoints added {grown} descriptors");
+        // And they work: a sample on the last topic arrives.
+        let (publisher, subscription) = kept.last().unwrap();
+        publisher
+            .publish(Probe {
+                round: 1,
+                value: 2.0,
+            })
+            .unwrap();
+        assert_eq!(first_sample(subscription).await.round, 1);
+    });
+}
+
+fn localhost_discovery() -> formation_keeping::ros_args::Discovery {
+    discovery_from_env(Some("LOCALHOST"), None).unwrap()
+}
+
+/// The first sample `subscription` receives, within 10 s.
+async fn first_sample(subscription: &ros2_client::Subscription<Probe>) -> Probe {
+    let mut stream = Box::pin(subscription.async_stream());
+    tokio::time::timeout(Duration::from_secs(10), stream.next())
+        .await
+        .expect("a sample arrives within 10 s")
+        .expect("the stream is open")
+        .expect("the sample decodes")
+        .0
 }
