@@ -379,6 +379,9 @@ pub struct EstimatorParams {
     pub initial_stddev_m: f64,
     /// Rounds solved exactly; older ones are folded into the prior.
     pub window_rounds: usize,
+    /// A round whose bearings leave the window's RMS residual above this many
+    /// bearing sigmas is refused, and the estimator starts afresh.
+    pub max_residual_sigmas: f64,
 }
 
 /// The offline simulation that `formation plan` runs.
@@ -433,6 +436,7 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
     "target.samples",
     "estimator.initial_stddev_m",
     "estimator.window_rounds",
+    "estimator.max_residual_sigmas",
     "simulation.rounds",
     "simulation.bearing_noise_deg",
     "simulation.seed",
@@ -543,6 +547,12 @@ impl PlanConfig {
         let estimator = EstimatorParams {
             initial_stddev_m: r.double("estimator.initial_stddev_m", 10.0, 1e-3, 1e4)?,
             window_rounds: r.integer("estimator.window_rounds", 64, 1, 100_000)? as usize,
+            max_residual_sigmas: r.double(
+                "estimator.max_residual_sigmas",
+                crate::cooperative::DEFAULT_MAX_RESIDUAL_SIGMAS,
+                1.0,
+                1e6,
+            )?,
         };
         let simulation = SimulationConfig {
             rounds: r.integer("simulation.rounds", 10, 0, 1_000_000)? as usize,

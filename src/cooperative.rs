@@ -48,6 +48,12 @@ pub struct EstimatorConfig {
     pub window_rounds: usize,
     /// Gauss-Newton iterations per solve at most.
     pub max_iterations: usize,
+    /// A round is refused when the window's RMS bearing residual exceeds this
+    /// many bearing sigmas (the noise level, or [`NOISE_FREE_WEIGHTING_RAD`]
+    /// noise-free): its bearings contradict the rounds before and the moves
+    /// between them, so the solution cannot be trusted. `f64::INFINITY` turns
+    /// the check off.
+    pub max_residual_sigmas: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -57,9 +63,21 @@ impl Default for EstimatorConfig {
             bearing_stddev_rad: 0.0,
             window_rounds: 64,
             max_iterations: 30,
+            max_residual_sigmas: DEFAULT_MAX_RESIDUAL_SIGMAS,
         }
     }
 }
+
+/// The default of [`EstimatorConfig::max_residual_sigmas`]. Consistent data
+/// have an RMS weighted residual below 1 (the unknowns take up some of the
+/// noise), so 5 is never reached by noise: with the 48 bearings of a Table A1
+/// round it is a chi-square of 25 times its degrees of freedom.
+pub const DEFAULT_MAX_RESIDUAL_SIGMAS: f64 = 5.0;
+
+/// Gauss-Newton that stops before its tolerance still settles when its last
+/// step is below this fraction of the positions' scale (1e-7 m at 100 m);
+/// a larger last step means it did not converge and the round is refused.
+pub const SETTLED_STEP_FRACTION: f64 = 1e-9;
 
 /// Noise-free bearings are weighted as if their noise were this (radians): small
 /// enough that the prior's pull is below 1e-12 of a deviation, large enough that
@@ -104,6 +122,44 @@ pub enum EstimatorError {
     /// The normal equations could not be solved (should not happen with a prior).
     #[error("the pooled normal equations are singular")]
     Singular,
+    /// Gauss-Newton did not settle: the round was refused and the estimate is
+    /// as it was before it.
+    #[error(
+        "round refused: Gauss-Newton did not converge in {iterations} iterations \
+         (last step {last_step_m:.3e} m)"
+    )]
+    NotConverged {
+        /// Iterations run.
+        iterations: usize,
+        /// Largest position step of the last one, metres.
+        last_step_m: f64,
+    },
+    /// The bearings contradict the window (the rounds before and the moves
+    /// between them): the round was refused and the estimate is as it was.
+    #[error(
+        "round refused: RMS bearing residual {rms_residual_rad:.3e} rad is over \
+         {limit_rad:.3e} rad ({sigmas} bearing sigmas): the bearings contradict \
+         the rounds before and the moves between them"
+    )]
+    Inconsistent {
+        /// RMS residual of the window with the round, radians.
+        rms_residual_rad: f64,
+        /// The limit, radians.
+        limit_rad: f64,
+        /// The limit in bearing sigmas.
+        sigmas: f64,
+    },
+}
+
+impl EstimatorError {
+    /// Whether the error refused a round's bearings (the estimator is as it
+    /// was before them), rather than refusing an input outright.
+    pub fn is_refused_round(&self) -> bool {
+        matches!(
+            self,
+            Self::NotConverged { .. } | Self::Inconsistent { .. } | Self::Singular
+        )
+    }
 }
 
 /// One receiver's bearings in one round.
@@ -198,6 +254,8 @@ impl ClusterEstimator {
         check("window_rounds", w, config.window_rounds >= 1, ">= 1")?;
         let it = config.max_iterations as f64;
         check("max_iterations", it, config.max_iterations >= 1, ">= 1")?;
+        let ms = config.max_residual_sigmas;
+        check("max_residual_sigmas", ms, ms >= 1.0, ">= 1 (infinity: off)")?;
         let members: Vec<_> = cluster.members().copied().collect();
         let reference = cluster.reference().id;
         let is_anchor: Vec<bool> = members
@@ -302,6 +360,11 @@ impl ClusterEstimator {
     }
 
     /// Adds one round of bearings and re-solves every position.
+    ///
+    /// A round whose solve does not converge, or whose bearings contradict the
+    /// window ([`EstimatorConfig::max_residual_sigmas`]), is refused with
+    /// [`EstimatorError::NotConverged`] or [`EstimatorError::Inconsistent`]:
+    /// the estimator is left exactly as it was before the call.
     pub fn add_round(&mut self, round: &[ReceiverBearings]) -> Result<SolveReport, EstimatorError> {
         let mut groups = Vec::with_capacity(round.len());
         for rb in round {
@@ -342,7 +405,15 @@ impl ClusterEstimator {
             groups,
             shift_m: vec![Vector2::zeros(); self.ids.len()],
         });
-        let report = self.solve()?;
+        let (x, covariance, report) = match self.solve() {
+            Ok(solution) => solution,
+            Err(e) => {
+                self.rounds.pop_back();
+                return Err(e);
+            }
+        };
+        self.set_state(&x);
+        self.covariance = covariance;
         while self.rounds.len() > self.config.window_rounds {
             self.fold_oldest();
         }
@@ -358,8 +429,9 @@ impl ClusterEstimator {
         1.0 / (s * s)
     }
 
-    /// Gauss-Newton over the window from the current estimate.
-    fn solve(&mut self) -> Result<SolveReport, EstimatorError> {
+    /// Gauss-Newton over the window from the current estimate: the solution
+    /// (state vector and covariance), not yet taken, and what the solve did.
+    fn solve(&self) -> Result<(DVector<f64>, DMatrix<f64>, SolveReport), EstimatorError> {
         let n = self.prior_vec.len();
         let scale = self.estimate_m.iter().map(|p| p.norm()).fold(1.0, f64::max);
         let mut report = SolveReport {
@@ -398,11 +470,18 @@ impl ClusterEstimator {
                 break;
             }
         }
-        self.set_state(&x);
         let chol = match converged {
             Some(chol) => chol,
             None => {
-                // Not converged: the information and residual at the last point.
+                // NaN steps are not settled either.
+                let settled = report.last_step_m <= SETTLED_STEP_FRACTION * scale;
+                if !settled {
+                    return Err(EstimatorError::NotConverged {
+                        iterations: report.iterations,
+                        last_step_m: report.last_step_m,
+                    });
+                }
+                // Settled: the information and residual at the last point.
                 let (h, _, rss) = self.normal_equations(&x, self.weight());
                 report.rms_residual_rad = rms_rad(rss, report.bearings);
                 (&self.prior_info + h)
@@ -410,8 +489,17 @@ impl ClusterEstimator {
                     .ok_or(EstimatorError::Singular)?
             }
         };
-        self.covariance = chol.inverse();
-        Ok(report)
+        let sigmas = self.config.max_residual_sigmas;
+        let limit_rad = sigmas / self.weight().sqrt();
+        let consistent = report.rms_residual_rad <= limit_rad;
+        if !consistent {
+            return Err(EstimatorError::Inconsistent {
+                rms_residual_rad: report.rms_residual_rad,
+                limit_rad,
+                sigmas,
+            });
+        }
+        Ok((x, chol.inverse(), report))
     }
 
     fn state_vector(&self) -> DVector<f64> {
@@ -766,9 +854,22 @@ pub const MOVES_REMEMBERED_ROUNDS: u32 = 8;
 /// before their round is pooled (they wait) or after (they apply at once), and
 /// each (UAV, round) counts once. The leader and every pooling follower keep
 /// one per cluster.
+///
+/// A round the estimator refuses ([`EstimatorError::is_refused_round`]) is
+/// still taken, and the estimator starts afresh from the slots: bearings that
+/// contradict the window mean that the window, or the moves chaining it, no
+/// longer describe the formation (a move flown late, a round pooled while
+/// UAVs were still flying), and every later round would contradict it too.
 #[derive(Debug, Clone)]
 pub struct PooledCluster {
     estimator: ClusterEstimator,
+    /// The estimator as it started, for a fresh start.
+    fresh: ClusterEstimator,
+    /// Rounds refused, each followed by a fresh start.
+    refused_rounds: u32,
+    /// The last refused round: displacements of it and before are ignored,
+    /// since the fresh start knows nothing of where they started.
+    fresh_after: u32,
     /// Last round pooled (0 before the first).
     pooled_round: u32,
     /// Displacements of rounds not pooled yet, by (round, UAV).
@@ -781,7 +882,10 @@ impl PooledCluster {
     /// Starts with `estimator` and nothing pooled.
     pub fn new(estimator: ClusterEstimator) -> Self {
         Self {
+            fresh: estimator.clone(),
             estimator,
+            refused_rounds: 0,
+            fresh_after: 0,
             pooled_round: 0,
             pending: Default::default(),
             taken: Default::default(),
@@ -802,8 +906,14 @@ impl PooledCluster {
     /// bearings by a noise level learnt from the first measurement).
     pub fn restart(&mut self, estimator: ClusterEstimator) {
         if self.pooled_round == 0 {
+            self.fresh = estimator.clone();
             self.estimator = estimator;
         }
+    }
+
+    /// Rounds refused so far (each followed by a fresh start).
+    pub fn refused_rounds(&self) -> u32 {
+        self.refused_rounds
     }
 
     /// `uav` flew `delta_m` after its bearings of `round`.
@@ -816,7 +926,9 @@ impl PooledCluster {
         // Older than the moves remembered, it cannot be told from a copy of
         // one already taken (a restarted leader relays every member's newest
         // target, however old): too late to chain in order anyway.
-        if round < self.pooled_round.saturating_sub(MOVES_REMEMBERED_ROUNDS) {
+        if round < self.pooled_round.saturating_sub(MOVES_REMEMBERED_ROUNDS)
+            || (self.refused_rounds > 0 && round <= self.fresh_after)
+        {
             return Ok(());
         }
         if !self.taken.insert((uav, round)) {
@@ -835,20 +947,37 @@ impl PooledCluster {
 
     /// Pools round `round`: the waiting displacements of earlier rounds, its
     /// bearings (none: nothing to add), then its own waiting displacements.
+    ///
+    /// When the estimator refuses the bearings, the round is taken all the
+    /// same (its displacements are applied), the estimator starts afresh, and
+    /// the refusal is returned.
     pub fn pool(
         &mut self,
         round: u32,
         bearings: &[ReceiverBearings],
     ) -> Result<(), EstimatorError> {
         self.apply_pending_before(round)?;
+        let mut refused = None;
         if !bearings.is_empty() {
-            self.estimator.add_round(bearings)?;
+            match self.estimator.add_round(bearings) {
+                Ok(_) => {}
+                Err(e) if e.is_refused_round() => {
+                    // Afresh from the slots, where the moves of this round
+                    // head: they are dropped, as are their late copies.
+                    self.estimator = self.fresh.clone();
+                    self.refused_rounds = self.refused_rounds.saturating_add(1);
+                    self.fresh_after = round;
+                    self.pending.retain(|&(r, _), _| r > round);
+                    refused = Some(e);
+                }
+                Err(e) => return Err(e),
+            }
         }
         self.pooled_round = round;
         self.apply_pending_before(round.saturating_add(1))?;
         let oldest = round.saturating_sub(MOVES_REMEMBERED_ROUNDS);
         self.taken.retain(|&(_, r)| r >= oldest);
-        Ok(())
+        refused.map_or(Ok(()), Err)
     }
 
     fn apply_pending_before(&mut self, round: u32) -> Result<(), EstimatorError> {
@@ -976,10 +1105,11 @@ mod tests {
             use rand::{Rng, SeedableRng};
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let cluster = Cluster::circle(0, 0, 9, 100.0).expect("the paper's circle");
-            let truth = table_a1_positions_m();
+            let mut truth = table_a1_positions_m();
+            // The noise below is uniform in +-0.01 rad: 1-sigma 0.0058 rad.
             let mut est = ClusterEstimator::new(
                 &cluster,
-                EstimatorConfig { bearing_stddev_rad: 1e-3, ..EstimatorConfig::default() },
+                EstimatorConfig { bearing_stddev_rad: 0.006, ..EstimatorConfig::default() },
             ).expect("a valid configuration");
             for _ in 0..rounds {
                 // Any 2 to 5 transmitters, anchors or not, and every other
@@ -1012,6 +1142,7 @@ mod tests {
                 let mover: UavId = rng.random_range(2..=9);
                 let delta = Vector2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
                 est.apply_motion(mover, delta).expect("a ring member moves");
+                truth[usize::from(mover)] += delta;
             }
             let mut x = est.state_vector();
             for v in x.iter_mut() {

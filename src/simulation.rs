@@ -225,6 +225,7 @@ impl Simulation {
                 initial_stddev_m: config.estimator.initial_stddev_m,
                 bearing_stddev_rad: config.simulation.bearing_noise_deg.to_radians(),
                 window_rounds: config.estimator.window_rounds,
+                max_residual_sigmas: config.estimator.max_residual_sigmas,
                 ..EstimatorConfig::default()
             };
             formation

@@ -2,7 +2,7 @@
 //! Cramer-Rao bound under noise, exact odometry, and folding of old rounds.
 
 use formation_keeping::cooperative::{
-    ClusterEstimator, EstimatorConfig, EstimatorError, ReceiverBearings,
+    ClusterEstimator, EstimatorConfig, EstimatorError, PooledCluster, ReceiverBearings,
 };
 use formation_keeping::geometry::{table_a1_positions_m, Cluster, UavId};
 use nalgebra::Vector2;
@@ -210,4 +210,138 @@ fn bad_measurements_are_refused_by_name() {
         }
     )
     .is_err());
+}
+
+/// Everything the estimator would publish: every estimate and covariance.
+fn snapshot(est: &ClusterEstimator) -> Vec<(Vector2<f64>, nalgebra::Matrix2<f64>)> {
+    est.ids()
+        .iter()
+        .map(|&id| est.estimate(id).unwrap())
+        .collect()
+}
+
+#[test]
+fn a_round_contradicting_the_window_is_refused_and_changes_nothing() {
+    // FY04 flies 5 m but the estimator is not told: round 2's bearings
+    // contradict round 1 and the moves between them.
+    for sigma_rad in [0.0, 1e-4] {
+        let mut truth = table_a1_positions_m();
+        let config = EstimatorConfig {
+            bearing_stddev_rad: sigma_rad,
+            ..EstimatorConfig::default()
+        };
+        let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        est.add_round(&round(&truth, &[0, 1, 2, 6], sigma_rad, &mut rng))
+            .unwrap();
+        let before = snapshot(&est);
+        truth[4] += Vector2::new(5.0, 0.0);
+        let refused = est
+            .add_round(&round(&truth, &[0, 1, 3, 7], sigma_rad, &mut rng))
+            .unwrap_err();
+        match &refused {
+            EstimatorError::Inconsistent {
+                rms_residual_rad,
+                limit_rad,
+                sigmas,
+            } => {
+                assert!(rms_residual_rad > limit_rad, "{refused}");
+                assert_eq!(*sigmas, 5.0);
+            }
+            other => panic!("expected Inconsistent, got {other:?}"),
+        }
+        assert!(refused.is_refused_round());
+        assert!(refused.to_string().contains("contradict"), "{refused}");
+        // Bit for bit as before: the round is not in the window either, so
+        // a consistent round (told of the move) is taken afterwards.
+        assert_eq!(snapshot(&est), before);
+        est.apply_motion(4, Vector2::new(5.0, 0.0)).unwrap();
+        est.add_round(&round(&truth, &[0, 1, 3, 7], sigma_rad, &mut rng))
+            .unwrap();
+        assert!(max_error(&est, &truth) < 0.5, "{}", max_error(&est, &truth));
+    }
+}
+
+#[test]
+fn consistent_noisy_rounds_are_never_refused() {
+    // 200 rounds at the default check (5 sigmas), noise at the stated level.
+    let sigma_rad = 2e-3;
+    let truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        bearing_stddev_rad: sigma_rad,
+        window_rounds: 16,
+        ..EstimatorConfig::default()
+    };
+    let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    let mut worst = 0.0f64;
+    for k in 0..200 {
+        let report = est
+            .add_round(&round(&truth, sets[k % 3], sigma_rad, &mut rng))
+            .unwrap();
+        worst = worst.max(report.rms_residual_rad / sigma_rad);
+    }
+    println!("worst window RMS residual over 200 rounds: {worst:.3} sigmas");
+    assert!(worst < 1.5, "{worst}");
+}
+
+#[test]
+fn a_solve_that_does_not_converge_is_refused_and_changes_nothing() {
+    // One Gauss-Newton iteration cannot reach a 12 m offset from the slots.
+    let truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        max_iterations: 1,
+        ..EstimatorConfig::default()
+    };
+    let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+    let before = snapshot(&est);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let refused = est
+        .add_round(&round(&truth, &[0, 1, 2, 6], 0.0, &mut rng))
+        .unwrap_err();
+    assert!(
+        matches!(refused, EstimatorError::NotConverged { iterations: 1, last_step_m } if last_step_m > 1e-3),
+        "{refused:?}"
+    );
+    assert!(refused.is_refused_round());
+    assert_eq!(snapshot(&est), before);
+}
+
+#[test]
+fn a_refused_round_restarts_the_pool_from_the_slots_and_drops_its_moves() {
+    let mut truth = table_a1_positions_m();
+    let fresh = ClusterEstimator::new(&cluster(), EstimatorConfig::default()).unwrap();
+    let slots = snapshot(&fresh);
+    let mut pool = PooledCluster::new(fresh);
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    pool.pool(1, &round(&truth, &[0, 1, 2, 6], 0.0, &mut rng))
+        .unwrap();
+    assert!(max_error(pool.estimator(), &truth) < 1e-6);
+    // FY05 flies 4 m after round 1 unannounced; round 2 is refused. A move
+    // of round 2 that waited, and a late copy of it, are dropped with it.
+    truth[5] += Vector2::new(0.0, 4.0);
+    pool.on_move(3, 2, Vector2::new(1.0, 0.0)).unwrap();
+    let refused = pool
+        .pool(2, &round(&truth, &[0, 1, 3, 7], 0.0, &mut rng))
+        .unwrap_err();
+    assert!(refused.is_refused_round(), "{refused:?}");
+    assert_eq!(pool.refused_rounds(), 1);
+    assert_eq!(pool.pooled_round(), 2, "the round is taken all the same");
+    assert_eq!(snapshot(pool.estimator()), slots, "afresh from the slots");
+    pool.on_move(3, 2, Vector2::new(1.0, 0.0)).unwrap();
+    pool.on_move(4, 1, Vector2::new(1.0, 0.0)).unwrap();
+    assert_eq!(
+        snapshot(pool.estimator()),
+        slots,
+        "moves of before are dropped"
+    );
+    // A move of a later round is taken, and the next round pools again.
+    pool.on_move(6, 3, Vector2::new(0.0, -2.0)).unwrap();
+    truth[6] += Vector2::new(0.0, -2.0);
+    pool.pool(3, &[]).unwrap();
+    pool.pool(4, &round(&truth, &[0, 1, 2, 6], 0.0, &mut rng))
+        .unwrap();
+    let err = (pool.estimator().estimate(6).unwrap().0 - truth[6]).norm();
+    assert!(err < 1e-6, "{err}");
 }

@@ -439,9 +439,14 @@ fn a_restarted_follower_takes_earlier_rounds_targets_as_history() {
 
 /// As `bearings_of`, with the receiver `moved_m` away from its Table A1 position.
 fn bearings_moved(receiver: u16, round: u32, moved_m: (f64, f64)) -> BearingMeasurement {
-    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
     let me =
         table_a1_positions_m()[receiver as usize] + nalgebra::Vector2::new(moved_m.0, moved_m.1);
+    bearings_at(receiver, round, me)
+}
+
+/// As `bearings_of`, with the receiver at `me`.
+fn bearings_at(receiver: u16, round: u32, me: nalgebra::Vector2<f64>) -> BearingMeasurement {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
     let mut m = bearings_of(receiver, round);
     for b in &mut m.bearings {
         let d = c.slot(b.transmitter_id).unwrap().position_m - me;
@@ -467,15 +472,25 @@ fn member_target(
     }
 }
 
+/// Where FY03 (the follower, at its Table A1 position) is after flying the
+/// answer's move: from its fix to its target.
+fn flown_to(out: &formation_keeping::nodes::follower::FollowerOutput) -> nalgebra::Vector2<f64> {
+    let t = out.target.as_ref().expect("a target").target;
+    let p = out.fix.position;
+    table_a1_positions_m()[3] + nalgebra::Vector2::new(t.x - p.x, t.y - p.y)
+}
+
 #[test]
 fn pooled_followers_take_the_other_members_moves_from_the_assignment() {
-    // FY04 flies (6, -3) m after round 1; round 2 measures it there.
+    // FY04 flies (6, -3) m after round 1; round 2 measures it there (and
+    // FY03, the follower, where it flew itself).
     let moved = (6.0, -3.0);
     let run = |relayed: bool, direct: bool| {
         let mut f = pooled(10.0);
         f.on_assignment(pooled_assignment(1), 0.0).unwrap();
         assert!(f.on_bearings(bearings_of(3, 1), 0.0).is_err());
         let first = f.on_bearings(bearings_of(4, 1), 0.0).unwrap().unwrap();
+        let fy03 = flown_to(&first);
         if direct {
             f.on_target(&member_target(4, 1, moved)).unwrap();
         }
@@ -490,11 +505,13 @@ fn pooled_followers_take_the_other_members_moves_from_the_assignment() {
             assert_eq!(first.target.unwrap().round, 1);
         }
         assert_eq!(f.on_assignment(a, 1.0), Ok(None));
-        assert!(f.on_bearings(bearings_of(3, 2), 1.0).is_err());
-        let out = f
-            .on_bearings(bearings_moved(4, 2, moved), 1.0)
+        assert!(f.on_bearings(bearings_at(3, 2, fy03), 1.0).is_err());
+        f.on_bearings(bearings_moved(4, 2, moved), 1.0)
             .unwrap()
-            .expect("answered once FY04 is in");
+            .expect("answered once FY04 is in")
+    };
+    let answer = |relayed: bool, direct: bool| {
+        let out = run(relayed, direct);
         assert_eq!(
             out.fix.status,
             PositionFix::STATUS_OK,
@@ -507,12 +524,21 @@ fn pooled_followers_take_the_other_members_moves_from_the_assignment() {
             out.target.unwrap().target,
         )
     };
-    let by_relay = run(true, false);
-    assert_eq!(by_relay, run(false, true), "the relayed move is the move");
+    let by_relay = answer(true, false);
+    assert_eq!(
+        by_relay,
+        answer(false, true),
+        "the relayed move is the move"
+    );
+    // Without FY04's move its round-2 bearings contradict round 1: the round
+    // is refused (no fix, no move) and the estimator starts afresh.
     let unmoved = run(false, false);
-    assert_ne!(
-        by_relay.0, unmoved.0,
-        "without FY04's move its round-2 bearings contradict round 1"
+    assert_eq!(unmoved.fix.status, PositionFix::STATUS_NOT_CONVERGED);
+    assert!(unmoved.target.is_none());
+    assert!(
+        unmoved.fix.message.contains("round refused") && unmoved.fix.message.contains("afresh"),
+        "{}",
+        unmoved.fix.message
     );
 }
 
@@ -556,13 +582,15 @@ fn a_move_of_a_round_before_the_estimators_first_is_history_also_later() {
         let mut f = pooled(10.0);
         f.on_assignment(pooled_assignment(42), 0.0).unwrap();
         assert!(f.on_bearings(bearings_of(3, 42), 0.0).is_err());
-        f.on_bearings(bearings_of(4, 42), 0.0).unwrap().unwrap();
+        let first = f.on_bearings(bearings_of(4, 42), 0.0).unwrap().unwrap();
         let mut a = pooled_assignment(43);
         if relay_old {
             a.member_targets = vec![old.clone()];
         }
         assert_eq!(f.on_assignment(a, 1.0), Ok(None));
-        assert!(f.on_bearings(bearings_of(3, 43), 1.0).is_err());
+        assert!(f
+            .on_bearings(bearings_at(3, 43, flown_to(&first)), 1.0)
+            .is_err());
         let out = f.on_bearings(bearings_of(4, 43), 1.0).unwrap().unwrap();
         (
             out.fix.position,

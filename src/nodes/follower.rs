@@ -176,6 +176,9 @@ pub struct FollowerSettings {
     pub initial_stddev_m: f64,
     /// Rounds the pooled estimator solves exactly.
     pub window_rounds: usize,
+    /// The pooled estimator's consistency check, in bearing sigmas (see
+    /// [`EstimatorConfig::max_residual_sigmas`]).
+    pub max_residual_sigmas: f64,
 }
 
 impl FollowerSettings {
@@ -195,6 +198,7 @@ impl FollowerSettings {
             max_answer_delay_s: 1.0,
             initial_stddev_m: 10.0,
             window_rounds: 64,
+            max_residual_sigmas: crate::cooperative::DEFAULT_MAX_RESIDUAL_SIGMAS,
         }
     }
 }
@@ -230,6 +234,9 @@ pub struct Follower {
     /// Times the pooled estimator started afresh after rounds flown without
     /// this UAV (a lost link).
     estimator_restarts: u32,
+    /// Rounds the pooled estimator refused (bearings contradicting the window,
+    /// or no convergence), each followed by a fresh start from the slots.
+    refused_rounds: u32,
     /// Rounds after the last pooled one that members' bearings or targets
     /// came from (even refused ones): evidence that those rounds were flown.
     rounds_heard: std::collections::BTreeSet<u32>,
@@ -273,6 +280,7 @@ impl Follower {
             EstimatorConfig {
                 initial_stddev_m: settings.initial_stddev_m,
                 window_rounds: settings.window_rounds,
+                max_residual_sigmas: settings.max_residual_sigmas,
                 ..EstimatorConfig::default()
             },
         )
@@ -290,6 +298,7 @@ impl Follower {
             pool: None,
             first_round: None,
             estimator_restarts: 0,
+            refused_rounds: 0,
             rounds_heard: std::collections::BTreeSet::new(),
             moved_at_s: None,
         })
@@ -299,6 +308,12 @@ impl Follower {
     /// without this UAV (see [`Follower::on_assignment`]).
     pub fn estimator_restarts(&self) -> u32 {
         self.estimator_restarts
+    }
+
+    /// Rounds the pooled estimator refused, each followed by a fresh start
+    /// from the slots (see [`PooledCluster::pool`]).
+    pub fn refused_rounds(&self) -> u32 {
+        self.refused_rounds
     }
 
     /// Where the UAV believes it is.
@@ -508,6 +523,7 @@ impl Follower {
                 EstimatorConfig {
                     initial_stddev_m: self.settings.initial_stddev_m,
                     window_rounds: self.settings.window_rounds,
+                    max_residual_sigmas: self.settings.max_residual_sigmas,
                     ..EstimatorConfig::default()
                 },
             )
@@ -866,6 +882,7 @@ impl Follower {
                         initial_stddev_m: settings.initial_stddev_m,
                         bearing_stddev_rad,
                         window_rounds: settings.window_rounds,
+                        max_residual_sigmas: settings.max_residual_sigmas,
                         ..EstimatorConfig::default()
                     },
                 )
@@ -886,7 +903,19 @@ impl Follower {
             .collect();
         // Other UAVs' moves of this round, applied after its bearings, leave this
         // UAV's estimate as it is.
-        pool.pool(round, &bearings).map_err(est_err)?;
+        if let Err(e) = pool.pool(round, &bearings) {
+            if !e.is_refused_round() {
+                return Err(est_err(e));
+            }
+            // Refused, and the estimator started afresh from the slots: so
+            // does what this UAV believes, and it does not move this round.
+            self.believed_m = self.slot_m;
+            self.believed_cov_m2 = None;
+            self.refused_rounds += 1;
+            return Err(FollowerError::Estimator(format!(
+                "{e}; the estimator starts afresh from the slots"
+            )));
+        }
         pool.estimator().estimate(me).map_err(est_err)
     }
 

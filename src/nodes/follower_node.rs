@@ -136,6 +136,7 @@ pub fn follower_from_params(
         max_answer_delay_s: params.max_answer_delay_s,
         initial_stddev_m: plan.estimator.initial_stddev_m,
         window_rounds: plan.estimator.window_rounds,
+        max_residual_sigmas: plan.estimator.max_residual_sigmas,
     };
     let follower = Follower::new(settings, cluster).map_err(StartError::Config)?;
     Ok((params, plan, follower))
@@ -209,6 +210,7 @@ pub async fn run_composed(
     tokio::pin!(stop);
     let mut refused = 0u64;
     let mut restarts_logged = 0u32;
+    let mut refusals_logged = 0u32;
     let mut counted_in = SampleCounts::new();
     let mut counted_out = SampleCounts::new();
     loop {
@@ -241,6 +243,15 @@ pub async fn run_composed(
                 follower.on_tick(received_s).map_err(Refusal::Logic)
             }
         };
+        if follower.refused_rounds() > refusals_logged {
+            refusals_logged = follower.refused_rounds();
+            ros.log(
+                LogLevel::Warn,
+                &format!(
+                    "the pooled estimator refused a round (its fix says why) and restarted from the slots ({refusals_logged} so far)"
+                ),
+            );
+        }
         if follower.estimator_restarts() > restarts_logged {
             restarts_logged = follower.estimator_restarts();
             ros.log(

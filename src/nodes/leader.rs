@@ -75,6 +75,8 @@ pub struct Leader {
     /// The newest round seen in the UAVs' targets before this leader planned
     /// any: a restarted leader goes on from there, never reusing a number.
     resume_after: u32,
+    /// Rounds the clusters' estimators refused since the node last took them.
+    refusals: Vec<String>,
 }
 
 impl Leader {
@@ -90,6 +92,7 @@ impl Leader {
             initial_stddev_m: config.estimator.initial_stddev_m,
             bearing_stddev_rad,
             window_rounds: config.estimator.window_rounds,
+            max_residual_sigmas: config.estimator.max_residual_sigmas,
             ..EstimatorConfig::default()
         };
         let clusters = formation
@@ -113,7 +116,14 @@ impl Leader {
             round: 0,
             noise_free: bearing_stddev_rad == 0.0,
             resume_after: 0,
+            refusals: Vec::new(),
         })
+    }
+
+    /// The rounds the clusters' estimators refused since the last call (see
+    /// [`PooledCluster::pool`]), one line each, for the node to log.
+    pub fn take_refusals(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.refusals)
     }
 
     /// The last round planned (0 before the first).
@@ -236,13 +246,20 @@ impl Leader {
     pub fn next_round(&mut self, now_s: f64) -> Result<Vec<LeaderAssignment>, LeaderError> {
         for state in &mut self.clusters {
             let bearings = std::mem::take(&mut state.bearings);
-            state
-                .pool
-                .pool(self.round, &bearings)
-                .map_err(|e| LeaderError::Cluster {
-                    cluster_id: state.cluster.cluster_id,
-                    message: e.to_string(),
-                })?;
+            match state.pool.pool(self.round, &bearings) {
+                Ok(()) => {}
+                // The estimator started afresh; the cluster is planned from it.
+                Err(e) if e.is_refused_round() => self.refusals.push(format!(
+                    "cluster {} round {}: {e}; its estimator starts afresh from the slots",
+                    state.cluster.cluster_id, self.round
+                )),
+                Err(e) => {
+                    return Err(LeaderError::Cluster {
+                        cluster_id: state.cluster.cluster_id,
+                        message: e.to_string(),
+                    })
+                }
+            }
         }
         if self.round == 0 && self.resume_after > 0 {
             // One number is skipped: the previous leader may have published a

@@ -327,7 +327,11 @@ pub async fn run_until(
                     publish(going_out_late(&mut leader, a), &mut counted_out);
                 }
                 let started = tokio::time::Instant::now();
-                match leader.next_round(now_s()) {
+                let planned = leader.next_round(now_s());
+                for refusal in leader.take_refusals() {
+                    ros.log(LogLevel::Warn, &refusal);
+                }
+                match planned {
                     Ok(assignments) => {
                         let offsets_s = publish_offsets_s(
                             assignments.len(),
