@@ -1064,8 +1064,20 @@ pub fn run_demo(
                 .collect(),
             ..PlotData::default()
         });
+        // Between rounds, four periods and 5 s; before the first, the nodes'
+        // start deadline too: every node's endpoints are created on the one
+        // participant, and its discovery takes longer the more nodes there are
+        // (about 12 s with 100 UAVs on this 2-core machine).
         let wait = std::time::Duration::from_secs_f64(o.round_period_s * 4.0 + 5.0);
-        while let Ok(Some(r)) = tokio::time::timeout(wait, report_rx.recv()).await {
+        let first_wait = wait + crate::ros::node::START_TIMEOUT;
+        let mut reported = false;
+        while let Ok(Some(r)) = tokio::time::timeout(
+            if reported { wait } else { first_wait },
+            report_rx.recv(),
+        )
+        .await
+        {
+            reported = true;
             let e = r.errors;
             if let Some(plot) = plot.as_mut() {
                 demo_plot_round(plot, &r);
