@@ -7,7 +7,7 @@ exe="$1"
 cfg="$(mktemp -d)"
 echo "### Scale: the demo, every node in one process on one participant"
 echo
-echo "\`formation demo --config <Table A1 with formation.clusters: N> --rounds 5\`"
+echo "\`formation demo --config <Table A1 with formation.clusters: N> --rounds 10\`"
 echo "(release, noise-free, GNU time): every node of the formation on one DDS"
 echo "participant, as a ROS 2 component container composes nodes."
 echo
@@ -15,7 +15,7 @@ echo "| clusters | UAVs | nodes | outcome | CPU user + sys | max RSS |"
 echo "|---|---|---|---|---|---|"
 for c in 1 2 5 7 10; do
     sed "s/clusters: 1/clusters: $c/" config/cumcm_table_a1.yaml > "$cfg/c.yaml"
-    out="$(/usr/bin/time -f 'TIME %U %S %M' timeout 120 "$exe" demo --config "$cfg/c.yaml" --rounds 5 2>&1)"
+    out="$(/usr/bin/time -f 'TIME %U %S %M' timeout 150 "$exe" demo --config "$cfg/c.yaml" --rounds 10 2>&1)"
     nodes="$(echo "$out" | sed -n 's/.* \([0-9]*\) nodes over DDS.*/\1/p' | head -n 1)"
     summary="$(echo "$out" | sed -n 's/^summary: //p' | head -n 1 | cut -d';' -f1)"
     read -r _ user sys rss <<<"$(echo "$out" | grep '^TIME' | tail -n 1)"
