@@ -28,8 +28,9 @@
       initial_stddev_m: 10.0
       # Rounds solved exactly; older ones are folded into the prior.
       window_rounds: 64
-      # A round whose bearings contradict the window (RMS residual above this
-      # many bearing sigmas) is refused, and the estimator starts afresh.
+      # A round whose bearings contradict the window (the window's RMS
+      # residual above this many bearing sigmas) is refused, and the estimator
+      # starts afresh (0: no check).
       max_residual_sigmas: 5.0
     simulation:
       rounds: 10

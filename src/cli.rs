@@ -1069,7 +1069,7 @@ pub fn run_demo(
         // participant, and its discovery takes longer the more nodes there are
         // (about 12 s with 100 UAVs on this 2-core machine).
         let wait = std::time::Duration::from_secs_f64(o.round_period_s * 4.0 + 5.0);
-        let first_wait = wait + crate::ros::node::START_TIMEOUT;
+        let first_wait = wait + crate::ros::node::start_timeout();
         let mut reported = false;
         while let Ok(Some(r)) = tokio::time::timeout(
             if reported { wait } else { first_wait },

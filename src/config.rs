@@ -544,15 +544,28 @@ impl PlanConfig {
             constraint_probability: r.double("target.constraint_probability", 0.9, 0.0, 1.0)?,
             samples: r.integer("target.samples", 1000, 1, 10_000_000)? as usize,
         };
+        // 0 turns the consistency check off; otherwise at least 1 sigma.
+        let max_residual_sigmas = r.double(
+            "estimator.max_residual_sigmas",
+            crate::cooperative::DEFAULT_MAX_RESIDUAL_SIGMAS,
+            0.0,
+            1e6,
+        )?;
+        if max_residual_sigmas > 0.0 && max_residual_sigmas < 1.0 {
+            return Err(ConfigError::OutOfRange {
+                name: "estimator.max_residual_sigmas".into(),
+                value: max_residual_sigmas.to_string(),
+                allowed: "0 (off) or 1..1e6".into(),
+            });
+        }
         let estimator = EstimatorParams {
             initial_stddev_m: r.double("estimator.initial_stddev_m", 10.0, 1e-3, 1e4)?,
             window_rounds: r.integer("estimator.window_rounds", 64, 1, 100_000)? as usize,
-            max_residual_sigmas: r.double(
-                "estimator.max_residual_sigmas",
-                crate::cooperative::DEFAULT_MAX_RESIDUAL_SIGMAS,
-                1.0,
-                1e6,
-            )?,
+            max_residual_sigmas: if max_residual_sigmas == 0.0 {
+                f64::INFINITY
+            } else {
+                max_residual_sigmas
+            },
         };
         let simulation = SimulationConfig {
             rounds: r.integer("simulation.rounds", 10, 0, 1_000_000)? as usize,

@@ -104,3 +104,31 @@ fn more_transmitters_than_ring_uavs_and_ring_uavs_at_the_centre_are_refused() {
     let e = c.formation.initial_positions(&f, 0).unwrap_err();
     assert!(e.to_string().contains("initial_rho_m[2]"), "{e}");
 }
+
+#[test]
+fn the_estimators_consistency_check_is_off_at_0_and_at_least_1_sigma_otherwise() {
+    let read = |v: &str| {
+        PlanConfig::from_yaml(
+            &yaml(&format!("    estimator:\n      max_residual_sigmas: {v}\n")),
+            "t.yaml",
+        )
+    };
+    assert_eq!(
+        PlanConfig::table_a1()
+            .unwrap()
+            .estimator
+            .max_residual_sigmas,
+        5.0
+    );
+    assert_eq!(
+        read("0.0").unwrap().estimator.max_residual_sigmas,
+        f64::INFINITY
+    );
+    assert_eq!(read("3.0").unwrap().estimator.max_residual_sigmas, 3.0);
+    let e = read("0.5").unwrap_err().to_string();
+    assert!(
+        e.contains("estimator.max_residual_sigmas") && e.contains("0 (off) or 1..1e6"),
+        "{e}"
+    );
+    assert!(read("-1.0").is_err());
+}

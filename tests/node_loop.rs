@@ -392,3 +392,60 @@ fn the_leader_relays_each_members_target_once_in_its_next_assignment() {
     let c = leader.next_round(104.5).unwrap();
     assert!(c[0].member_targets.is_empty(), "{:?}", c[0].member_targets);
 }
+
+#[test]
+fn a_round_one_clusters_estimator_refuses_leaves_the_other_clusters_planned() {
+    let mut config = config(0.0, 0);
+    config.formation.clusters = 2;
+    let mut leader = Leader::new(config.clone(), 0.0, "formation").unwrap();
+    let mut fake = FakeFormation::new(&config, "formation").unwrap();
+    let first = leader.next_round(1000.0).unwrap();
+    assert_eq!(first.len(), 2);
+    for a in &first {
+        for (k, mut m) in fake.measure(a, 1000.0).into_iter().enumerate() {
+            // One bearing of the second cluster's first receiver is 0.05 rad
+            // off: four bearings to four transmitters leave it a residual.
+            if a.cluster_id == first[1].cluster_id && k == 0 {
+                m.bearings[1].bearing += 0.05;
+            }
+            leader.on_bearings(&m).unwrap();
+        }
+    }
+    let next = leader.next_round(1001.5).unwrap();
+    assert_eq!(next.len(), 2, "both clusters planned");
+    let refusals = leader.take_refusals();
+    assert_eq!(refusals.len(), 1, "{refusals:?}");
+    assert!(
+        refusals[0].starts_with(&format!("cluster {} round 1:", first[1].cluster_id))
+            && refusals[0].contains("round refused")
+            && refusals[0].contains("afresh"),
+        "{}",
+        refusals[0]
+    );
+    assert!(leader.take_refusals().is_empty(), "taken once");
+    // The first cluster pooled its round: it believes its ring transmitters
+    // where they are (off their slots); the second starts afresh, at the slots.
+    let at_slots = |a: &formation_keeping::wire::LeaderAssignment, ci: usize| {
+        let cluster = &fake.formation().clusters[ci];
+        a.transmitter_ids
+            .iter()
+            .zip(&a.transmitter_positions)
+            .filter(|(id, _)| !cluster.is_anchor(**id))
+            .map(|(id, p)| {
+                let slot = cluster.slot(*id).unwrap().position_m;
+                (p.x - slot.x).hypot(p.y - slot.y)
+            })
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        at_slots(&next[0], 0) > 1.0,
+        "{:?}",
+        next[0].transmitter_positions
+    );
+    assert_eq!(
+        at_slots(&next[1], 1),
+        0.0,
+        "{:?}",
+        next[1].transmitter_positions
+    );
+}

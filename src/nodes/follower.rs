@@ -237,6 +237,8 @@ pub struct Follower {
     /// Rounds the pooled estimator refused (bearings contradicting the window,
     /// or no convergence), each followed by a fresh start from the slots.
     refused_rounds: u32,
+    /// Why the last of them was refused.
+    last_refusal: String,
     /// Rounds after the last pooled one that members' bearings or targets
     /// came from (even refused ones): evidence that those rounds were flown.
     rounds_heard: std::collections::BTreeSet<u32>,
@@ -299,6 +301,7 @@ impl Follower {
             first_round: None,
             estimator_restarts: 0,
             refused_rounds: 0,
+            last_refusal: String::new(),
             rounds_heard: std::collections::BTreeSet::new(),
             moved_at_s: None,
         })
@@ -314,6 +317,11 @@ impl Follower {
     /// from the slots (see [`PooledCluster::pool`]).
     pub fn refused_rounds(&self) -> u32 {
         self.refused_rounds
+    }
+
+    /// Why the last refused round was refused (empty before the first).
+    pub fn last_refusal(&self) -> &str {
+        &self.last_refusal
     }
 
     /// Where the UAV believes it is.
@@ -912,9 +920,9 @@ impl Follower {
             self.believed_m = self.slot_m;
             self.believed_cov_m2 = None;
             self.refused_rounds += 1;
-            return Err(FollowerError::Estimator(format!(
-                "{e}; the estimator starts afresh from the slots"
-            )));
+            let why = format!("round {round}: {e}; the estimator starts afresh from the slots");
+            self.last_refusal = why.clone();
+            return Err(FollowerError::Estimator(why));
         }
         pool.estimator().estimate(me).map_err(est_err)
     }

@@ -248,7 +248,8 @@ pub async fn run_composed(
             ros.log(
                 LogLevel::Warn,
                 &format!(
-                    "the pooled estimator refused a round (its fix says why) and restarted from the slots ({refusals_logged} so far)"
+                    "pooled estimator, {} ({refusals_logged} so far)",
+                    follower.last_refusal()
                 ),
             );
         }

@@ -141,7 +141,7 @@ pub const START_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// [`START_TIMEOUT`], or `FORMATION_KEEPING_START_TIMEOUT_S` (seconds, > 0;
 /// another value is reported and [`START_TIMEOUT`] used).
-fn start_timeout() -> Duration {
+pub(crate) fn start_timeout() -> Duration {
     const VAR: &str = "FORMATION_KEEPING_START_TIMEOUT_S";
     match env_seconds(VAR) {
         None => START_TIMEOUT,
