@@ -384,6 +384,19 @@ pub struct EstimatorParams {
     pub max_residual_sigmas: f64,
 }
 
+impl EstimatorParams {
+    /// The estimator's configuration, bearings weighted by `bearing_stddev_rad`.
+    pub fn estimator_config(&self, bearing_stddev_rad: f64) -> crate::cooperative::EstimatorConfig {
+        crate::cooperative::EstimatorConfig {
+            initial_stddev_m: self.initial_stddev_m,
+            bearing_stddev_rad,
+            window_rounds: self.window_rounds,
+            max_residual_sigmas: self.max_residual_sigmas,
+            ..crate::cooperative::EstimatorConfig::default()
+        }
+    }
+}
+
 /// The offline simulation that `formation plan` runs.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SimulationConfig {

@@ -875,7 +875,7 @@ pub struct PooledCluster {
     refused_rounds: u32,
     /// The last refused round: displacements of it and before are ignored,
     /// since the fresh start knows nothing of where they started.
-    fresh_after: u32,
+    fresh_after: Option<u32>,
     /// Last round pooled (0 before the first).
     pooled_round: u32,
     /// Displacements of rounds not pooled yet, by (round, UAV).
@@ -891,7 +891,7 @@ impl PooledCluster {
             fresh: estimator.clone(),
             estimator,
             refused_rounds: 0,
-            fresh_after: 0,
+            fresh_after: None,
             pooled_round: 0,
             pending: Default::default(),
             taken: Default::default(),
@@ -933,7 +933,7 @@ impl PooledCluster {
         // one already taken (a restarted leader relays every member's newest
         // target, however old): too late to chain in order anyway.
         if round < self.pooled_round.saturating_sub(MOVES_REMEMBERED_ROUNDS)
-            || (self.refused_rounds > 0 && round <= self.fresh_after)
+            || self.fresh_after.is_some_and(|r| round <= r)
         {
             return Ok(());
         }
@@ -973,7 +973,7 @@ impl PooledCluster {
                     // head: they are dropped, as are their late copies.
                     self.estimator = self.fresh.clone();
                     self.refused_rounds = self.refused_rounds.saturating_add(1);
-                    self.fresh_after = round;
+                    self.fresh_after = Some(round);
                     self.pending.retain(|&(r, _), _| r > round);
                     refused = Some(e);
                 }

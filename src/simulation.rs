@@ -37,7 +37,7 @@
 use crate::assignment::{assign, AssignmentProblem, RingUav};
 use crate::config::PlanConfig;
 use crate::cooperative::{
-    plan_round, ClusterEstimator, EstimatorConfig, EstimatorError, ReceiverBearings, RoundPlan,
+    plan_round, ClusterEstimator, EstimatorError, ReceiverBearings, RoundPlan,
 };
 use crate::fix::{solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{
@@ -221,13 +221,9 @@ impl Simulation {
             .map(|c| c.members().map(|s| s.position_m).collect())
             .collect();
         let estimators = if config.simulation.scheme == "cooperative" {
-            let ec = EstimatorConfig {
-                initial_stddev_m: config.estimator.initial_stddev_m,
-                bearing_stddev_rad: config.simulation.bearing_noise_deg.to_radians(),
-                window_rounds: config.estimator.window_rounds,
-                max_residual_sigmas: config.estimator.max_residual_sigmas,
-                ..EstimatorConfig::default()
-            };
+            let ec = config
+                .estimator
+                .estimator_config(config.simulation.bearing_noise_deg.to_radians());
             formation
                 .clusters
                 .iter()

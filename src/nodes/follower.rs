@@ -182,6 +182,18 @@ pub struct FollowerSettings {
 }
 
 impl FollowerSettings {
+    /// The pooled estimator's configuration, bearings weighted by
+    /// `bearing_stddev_rad`.
+    pub fn estimator_config(&self, bearing_stddev_rad: f64) -> EstimatorConfig {
+        EstimatorConfig {
+            initial_stddev_m: self.initial_stddev_m,
+            bearing_stddev_rad,
+            window_rounds: self.window_rounds,
+            max_residual_sigmas: self.max_residual_sigmas,
+            ..EstimatorConfig::default()
+        }
+    }
+
     /// Defaults for `uav_id` (the CUMCM coefficients, pooled).
     pub fn new(uav_id: UavId) -> Self {
         Self {
@@ -277,16 +289,8 @@ impl Follower {
             ));
         }
         // Checks the estimator's parameters now rather than at the first round.
-        ClusterEstimator::new(
-            cluster,
-            EstimatorConfig {
-                initial_stddev_m: settings.initial_stddev_m,
-                window_rounds: settings.window_rounds,
-                max_residual_sigmas: settings.max_residual_sigmas,
-                ..EstimatorConfig::default()
-            },
-        )
-        .map_err(|e| e.to_string())?;
+        ClusterEstimator::new(cluster, settings.estimator_config(0.0))
+            .map_err(|e| e.to_string())?;
         Ok(Self {
             slot_m: slot.position_m,
             believed_m: slot.position_m,
@@ -526,16 +530,9 @@ impl Follower {
 
     fn pool_mut(&mut self) -> Result<&mut PooledCluster, FollowerError> {
         if self.pool.is_none() {
-            let estimator = ClusterEstimator::new(
-                &self.cluster,
-                EstimatorConfig {
-                    initial_stddev_m: self.settings.initial_stddev_m,
-                    window_rounds: self.settings.window_rounds,
-                    max_residual_sigmas: self.settings.max_residual_sigmas,
-                    ..EstimatorConfig::default()
-                },
-            )
-            .map_err(|e| FollowerError::Estimator(e.to_string()))?;
+            let estimator =
+                ClusterEstimator::new(&self.cluster, self.settings.estimator_config(0.0))
+                    .map_err(|e| FollowerError::Estimator(e.to_string()))?;
             self.pool = Some(PooledCluster::new(estimator));
         }
         self.pool
@@ -884,17 +881,8 @@ impl Follower {
         if pool.pooled_round() == 0 {
             // The estimator weights bearings by the sensor's stated noise.
             pool.restart(
-                ClusterEstimator::new(
-                    &cluster,
-                    EstimatorConfig {
-                        initial_stddev_m: settings.initial_stddev_m,
-                        bearing_stddev_rad,
-                        window_rounds: settings.window_rounds,
-                        max_residual_sigmas: settings.max_residual_sigmas,
-                        ..EstimatorConfig::default()
-                    },
-                )
-                .map_err(est_err)?,
+                ClusterEstimator::new(&cluster, settings.estimator_config(bearing_stddev_rad))
+                    .map_err(est_err)?,
             );
         }
         let bearings: Vec<ReceiverBearings> = heard

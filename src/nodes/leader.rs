@@ -9,9 +9,7 @@
 //! the order they happened. Time is an argument.
 
 use crate::config::PlanConfig;
-use crate::cooperative::{
-    plan_round, ClusterEstimator, EstimatorConfig, PooledCluster, ReceiverBearings,
-};
+use crate::cooperative::{plan_round, ClusterEstimator, PooledCluster, ReceiverBearings};
 use crate::geometry::{Cluster, UavId};
 use crate::wire::{
     BearingMeasurement, EndpointTarget, Header, LeaderAssignment, ListenPlan, Point, Time,
@@ -88,13 +86,7 @@ impl Leader {
         frame_id: &str,
     ) -> Result<Self, String> {
         let formation = config.formation.build().map_err(|e| e.to_string())?;
-        let ec = EstimatorConfig {
-            initial_stddev_m: config.estimator.initial_stddev_m,
-            bearing_stddev_rad,
-            window_rounds: config.estimator.window_rounds,
-            max_residual_sigmas: config.estimator.max_residual_sigmas,
-            ..EstimatorConfig::default()
-        };
+        let ec = config.estimator.estimator_config(bearing_stddev_rad);
         let clusters = formation
             .clusters
             .iter()
