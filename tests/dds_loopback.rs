@@ -159,3 +159,89 @@ async fn first_sample(subscription: &ros2_client::Subscription<Probe>) -> Probe 
         .expect("the sample decodes")
         .0
 }
+
+/// Counts RustDDS's "no writer proxy" debug records for user topics: a DATA
+/// handed to a reader that never matched its writer.
+struct StrayDeliveries {
+    stray: std::sync::atomic::AtomicUsize,
+}
+
+impl log::Log for StrayDeliveries {
+    fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
+        metadata.target().starts_with("rustdds")
+    }
+    fn log(&self, record: &log::Record<'_>) {
+        let text = record.args().to_string();
+        if text.contains("has no writer proxy") && text.contains("stray_") {
+            self.stray
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+    fn flush(&self) {}
+}
+
+static STRAY: StrayDeliveries = StrayDeliveries {
+    stray: std::sync::atomic::AtomicUsize::new(0),
+};
+
+#[test]
+fn a_sample_reaches_only_the_readers_that_matched_its_writer() {
+    // RTPS writers push DATA to "every reader" of the receiving participant
+    // (reader id UNKNOWN). RustDDS 0.15.1 picked the targets by the writer's
+    // entity id alone, and entity ids repeat from participant to participant
+    // (every process creates its endpoints in the same order): each sample of
+    // one UAV's writer was also decoded by the readers matched to the other
+    // UAVs' writers of that id, and dropped there. With 100 UAVs a setpoint
+    // was handled about ten times by the fake formation and the probe.
+    if !netns::enter("a_sample_reaches_only_the_readers_that_matched_its_writer") {
+        return;
+    }
+    log::set_logger(&STRAY).unwrap();
+    log::set_max_level(log::LevelFilter::Debug);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        // Two talkers built alike: their first user writers share an entity id.
+        let mut alpha = DdsPeer::with(19, &localhost_discovery(), "/fy01", "talker");
+        let mut beta = DdsPeer::with(19, &localhost_discovery(), "/fy02", "talker");
+        let mut listener = DdsPeer::with(19, &localhost_discovery(), "/fy03", "listener");
+        let to_alpha = alpha.publisher::<Probe>("/formation", "stray_alpha", &qos::SETPOINT);
+        let to_beta = beta.publisher::<Probe>("/formation", "stray_beta", &qos::SETPOINT);
+        let from_alpha =
+            listener.subscription::<Probe>("/formation", "stray_alpha", &qos::SETPOINT);
+        let from_beta = listener.subscription::<Probe>("/formation", "stray_beta", &qos::SETPOINT);
+        alpha.spin();
+        beta.spin();
+        listener.spin();
+        // Best effort: publish until both readers have one of their own.
+        let mut alpha_stream = Box::pin(from_alpha.async_stream());
+        let mut beta_stream = Box::pin(from_beta.async_stream());
+        let (mut got_alpha, mut got_beta) = (None, None);
+        for round in 0..500u32 {
+            to_alpha.publish(Probe { round, value: 1.0 }).unwrap();
+            to_beta.publish(Probe { round, value: 2.0 }).unwrap();
+            tokio::time::sleep(Duration::from_millis(20)).await;
+            while let Ok(Some(Ok((p, _)))) =
+                tokio::time::timeout(Duration::from_millis(1), alpha_stream.next()).await
+            {
+                got_alpha = Some(p);
+            }
+            while let Ok(Some(Ok((p, _)))) =
+                tokio::time::timeout(Duration::from_millis(1), beta_stream.next()).await
+            {
+                got_beta = Some(p);
+            }
+            if got_alpha.is_some() && got_beta.is_some() && round > 20 {
+                break;
+            }
+        }
+        // Each reader has only its own writer's samples.
+        assert_eq!(got_alpha.map(|p| p.value), Some(1.0));
+        assert_eq!(got_beta.map(|p| p.value), Some(2.0));
+        let stray = STRAY.stray.load(std::sync::atomic::Ordering::Relaxed);
+        println!("samples handed to a reader that did not match their writer: {stray}");
+        assert_eq!(
+            stray, 0,
+            "{stray} samples were handed to a reader of another writer"
+        );
+    });
+}
