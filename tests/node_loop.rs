@@ -449,3 +449,58 @@ fn a_round_one_clusters_estimator_refuses_leaves_the_other_clusters_planned() {
         next[1].transmitter_positions
     );
 }
+
+#[test]
+fn a_cluster_still_flying_is_sent_no_round_until_its_members_arrive() {
+    // The defaults fly 5 s (trajectory_duration_s) and start a round every 2 s
+    // (round_period_s): the next round's bearings would be measured in flight,
+    // while the estimators take every move as flown. The leader holds the
+    // cluster's assignment back until the latest planned arrival instead.
+    use formation_keeping::wire::{EndpointTarget, Header, Point, Time};
+    let config = config(0.0, 0);
+    let mut leader = Leader::new(config, 0.0, "formation").unwrap();
+    let first = leader.next_round(1000.0).unwrap().remove(0);
+    assert!(leader.release(first, 1000.0).is_ok(), "nobody flies yet");
+    let target = |uav: u16, stamp_s: f64, flight_s: f64| EndpointTarget {
+        header: Header {
+            stamp: Time::from_secs_f64(stamp_s).unwrap(),
+            frame_id: "formation".into(),
+        },
+        uav_id: uav,
+        round: 1,
+        samples: 1,
+        target: Point::new(0.5, 0.0, 0.0),
+        arrival_time: Time::from_secs_f64(stamp_s + flight_s).unwrap(),
+        ..Default::default()
+    };
+    leader.on_target(&target(3, 1000.1, 5.0)).unwrap();
+    leader.on_target(&target(5, 1000.1, 1.0)).unwrap();
+    assert_eq!(leader.flying_at(0, 1002.0).map(|(uav, _)| uav), Some(3));
+    assert_eq!(leader.flying_at(0, 1005.2), None);
+    // Round 2 at 1002 s: held back, FY03 lands at 1005.1 s.
+    let second = leader.next_round(1002.0).unwrap().remove(0);
+    assert_eq!(second.member_targets.len(), 2);
+    let held = leader.release(second, 1002.0).unwrap_err();
+    assert_eq!((held.cluster_id, held.round, held.uav_id), (0, 2, 3));
+    assert!((held.wait_s - 3.1).abs() < 1e-6, "{held:?}");
+    println!("{held}");
+    // Round 3 at 1004 s: still flying.
+    let third = leader.next_round(1004.0).unwrap().remove(0);
+    assert!(leader.release(third, 1004.0).is_err());
+    // Round 4 at 1006 s goes out, and relays the moves the held rounds did
+    // not deliver, once each.
+    let fourth = leader.next_round(1006.0).unwrap().remove(0);
+    let fourth = leader.release(fourth, 1006.0).unwrap();
+    assert_eq!(fourth.round, 4);
+    let relayed: Vec<(u16, u32)> = fourth
+        .member_targets
+        .iter()
+        .map(|t| (t.uav_id, t.round))
+        .collect();
+    assert_eq!(relayed, [(3, 1), (5, 1)]);
+    assert_eq!(fourth.validate(), Ok(()));
+    // A target that would hold the rounds back for good is refused.
+    let err = leader.on_target(&target(4, 1006.1, 601.0)).unwrap_err();
+    assert!(err.to_string().contains("at most 600 s"), "{err}");
+    assert_eq!(leader.flying_at(0, 1006.2), None);
+}

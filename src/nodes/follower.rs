@@ -39,6 +39,9 @@ use thiserror::Error;
 /// anything further ahead is refused (memory stays bounded).
 pub const ROUNDS_AHEAD_KEPT: u32 = 4;
 
+/// The longest flight a follower plans (`trajectory_duration_s`'s upper bound), s.
+pub const MAX_TRAJECTORY_DURATION_S: f64 = 600.0;
+
 /// Combines two independent Gaussian estimates of one position by their
 /// information; falls back to the second when either covariance is singular.
 fn fuse(

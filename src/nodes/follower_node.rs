@@ -51,7 +51,12 @@ impl FollowerParams {
     pub fn from_params(map: &ParamMap, default_seed: u64) -> Result<Self, ConfigError> {
         let mut r = ParamReader::new(map);
         let uav_id = r.uav_id()?;
-        let trajectory_duration_s = r.double("trajectory_duration_s", 5.0, 0.1, 600.0)?;
+        let trajectory_duration_s = r.double(
+            "trajectory_duration_s",
+            5.0,
+            0.1,
+            crate::nodes::follower::MAX_TRAJECTORY_DURATION_S,
+        )?;
         let seed = r.integer(
             "seed",
             default_seed.min(i64::MAX as u64) as i64,

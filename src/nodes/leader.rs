@@ -11,6 +11,7 @@
 use crate::config::PlanConfig;
 use crate::cooperative::{plan_round, ClusterEstimator, PooledCluster, ReceiverBearings};
 use crate::geometry::{Cluster, UavId};
+use crate::nodes::follower::MAX_TRAJECTORY_DURATION_S as MAX_FLIGHT_S;
 use crate::wire::{
     BearingMeasurement, EndpointTarget, Header, LeaderAssignment, ListenPlan, Point, Time,
     MAX_PLANS,
@@ -61,6 +62,28 @@ struct ClusterState {
     bearings: Vec<ReceiverBearings>,
     /// Targets taken since the last assignment, to relay in the next one.
     relay: Vec<EndpointTarget>,
+    /// The member whose planned arrival is the latest, and when (s): until
+    /// then the cluster is flying, and bearings measured meanwhile would not
+    /// match the moves the estimator is told of.
+    last_arrival: Option<(UavId, f64)>,
+}
+
+/// An assignment held back because its cluster is still flying.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error(
+    "round {round} not sent to cluster {cluster_id}: FY{uav_id:02} arrives at its target \
+     {wait_s:.3} s from now, and bearings measured in flight would contradict the moves \
+     (keep trajectory_duration_s below round_period_s)"
+)]
+pub struct HeldBack {
+    /// The cluster.
+    pub cluster_id: u16,
+    /// The round it skips.
+    pub round: u32,
+    /// The member still flying the longest.
+    pub uav_id: UavId,
+    /// Until its planned arrival, s.
+    pub wait_s: f64,
 }
 
 /// The leader of one or more clusters.
@@ -98,6 +121,7 @@ impl Leader {
                     ),
                     bearings: Vec::new(),
                     relay: Vec::new(),
+                    last_arrival: None,
                 })
             })
             .collect::<Result<Vec<_>, String>>()?;
@@ -116,6 +140,22 @@ impl Leader {
     /// [`PooledCluster::pool`]), one line each, for the node to log.
     pub fn take_refusals(&mut self) -> Vec<String> {
         std::mem::take(&mut self.refusals)
+    }
+
+    /// The member of `cluster_id` still flying to its target at `at_s`, with its
+    /// planned arrival (s), if any: the latest arrival of the targets taken.
+    /// A round's bearings measured before it would contradict the moves the
+    /// estimators chain the rounds with (they take every move as flown), so
+    /// the node holds that cluster's assignment back. With
+    /// `trajectory_duration_s` below `round_period_s`, as the launch notes
+    /// ask, this never happens; with the defaults' 5 s flights and 2 s
+    /// rounds, or a target planned late, it does.
+    pub fn flying_at(&self, cluster_id: u16, at_s: f64) -> Option<(UavId, f64)> {
+        self.clusters
+            .iter()
+            .find(|c| c.cluster.cluster_id == cluster_id)
+            .and_then(|c| c.last_arrival)
+            .filter(|&(_, arrival_s)| arrival_s > at_s)
     }
 
     /// The last round planned (0 before the first).
@@ -197,7 +237,21 @@ impl Leader {
                 got: t.round,
             });
         }
+        let (stamp_s, arrival_s) = (t.header.stamp.as_secs_f64(), t.arrival_time.as_secs_f64());
+        if arrival_s - stamp_s > MAX_FLIGHT_S {
+            // A follower flies at most `trajectory_duration_s` <= 600 s: such a
+            // target would hold the cluster's rounds back for good.
+            return Err(LeaderError::Invalid(format!(
+                "FY{:02}'s target arrives {:.3} s after its stamp; a flight lasts at most {MAX_FLIGHT_S} s",
+                t.uav_id,
+                arrival_s - stamp_s
+            )));
+        }
         self.relay(ci, t);
+        let state = &mut self.clusters[ci];
+        if state.last_arrival.is_none_or(|(_, a)| arrival_s > a) {
+            state.last_arrival = Some((t.uav_id, arrival_s));
+        }
         if self.round == 0 {
             // Before this leader's first round, a target is from a round another
             // (an earlier run of this) leader planned, already flown: resume the
@@ -337,6 +391,45 @@ impl Leader {
             a.member_targets = std::mem::take(&mut state.relay);
         }
         Ok(out)
+    }
+
+    /// `a` if it may go out at `at_s`, or why not: a member of its cluster is
+    /// still flying to its target ([`Leader::flying_at`]). The assignment is
+    /// then dropped (its cluster skips this round, as after a lost link) and
+    /// the members' targets it relayed go back to the cluster's relay, for the
+    /// next assignment to carry.
+    pub fn release(
+        &mut self,
+        a: LeaderAssignment,
+        at_s: f64,
+    ) -> Result<LeaderAssignment, HeldBack> {
+        let Some((uav_id, arrival_s)) = self.flying_at(a.cluster_id, at_s) else {
+            return Ok(a);
+        };
+        if let Some(state) = self
+            .clusters
+            .iter_mut()
+            .find(|c| c.cluster.cluster_id == a.cluster_id)
+        {
+            let mut relay = a.member_targets;
+            for t in std::mem::take(&mut state.relay) {
+                if !relay
+                    .iter()
+                    .any(|r| r.uav_id == t.uav_id && r.round == t.round)
+                {
+                    relay.push(t);
+                }
+            }
+            let excess = relay.len().saturating_sub(MAX_PLANS);
+            relay.drain(..excess);
+            state.relay = relay;
+        }
+        Err(HeldBack {
+            cluster_id: a.cluster_id,
+            round: a.round,
+            uav_id,
+            wait_s: arrival_s - at_s,
+        })
     }
 
     /// Adds to `a` (an assignment of this leader, about to be published later

@@ -311,20 +311,36 @@ pub async fn run_until(
             Err(e) => ros.log(LogLevel::Warn, &format!("assignment not published: {e:?}")),
         }
     };
+    // Assignments not sent because their cluster was still flying.
+    let mut held_back = 0u64;
+    let send = |leader: &mut Leader,
+                a: LeaderAssignment,
+                counted_out: &mut SampleCounts,
+                held_back: &mut u64| {
+        match leader.release(a, now_s()) {
+            Ok(a) => publish(a, counted_out),
+            Err(held) => {
+                *held_back += 1;
+                ros.log(LogLevel::Warn, &format!("{held} ({held_back} so far)"));
+            }
+        }
+    };
     loop {
         let slot = waiting.front().map(|(at, _)| *at);
         tokio::select! {
             _ = &mut stop => break,
             _ = tokio::time::sleep_until(slot.unwrap_or_else(tokio::time::Instant::now)), if slot.is_some() => {
                 if let Some((_, a)) = waiting.pop_front() {
-                    publish(going_out_late(&mut leader, a), &mut counted_out);
+                    let a = going_out_late(&mut leader, a);
+                    send(&mut leader, a, &mut counted_out, &mut held_back);
                 }
             },
             _ = tick.tick() => {
                 // A round still waiting goes out first: it relays moves the
                 // followers need, and the next round supersedes it.
                 for (_, a) in waiting.drain(..) {
-                    publish(going_out_late(&mut leader, a), &mut counted_out);
+                    let a = going_out_late(&mut leader, a);
+                    send(&mut leader, a, &mut counted_out, &mut held_back);
                 }
                 let started = tokio::time::Instant::now();
                 let planned = leader.next_round(now_s());
@@ -342,7 +358,7 @@ pub async fn run_until(
                             if offset_s > 0.0 {
                                 waiting.push_back((started + Duration::from_secs_f64(offset_s), a.clone()));
                             } else {
-                                publish(a.clone(), &mut counted_out);
+                                send(&mut leader, a.clone(), &mut counted_out, &mut held_back);
                             }
                         }
                         if let Some((config, markers, poses, _)) = &viz {
