@@ -97,7 +97,7 @@ fn run_nodes_with_cut(
                     for out in late {
                         fake.on_fix(&out.fix);
                         let Some(t) = out.target else { continue };
-                        leader.on_target(&t).unwrap();
+                        leader.on_target(&t, now).unwrap();
                         // Its arrival time is past: flown if the tracker takes it.
                         let tracker = trackers.get_mut(&t.uav_id).unwrap();
                         if tracker.on_target(&t, now).is_ok() {
@@ -161,7 +161,7 @@ fn run_nodes_with_cut(
                 let t = out.target.expect("a target");
                 // The followers learn it from the leader's next assignment
                 // (`member_targets`), as the nodes do.
-                leader.on_target(&t).unwrap();
+                leader.on_target(&t, now).unwrap();
                 let tracker = trackers.get_mut(&t.uav_id).unwrap();
                 tracker.on_target(&t, now).unwrap();
                 let arrival = t.arrival_time.as_secs_f64();
@@ -317,7 +317,7 @@ fn a_restarted_leader_goes_on_from_the_rounds_the_uavs_flew() {
             samples: 1,
             ..Default::default()
         };
-        leader.on_target(&t).unwrap();
+        leader.on_target(&t, 99.0).unwrap();
     }
     let a = leader.next_round(100.0).unwrap();
     assert_eq!(
@@ -355,11 +355,11 @@ fn the_leader_relays_each_members_target_once_in_its_next_assignment() {
     };
     for (uav, round) in [(5u16, 1u32), (3, 1), (5, 1)] {
         // The second (5, 1) is DDS delivering it again.
-        leader.on_target(&target(uav, round)).unwrap();
+        leader.on_target(&target(uav, round), 100.5).unwrap();
     }
     // A round not planned yet, and an anchor (the reference FY01), move nothing.
-    assert!(leader.on_target(&target(4, 2)).is_err());
-    assert!(leader.on_target(&target(1, 1)).is_err());
+    assert!(leader.on_target(&target(4, 2), 100.5).is_err());
+    assert!(leader.on_target(&target(1, 1), 100.5).is_err());
     let a = leader.next_round(101.5).unwrap();
     let relayed: Vec<(u16, u32)> = a[0]
         .member_targets
@@ -369,7 +369,7 @@ fn the_leader_relays_each_members_target_once_in_its_next_assignment() {
     assert_eq!(relayed, [(5, 1), (3, 1)], "in arrival order, once each");
     assert_eq!(a[0].validate(), Ok(()));
     // Relayed once: the round after carries only what came since.
-    leader.on_target(&target(4, 2)).unwrap();
+    leader.on_target(&target(4, 2), 102.0).unwrap();
     let mut b = leader.next_round(103.0).unwrap();
     assert_eq!(b[0].member_targets.len(), 1);
     assert_eq!(
@@ -379,8 +379,8 @@ fn the_leader_relays_each_members_target_once_in_its_next_assignment() {
     // Published later than planned (the node's stagger), an assignment takes
     // the targets heard since, once each, and the next round does not repeat
     // them.
-    leader.on_target(&target(3, 2)).unwrap();
-    leader.on_target(&target(4, 2)).unwrap();
+    leader.on_target(&target(3, 2), 103.5).unwrap();
+    leader.on_target(&target(4, 2), 103.5).unwrap();
     leader.top_up_relay(&mut b[0]);
     let relayed: Vec<(u16, u32)> = b[0]
         .member_targets
@@ -457,8 +457,7 @@ fn a_cluster_still_flying_is_sent_no_round_until_its_members_arrive() {
     // while the estimators take every move as flown. The leader holds the
     // cluster's assignment back until the latest planned arrival instead.
     use formation_keeping::wire::{EndpointTarget, Header, Point, Time};
-    let config = config(0.0, 0);
-    let mut leader = Leader::new(config, 0.0, "formation").unwrap();
+    let mut leader = Leader::new(config(0.0, 0), 0.0, "formation").unwrap();
     let first = leader.next_round(1000.0).unwrap().remove(0);
     assert!(leader.release(first, 1000.0).is_ok(), "nobody flies yet");
     let target = |uav: u16, stamp_s: f64, flight_s: f64| EndpointTarget {
@@ -473,8 +472,8 @@ fn a_cluster_still_flying_is_sent_no_round_until_its_members_arrive() {
         arrival_time: Time::from_secs_f64(stamp_s + flight_s).unwrap(),
         ..Default::default()
     };
-    leader.on_target(&target(3, 1000.1, 5.0)).unwrap();
-    leader.on_target(&target(5, 1000.1, 1.0)).unwrap();
+    leader.on_target(&target(3, 1000.1, 5.0), 1000.102).unwrap();
+    leader.on_target(&target(5, 1000.1, 1.0), 1000.102).unwrap();
     assert_eq!(leader.flying_at(0, 1002.0).map(|(uav, _)| uav), Some(3));
     assert_eq!(leader.flying_at(0, 1005.2), None);
     // Round 2 at 1002 s: held back, FY03 lands at 1005.1 s.
@@ -499,8 +498,19 @@ fn a_cluster_still_flying_is_sent_no_round_until_its_members_arrive() {
         .collect();
     assert_eq!(relayed, [(3, 1), (5, 1)]);
     assert_eq!(fourth.validate(), Ok(()));
-    // A target that would hold the rounds back for good is refused.
-    let err = leader.on_target(&target(4, 1006.1, 601.0)).unwrap_err();
-    assert!(err.to_string().contains("at most 600 s"), "{err}");
-    assert_eq!(leader.flying_at(0, 1006.2), None);
+    // A clock an hour ahead, or a crafted stamp, holds the cluster one
+    // flight at most (arrival - stamp), and never more than the longest a
+    // follower plans (600 s).
+    leader.on_target(&target(4, 4600.0, 2.0), 1006.1).unwrap();
+    assert_eq!(leader.flying_at(0, 1008.0).map(|(uav, _)| uav), Some(4));
+    assert_eq!(leader.flying_at(0, 1008.2), None);
+    leader.on_target(&target(6, 1e9, 1e6), 1008.2).unwrap();
+    assert!(leader.flying_at(0, 1008.2 + 599.0).is_some());
+    assert_eq!(leader.flying_at(0, 1008.2 + 600.1), None);
+    // A target long flown (a restarted leader's history) holds nothing.
+    let mut restarted = Leader::new(config(0.0, 0), 0.0, "formation").unwrap();
+    restarted
+        .on_target(&target(3, 1000.1, 5.0), 2000.0)
+        .unwrap();
+    assert_eq!(restarted.flying_at(0, 2000.0), None);
 }

@@ -219,7 +219,7 @@ impl Leader {
 
     /// Takes a UAV's target: the displacement it flies, once per UAV and round;
     /// relayed to the cluster in the next assignment (`member_targets`).
-    pub fn on_target(&mut self, t: &EndpointTarget) -> Result<(), LeaderError> {
+    pub fn on_target(&mut self, t: &EndpointTarget, now_s: f64) -> Result<(), LeaderError> {
         t.validate()
             .map_err(|e| LeaderError::Invalid(e.to_string()))?;
         let ci = self.cluster_index(t.uav_id)?;
@@ -237,17 +237,15 @@ impl Leader {
                 got: t.round,
             });
         }
-        let (stamp_s, arrival_s) = (t.header.stamp.as_secs_f64(), t.arrival_time.as_secs_f64());
-        if arrival_s - stamp_s > MAX_FLIGHT_S {
-            // A follower flies at most `trajectory_duration_s` <= 600 s: such a
-            // target would hold the cluster's rounds back for good.
-            return Err(LeaderError::Invalid(format!(
-                "FY{:02}'s target arrives {:.3} s after its stamp; a flight lasts at most {MAX_FLIGHT_S} s",
-                t.uav_id,
-                arrival_s - stamp_s
-            )));
-        }
         self.relay(ci, t);
+        // In this leader's clock: what remains of the flight when the target
+        // is taken (nothing for one long flown, as a restarted leader's
+        // history), at most the flight planned (arrival - stamp, at most the
+        // longest a follower plans), so that a member's clock offset or a
+        // crafted stamp holds the cluster no longer than one flight.
+        let arrival_s = t.arrival_time.as_secs_f64();
+        let flight_s = (arrival_s - t.header.stamp.as_secs_f64()).clamp(0.0, MAX_FLIGHT_S);
+        let arrival_s = now_s + (arrival_s - now_s).clamp(0.0, flight_s);
         let state = &mut self.clusters[ci];
         if state.last_arrival.is_none_or(|(_, a)| arrival_s > a) {
             state.last_arrival = Some((t.uav_id, arrival_s));

@@ -394,7 +394,7 @@ pub async fn run_until(
                     }
                     UavInput::Target(Ok(t)) => {
                         counted_in.add(&uav_topic(t.uav_id, "target"));
-                        leader.on_target(&t).map_err(|e| e.to_string())
+                        leader.on_target(&t, now_s()).map_err(|e| e.to_string())
                     }
                     UavInput::Bearings(Err(e)) | UavInput::Target(Err(e)) => Err(format!("undecodable: {e}")),
                 };
