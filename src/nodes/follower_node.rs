@@ -12,7 +12,9 @@
 
 use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
 use crate::nodes::counts::{shutdown_line, SampleCounts};
-use crate::nodes::follower::{Follower, FollowerError, FollowerSettings};
+use crate::nodes::follower::{
+    Follower, FollowerError, FollowerSettings, MAX_TRAJECTORY_DURATION_S,
+};
 use crate::nodes::intra::TargetSender;
 use crate::nodes::leader_node::{uav_inputs, uav_topic, UavInput};
 use crate::nodes::trajectory_node::now_s;
@@ -51,12 +53,8 @@ impl FollowerParams {
     pub fn from_params(map: &ParamMap, default_seed: u64) -> Result<Self, ConfigError> {
         let mut r = ParamReader::new(map);
         let uav_id = r.uav_id()?;
-        let trajectory_duration_s = r.double(
-            "trajectory_duration_s",
-            5.0,
-            0.1,
-            crate::nodes::follower::MAX_TRAJECTORY_DURATION_S,
-        )?;
+        let trajectory_duration_s =
+            r.double("trajectory_duration_s", 5.0, 0.1, MAX_TRAJECTORY_DURATION_S)?;
         let seed = r.integer(
             "seed",
             default_seed.min(i64::MAX as u64) as i64,

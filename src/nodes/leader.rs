@@ -404,23 +404,16 @@ impl Leader {
         let Some((uav_id, arrival_s)) = self.flying_at(a.cluster_id, at_s) else {
             return Ok(a);
         };
-        if let Some(state) = self
+        if let Some(ci) = self
             .clusters
-            .iter_mut()
-            .find(|c| c.cluster.cluster_id == a.cluster_id)
+            .iter()
+            .position(|c| c.cluster.cluster_id == a.cluster_id)
         {
-            let mut relay = a.member_targets;
-            for t in std::mem::take(&mut state.relay) {
-                if !relay
-                    .iter()
-                    .any(|r| r.uav_id == t.uav_id && r.round == t.round)
-                {
-                    relay.push(t);
-                }
+            // The held targets first (older), then those taken since.
+            let since = std::mem::take(&mut self.clusters[ci].relay);
+            for t in a.member_targets.iter().chain(&since) {
+                self.relay(ci, t);
             }
-            let excess = relay.len().saturating_sub(MAX_PLANS);
-            relay.drain(..excess);
-            state.relay = relay;
         }
         Err(HeldBack {
             cluster_id: a.cluster_id,
