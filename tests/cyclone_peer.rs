@@ -8,6 +8,9 @@
 //!    its fix and target.
 //! 2. The peer decodes one sample of every message type we publish, and every
 //!    field value round-trips.
+//! 3. Setpoints that the patched RustDDS packs into one datagram (several
+//!    writers' samples behind one RTPS header) reach the peer intact, each on
+//!    its own topic.
 //!
 //! Both run in a private network namespace on loopback. The peer's venv comes
 //! from `tests/peer/setup.sh` (run here, before entering the namespace, when
@@ -841,4 +844,105 @@ fn an_independent_dds_peer_reads_the_rviz_and_px4_outputs() {
         "{mode:?}"
     );
     assert!(mode.timestamp > 1_700_000_000_000_000);
+}
+
+/// Test idea: samples of several of our writers that the patched RustDDS packs
+/// into one datagram (a tick's setpoints of the UAVs composed in one
+/// `uav_nodes`, vendor/rustdds/PATCHED.md) read, each on its own topic and
+/// intact, by an independent DDS implementation.
+#[test]
+fn an_independent_dds_peer_reads_setpoints_packed_into_one_datagram() {
+    let _ = peer_python();
+    if !netns::enter("an_independent_dds_peer_reads_setpoints_packed_into_one_datagram") {
+        return;
+    }
+    const DOMAIN: u16 = 33;
+    const UAVS: [u16; 3] = [1, 2, 3];
+    let setpoint = |uav: u16| TrajectorySetpoint {
+        header: header(14, 7, "formation"),
+        uav_id: uav,
+        round: 77,
+        position: Point::new(10.5 * f64::from(uav), -20.25, 30.125),
+        velocity: Vector3::new(-1.0, 2.0 / f64::from(uav), -3.0),
+        acceleration: Vector3::new(0.1, 0.2, 0.3),
+        jerk: Vector3::new(-7.0e-3, 8.0e3, 9.0),
+        status: TrajectorySetpoint::STATUS_ON_TIME,
+    };
+    let topic = |uav: u16| format!("rt/fy{uav:02}/setpoint");
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let out = runtime.block_on(async {
+        let mut ours = DdsPeer::new(DOMAIN, "cyclone_burst");
+        let writers: Vec<_> = UAVS
+            .iter()
+            .map(|&uav| {
+                ours.publisher::<TrajectorySetpoint>(
+                    &format!("/fy{uav:02}"),
+                    "setpoint",
+                    &qos::SETPOINT,
+                )
+            })
+            .collect();
+        ours.spin();
+        let mut args = vec!["echo".to_owned()];
+        for &uav in &UAVS {
+            args.extend([
+                topic(uav),
+                TrajectorySetpoint::ros_type_name(),
+                // 30 bursts at least, for the datagram count below.
+                "30".to_owned(),
+            ]);
+        }
+        args.push(PEER_TIMEOUT_S.to_owned());
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let mut child = peer(DOMAIN, &args);
+        let matched = async {
+            for w in &writers {
+                w.wait_for_subscription(&ours.node).await;
+            }
+        };
+        tokio::time::timeout(Duration::from_secs(10), matched)
+            .await
+            .expect("the Cyclone peer's readers match our writers");
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        // Bursts, as the setpoints worker of uav_nodes writes them, until the
+        // peer has 30 samples of each.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let sent_before = dds_peer::udp_datagrams_sent();
+        let mut bursts = 0u64;
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                ros2_client::dds::rustdds::defer_writer_wakes_on_this_thread();
+                while child.try_wait().unwrap().is_none() && Instant::now() < deadline {
+                    bursts += 1;
+                    for (w, &uav) in writers.iter().zip(&UAVS) {
+                        w.publish(setpoint(uav)).unwrap();
+                    }
+                    ros2_client::dds::rustdds::flush_deferred_writer_wakes();
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+            });
+        });
+        let sent = dds_peer::udp_datagrams_sent() - sent_before;
+        (child.wait_with_output().unwrap(), bursts, sent)
+    });
+    let (out, bursts, sent) = out;
+    let samples = echoed(&out);
+    for &uav in &UAVS {
+        assert_eq!(
+            decoded::<TrajectorySetpoint>(&samples, &topic(uav)),
+            setpoint(uav),
+            "on {}",
+            topic(uav)
+        );
+    }
+    // Unpacked, each burst would be 3 datagrams (as many as the samples); a
+    // few more are the participants' own discovery and liveliness.
+    println!(
+        "{bursts} bursts of {} setpoints: {sent} datagrams sent",
+        UAVS.len()
+    );
+    assert!(
+        sent < bursts * 2 + 10,
+        "{sent} datagrams for {bursts} bursts: the setpoints were not packed"
+    );
 }

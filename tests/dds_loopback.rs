@@ -245,3 +245,134 @@ fn a_sample_reaches_only_the_readers_that_matched_its_writer() {
         );
     });
 }
+
+#[test]
+fn a_burst_of_several_writers_leaves_in_one_datagram_and_every_sample_arrives() {
+    // The trajectory nodes composed in one process write a tick's setpoints in
+    // one burst on one thread that defers its wakes of the event loop
+    // (src/bin/uav_nodes.rs); the patched RustDDS then packs the samples bound
+    // for one reader's address into one datagram (vendor/rustdds/PATCHED.md).
+    // Each of them must still reach its own reader, in order, intact; and
+    // without packing the same bursts cost a datagram a sample.
+    if !netns::enter("a_burst_of_several_writers_leaves_in_one_datagram_and_every_sample_arrives") {
+        return;
+    }
+    const WRITERS: usize = 10;
+    const BURSTS: u32 = 40;
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        // A participant made with packing switched off, for comparison.
+        std::env::set_var("RUSTDDS_PACK_DATAGRAMS", "0");
+        let mut plain = DdsPeer::with(21, &localhost_discovery(), "/formation", "plain");
+        std::env::remove_var("RUSTDDS_PACK_DATAGRAMS");
+        let mut talker = DdsPeer::with(21, &localhost_discovery(), "/formation", "talker");
+        let mut listener = DdsPeer::with(21, &localhost_discovery(), "/formation", "listener");
+        let names: Vec<String> = (0..WRITERS).map(|i| format!("burst_{i:02}")).collect();
+        let plain_writers: Vec<_> = names
+            .iter()
+            .map(|n| plain.publisher::<Probe>("/formation", n, &qos::SETPOINT))
+            .collect();
+        let writers: Vec<_> = names
+            .iter()
+            .map(|n| talker.publisher::<Probe>("/formation", n, &qos::SETPOINT))
+            .collect();
+        let readers: Vec<_> = names
+            .iter()
+            .map(|n| listener.subscription::<Probe>("/formation", n, &qos::SETPOINT))
+            .collect();
+        plain.spin();
+        talker.spin();
+        listener.spin();
+        for (w, node) in writers
+            .iter()
+            .map(|w| (w, &talker.node))
+            .chain(plain_writers.iter().map(|w| (w, &plain.node)))
+        {
+            tokio::time::timeout(Duration::from_secs(10), w.wait_for_subscription(node))
+                .await
+                .expect("the listener's readers match");
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+
+        // Each reader's samples, read as they come (the history keeps 5).
+        let collectors: Vec<_> = readers
+            .into_iter()
+            .enumerate()
+            .map(|(i, reader)| {
+                tokio::spawn(async move {
+                    let mut stream = Box::pin(reader.async_stream());
+                    let mut read = Vec::new();
+                    while let Ok(Some(sample)) =
+                        tokio::time::timeout(Duration::from_secs(2), stream.next()).await
+                    {
+                        let (p, _) = sample.expect("a packed sample decodes");
+                        read.push((i, p));
+                    }
+                    read
+                })
+            })
+            .collect();
+
+        // Bursts from one thread; `defer` chooses whether it defers its wakes.
+        let bursts = |writers: &[ros2_client::Publisher<Probe>], defer: bool, first_round: u32| {
+            let before = dds_peer::udp_datagrams_sent();
+            std::thread::scope(|s| {
+                s.spawn(|| {
+                    if defer {
+                        ros2_client::dds::rustdds::defer_writer_wakes_on_this_thread();
+                    }
+                    for round in first_round..first_round + BURSTS {
+                        for (i, w) in writers.iter().enumerate() {
+                            let value = f64::from(round) * 100.0 + i as f64;
+                            w.publish(Probe { round, value }).unwrap();
+                        }
+                        ros2_client::dds::rustdds::flush_deferred_writer_wakes();
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                });
+            });
+            std::thread::sleep(Duration::from_millis(200));
+            dds_peer::udp_datagrams_sent() - before
+        };
+        let unpacked = bursts(&plain_writers, false, 0);
+        let undeferred = bursts(&writers, false, 1000);
+        let packed = bursts(&writers, true, 2000);
+
+        // Every sample of both runs, each on its own topic, in order.
+        for collector in collectors {
+            let read = collector.await.unwrap();
+            let i = read
+                .first()
+                .map(|(i, _)| *i)
+                .expect("a reader read samples");
+            for (_, p) in &read {
+                assert_eq!(
+                    p.value,
+                    f64::from(p.round) * 100.0 + i as f64,
+                    "on {}",
+                    names[i]
+                );
+            }
+            let rounds: Vec<u32> = read.iter().map(|(_, p)| p.round).collect();
+            let expected: Vec<u32> = [0, 1000, 2000]
+                .into_iter()
+                .flat_map(|first| first..first + BURSTS)
+                .collect();
+            assert_eq!(rounds, expected, "samples read on {}", names[i]);
+        }
+        let samples = u64::from(BURSTS) * WRITERS as u64;
+        println!(
+            "{samples} samples a run, datagrams sent: {unpacked} unpacked, {undeferred} packed \
+             without deferring the wakes, {packed} packed and deferred"
+        );
+        assert!(
+            unpacked >= samples,
+            "{unpacked} datagrams for {samples} unpacked samples"
+        );
+        // One a burst, and a few for discovery and the listener.
+        assert!(
+            packed <= u64::from(BURSTS) + 20,
+            "{packed} datagrams for {BURSTS} bursts"
+        );
+    });
+}

@@ -79,3 +79,20 @@ impl DdsPeer {
         tokio::spawn(self.node.spinner().unwrap().spin());
     }
 }
+
+/// The network namespace's UDP datagrams sent so far (`/proc/net/snmp`, `Udp:` line).
+pub fn udp_datagrams_sent() -> u64 {
+    let snmp = std::fs::read_to_string("/proc/self/net/snmp").unwrap();
+    let mut udp = snmp.lines().filter(|l| l.starts_with("Udp:"));
+    let (names, values) = (udp.next().unwrap(), udp.next().unwrap());
+    let column = names
+        .split_whitespace()
+        .position(|n| n == "OutDatagrams")
+        .unwrap();
+    values
+        .split_whitespace()
+        .nth(column)
+        .unwrap()
+        .parse()
+        .unwrap()
+}
