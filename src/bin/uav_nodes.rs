@@ -103,9 +103,18 @@ fn main() -> ExitCode {
     // pooled round and Monte Carlo target (about 0.5 ms each, eight of them in
     // a cluster's burst) waits for one to finish, since tokio does not
     // preempt a task; the kernel does preempt a thread.
+    //
+    // The UAVs' streams keep one phase (`trajectory_node::SetpointClock`), so
+    // a tick's setpoints are written in one burst on this worker; it wakes
+    // RustDDS's event loop once, when the burst is over and the worker parks,
+    // and the event loop then sends the burst's samples bound for one reader's
+    // address in one datagram (vendor/rustdds/PATCHED.md): one datagram per
+    // tick and receiver instead of one per UAV.
     let setpoint_runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("setpoints")
+        .on_thread_start(ros2_client::dds::rustdds::defer_writer_wakes_on_this_thread)
+        .on_thread_park(ros2_client::dds::rustdds::flush_deferred_writer_wakes)
         .enable_all()
         .build()
     {

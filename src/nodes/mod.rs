@@ -11,6 +11,7 @@ pub mod intra;
 pub mod leader;
 pub mod leader_node;
 pub mod px4;
+pub mod setpoint_clock;
 pub mod tracker;
 pub mod trajectory_node;
 pub mod viz;

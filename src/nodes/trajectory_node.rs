@@ -25,6 +25,7 @@ use crate::nodes::px4::{
     is_valid_namespace, offboard_heartbeat, pose_setpoint, px4_setpoint, px4_topic, timestamp_us,
     HeadingHold, HEARTBEAT_RATE_HZ, OFFBOARD_CONTROL_MODE_TOPIC, TRAJECTORY_SETPOINT_TOPIC,
 };
+use crate::nodes::setpoint_clock::SetpointClock;
 use crate::nodes::tracker::{
     LimitPolicy, PeerOutcome, SeparationPolicy, SeparationSettings, SetpointLimits, Tracker,
 };
@@ -384,8 +385,7 @@ pub async fn run_composed(
         );
     }
     let mut target_stream = Box::pin(targets.async_stream());
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / params.setpoint_rate_hz));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut tick = SetpointClock::new(Duration::from_secs_f64(1.0 / params.setpoint_rate_hz));
     let mut heartbeat = tokio::time::interval(Duration::from_secs_f64(1.0 / HEARTBEAT_RATE_HZ));
     heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let px4_enabled = outputs.px4.is_some();

@@ -1,0 +1,366 @@
+//! The 50 Hz setpoint stream's timer: a fixed rate, whose phase drifts slowly
+//! onto one grid shared by every stream in the process.
+//!
+//! A stream restarts its period when a new plan's first setpoint goes out at
+//! once (that setpoint does not wait for the next tick), so the UAVs composed
+//! in one process (`uav_nodes`) would tick at as many phases as they have
+//! plans. On one grid, a tick's setpoints of all of them are written in one
+//! burst, which RustDDS sends as one datagram per receiver (see
+//! `src/bin/uav_nodes.rs`). Each tick moves the phase at most
+//! [`MAX_SLEW_FRACTION`] of a period toward the grid, so an interval never
+//! differs from the period by more than that; after a restart the streams are
+//! back on the grid within half a period's worth of such steps (at 50 Hz:
+//! 20 ticks, 0.4 s, at most).
+
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::{Arc, Condvar, Mutex, OnceLock};
+use std::task::{Context, Poll, Waker};
+use std::time::{Duration, Instant};
+
+/// The most one interval is shortened or lengthened to reach the grid, as a
+/// fraction of the period: 0.5 ms at 50 Hz.
+pub const MAX_SLEW_FRACTION: f64 = 0.025;
+
+/// The process's grid origin: every clock's ticks fall, once settled, on
+/// whole periods after it.
+fn epoch() -> Instant {
+    static EPOCH: OnceLock<Instant> = OnceLock::new();
+    *EPOCH.get_or_init(Instant::now)
+}
+
+/// The deadline after one at `fired_ns` (nanoseconds on the grid's clock),
+/// seen at `now_ns`: a period later, skipping the periods already past (as
+/// tokio's `MissedTickBehavior::Skip` does), then moved toward the nearest
+/// grid point by at most `max_slew_ns`.
+pub fn next_deadline_ns(fired_ns: u128, now_ns: u128, period_ns: u128, max_slew_ns: u128) -> u128 {
+    let period_ns = period_ns.max(1);
+    let mut next = fired_ns + period_ns;
+    if next <= now_ns {
+        next += (now_ns - next) / period_ns * period_ns + period_ns;
+    }
+    let phase = next % period_ns;
+    if phase * 2 > period_ns {
+        // Before the next grid point: lengthen.
+        next + (period_ns - phase).min(max_slew_ns)
+    } else {
+        // After the last one: shorten.
+        next - phase.min(max_slew_ns)
+    }
+}
+
+/// A setpoint timer: [`tick`](Self::tick) completes once a period.
+#[derive(Debug)]
+pub struct SetpointClock {
+    period_ns: u128,
+    max_slew_ns: u128,
+    /// The next deadline, in nanoseconds after [`epoch`].
+    next_ns: u128,
+}
+
+impl SetpointClock {
+    /// A clock of `period`, whose first tick is due now.
+    pub fn new(period: Duration) -> Self {
+        let period_ns = period.as_nanos().max(1);
+        Self {
+            period_ns,
+            // Whole nanoseconds of a float fraction: exact enough, never negative.
+            max_slew_ns: (period_ns as f64 * MAX_SLEW_FRACTION) as u128,
+            next_ns: since_epoch_ns(),
+        }
+    }
+
+    /// Waits for the next tick. Cancel safe: dropped before it completes,
+    /// the tick stays due.
+    pub async fn tick(&mut self) {
+        let due = epoch() + Duration::from_nanos(u64::try_from(self.next_ns).unwrap_or(u64::MAX));
+        PreciseSleep::until(due).await;
+        self.next_ns = next_deadline_ns(
+            self.next_ns,
+            since_epoch_ns(),
+            self.period_ns,
+            self.max_slew_ns,
+        );
+    }
+
+    /// The next tick a period from now (a setpoint just went out).
+    pub fn reset(&mut self) {
+        let now = since_epoch_ns();
+        self.next_ns = next_deadline_ns(now, now, self.period_ns, self.max_slew_ns);
+    }
+}
+
+/// A sleep to an instant, kept to tens of microseconds rather than tokio's
+/// whole milliseconds (tokio's timer rounds a deadline up to the next
+/// millisecond of its wheel, which would turn each half-millisecond slew
+/// into a step of 0 or 1 ms). One thread per process waits for the earliest
+/// deadline and wakes every task then due, together: the streams on one grid
+/// still write their tick in one burst.
+#[derive(Debug)]
+struct PreciseSleep {
+    deadline: Instant,
+    slot: Option<Arc<Mutex<Option<Waker>>>>,
+}
+
+impl PreciseSleep {
+    fn until(deadline: Instant) -> Self {
+        Self {
+            deadline,
+            slot: None,
+        }
+    }
+}
+
+impl Future for PreciseSleep {
+    type Output = ();
+
+    fn poll(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<()> {
+        if Instant::now() >= self.deadline {
+            return Poll::Ready(());
+        }
+        match &self.slot {
+            Some(slot) => {
+                if let Ok(mut w) = slot.lock() {
+                    *w = Some(cx.waker().clone());
+                }
+            }
+            None => {
+                let slot = Arc::new(Mutex::new(Some(cx.waker().clone())));
+                if !sleeper().register(self.deadline, Arc::clone(&slot)) {
+                    // No timer thread: tokio's timer, to the millisecond.
+                    let waker = cx.waker().clone();
+                    let deadline = tokio::time::Instant::from_std(self.deadline);
+                    match tokio::runtime::Handle::try_current() {
+                        Ok(runtime) => {
+                            runtime.spawn(async move {
+                                tokio::time::sleep_until(deadline).await;
+                                waker.wake();
+                            });
+                        }
+                        // Not on a runtime either: poll again at once.
+                        Err(_) => waker.wake(),
+                    }
+                }
+                self.slot = Some(slot);
+            }
+        }
+        Poll::Pending
+    }
+}
+
+impl Drop for PreciseSleep {
+    fn drop(&mut self) {
+        // Cancelled (another branch of a select won): nothing to wake.
+        if let Some(Ok(mut w)) = self.slot.as_ref().map(|s| s.lock()) {
+            *w = None;
+        }
+    }
+}
+
+type Slot = Arc<Mutex<Option<Waker>>>;
+
+/// The process's timer thread and its deadlines.
+struct Sleeper {
+    pending: Mutex<Vec<(Instant, Slot)>>,
+    changed: Condvar,
+    running: bool,
+}
+
+impl Sleeper {
+    /// Adds a deadline; false if the timer thread could not start.
+    fn register(&self, deadline: Instant, slot: Slot) -> bool {
+        if !self.running {
+            return false;
+        }
+        let Ok(mut pending) = self.pending.lock() else {
+            return false;
+        };
+        // The thread sleeps until the earliest deadline: tell it only when
+        // this one is earlier (one wake a tick, not one a stream).
+        let earliest = pending.iter().map(|(d, _)| *d).min();
+        pending.push((deadline, slot));
+        if earliest.is_none_or(|e| deadline < e) {
+            self.changed.notify_one();
+        }
+        true
+    }
+
+    fn run(&self) {
+        let Ok(mut pending) = self.pending.lock() else {
+            return;
+        };
+        loop {
+            let now = Instant::now();
+            let mut due = Vec::new();
+            pending.retain(|(d, slot)| {
+                if *d <= now {
+                    due.push(Arc::clone(slot));
+                    false
+                } else {
+                    true
+                }
+            });
+            if !due.is_empty() {
+                drop(pending);
+                for slot in due {
+                    let waker = slot.lock().ok().and_then(|mut w| w.take());
+                    if let Some(w) = waker {
+                        w.wake();
+                    }
+                }
+                pending = match self.pending.lock() {
+                    Ok(p) => p,
+                    Err(_) => return,
+                };
+                continue;
+            }
+            let earliest = pending.iter().map(|(d, _)| *d).min();
+            pending = match earliest {
+                None => match self.changed.wait(pending) {
+                    Ok(p) => p,
+                    Err(_) => return,
+                },
+                Some(e) => match self
+                    .changed
+                    .wait_timeout(pending, e.saturating_duration_since(now))
+                {
+                    Ok((p, _)) => p,
+                    Err(_) => return,
+                },
+            };
+        }
+    }
+}
+
+fn sleeper() -> &'static Sleeper {
+    static SLEEPER: OnceLock<&'static Sleeper> = OnceLock::new();
+    SLEEPER.get_or_init(|| {
+        let probe: &'static Sleeper = Box::leak(Box::new(Sleeper {
+            pending: Mutex::new(Vec::new()),
+            changed: Condvar::new(),
+            running: true,
+        }));
+        let started = std::thread::Builder::new()
+            .name("setpoint-clock".into())
+            .spawn(move || probe.run());
+        match started {
+            Ok(_) => probe,
+            Err(_) => Box::leak(Box::new(Sleeper {
+                pending: Mutex::new(Vec::new()),
+                changed: Condvar::new(),
+                running: false,
+            })),
+        }
+    })
+}
+
+fn since_epoch_ns() -> u128 {
+    Instant::now().saturating_duration_since(epoch()).as_nanos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: u128 = 20_000_000;
+    const S: u128 = 500_000;
+
+    #[test]
+    fn on_the_grid_the_period_is_kept() {
+        assert_eq!(next_deadline_ns(5 * P, 5 * P + 30_000, P, S), 6 * P);
+    }
+
+    #[test]
+    fn off_the_grid_each_interval_moves_at_most_the_slew() {
+        // 3 ms after a grid point: shortened by 0.5 ms a tick.
+        let mut t = 7 * P + 3_000_000;
+        let mut intervals = Vec::new();
+        for _ in 0..8 {
+            let next = next_deadline_ns(t, t, P, S);
+            intervals.push(next - t);
+            t = next;
+        }
+        assert_eq!(intervals[..6], [P - S; 6]);
+        assert_eq!(intervals[6..], [P, P]);
+        assert_eq!(t % P, 0);
+        // 3 ms before one: lengthened.
+        let start = 7 * P - 3_000_000;
+        let next = next_deadline_ns(start, start, P, S);
+        assert_eq!(next - start, P + S);
+    }
+
+    #[test]
+    fn any_phase_settles_on_the_grid_within_half_a_period_of_slews() {
+        let bound = (P / 2).div_ceil(S) + 1;
+        for phase in (0..P).step_by(1_234_567) {
+            let mut t = 100 * P + phase;
+            let mut ticks = 0;
+            while t % P != 0 {
+                let next = next_deadline_ns(t, t, P, S);
+                let interval = next - t;
+                assert!(
+                    interval.abs_diff(P) <= S,
+                    "interval {interval} ns from phase {phase}"
+                );
+                t = next;
+                ticks += 1;
+                assert!(ticks <= bound, "phase {phase} not settled in {bound} ticks");
+            }
+        }
+    }
+
+    #[test]
+    fn missed_ticks_are_skipped_not_bunched() {
+        // Seen 2.5 periods late: the next deadline is in the future, on the grid.
+        let next = next_deadline_ns(3 * P, 5 * P + P / 2, P, S);
+        assert_eq!(next, 6 * P);
+        assert!(next > 5 * P + P / 2);
+    }
+
+    #[tokio::test]
+    async fn a_precise_sleep_ends_at_its_deadline_not_the_next_millisecond() {
+        let mut late_us = Vec::new();
+        for i in 0..20u32 {
+            let deadline = Instant::now() + Duration::from_micros(2_300 + 37 * u64::from(i));
+            PreciseSleep::until(deadline).await;
+            let now = Instant::now();
+            assert!(now >= deadline, "woke before the deadline");
+            late_us.push((now - deadline).as_micros());
+        }
+        late_us.sort_unstable();
+        // tokio's timer would be up to 1000 us late, on average 500.
+        assert!(late_us[10] < 400, "median lateness {} us", late_us[10]);
+    }
+
+    #[tokio::test]
+    async fn streams_due_together_wake_together_and_a_cancelled_sleep_wakes_nothing() {
+        let deadline = Instant::now() + Duration::from_millis(3);
+        {
+            // Registered, then dropped before its deadline.
+            let mut cancelled = std::pin::pin!(PreciseSleep::until(deadline));
+            let waker = futures::task::noop_waker();
+            assert!(cancelled
+                .as_mut()
+                .poll(&mut Context::from_waker(&waker))
+                .is_pending());
+        }
+        let woke = futures::future::join_all((0..10).map(|_| async move {
+            PreciseSleep::until(deadline).await;
+            Instant::now()
+        }))
+        .await;
+        let first = woke.iter().min().copied().unwrap();
+        let last = woke.iter().max().copied().unwrap();
+        assert!(first >= deadline);
+        assert!(
+            last - first < Duration::from_millis(1),
+            "spread {:?}",
+            last - first
+        );
+    }
+
+    #[test]
+    fn a_zero_period_does_not_divide_by_zero() {
+        assert_eq!(next_deadline_ns(10, 10, 0, 0), 11);
+    }
+}
