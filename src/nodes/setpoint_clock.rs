@@ -242,7 +242,10 @@ fn sleeper() -> &'static Sleeper {
         }));
         let started = std::thread::Builder::new()
             .name("setpoint-clock".into())
-            .spawn(move || probe.run());
+            .spawn(move || {
+                ask_for_short_slices_or_say_so();
+                probe.run()
+            });
         match started {
             Ok(_) => probe,
             Err(_) => Box::leak(Box::new(Sleeper {
@@ -252,6 +255,68 @@ fn sleeper() -> &'static Sleeper {
             })),
         }
     })
+}
+
+/// The time slice the setpoint threads ask for: the shortest Linux allows.
+pub const SHORT_SLICE_NS: u64 = 100_000;
+
+/// Asks the scheduler to give this thread short time slices
+/// ([`SHORT_SLICE_NS`]), keeping its policy (SCHED_OTHER) and nice value.
+/// Under Linux's EEVDF scheduler (6.6 on; custom slices since 6.12) a thread
+/// with a shorter slice has an earlier virtual deadline when it wakes, so it
+/// preempts the followers' Monte Carlo rounds at once instead of waiting out
+/// their slice, while it gets no more CPU than before. Measured with 100 UAVs
+/// on 2 cores (benches/dds_notes.md, session 16): the stamps' jitter p99 fell
+/// from 3.0-4.2 to 0.7-1.0 ms. Needs no privilege; an older kernel accepts
+/// and ignores it. Elsewhere than Linux, nothing.
+pub fn ask_for_short_slices() -> std::io::Result<()> {
+    #[cfg(target_os = "linux")]
+    {
+        let attr = libc::sched_attr {
+            size: u32::try_from(std::mem::size_of::<libc::sched_attr>()).unwrap_or(48),
+            sched_policy: u32::try_from(libc::SCHED_OTHER).unwrap_or(0),
+            // SCHED_FLAG_KEEP_PARAMS would keep the old slice too: set the
+            // policy's defaults and the slice instead, the nice value kept.
+            sched_flags: 0,
+            sched_nice: current_nice(),
+            sched_priority: 0,
+            sched_runtime: SHORT_SLICE_NS,
+            sched_deadline: 0,
+            sched_period: 0,
+        };
+        // SAFETY: `sched_setattr(0, attr, 0)` reads `size` bytes of a valid,
+        // initialised `sched_attr` that outlives the call, and changes only
+        // the calling thread's scheduling.
+        let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, std::ptr::addr_of!(attr), 0) };
+        if r != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// This thread's nice value (0 if it cannot be read).
+#[cfg(target_os = "linux")]
+fn current_nice() -> i32 {
+    // /proc/thread-self/stat: field 19 is the nice value; the command name
+    // (field 2) is in parentheses and may hold spaces.
+    std::fs::read_to_string("/proc/thread-self/stat")
+        .ok()
+        .and_then(|s| {
+            let after = s.rsplit_once(')')?.1.to_owned();
+            after.split_whitespace().nth(16)?.parse().ok()
+        })
+        .unwrap_or(0)
+}
+
+/// [`ask_for_short_slices`], reporting a refusal on stderr once a process.
+pub fn ask_for_short_slices_or_say_so() {
+    if let Err(e) = ask_for_short_slices() {
+        static SAID: std::sync::Once = std::sync::Once::new();
+        SAID.call_once(|| {
+            eprintln!("setpoint threads keep the default time slice: sched_setattr: {e}");
+        });
+    }
 }
 
 fn since_epoch_ns() -> u128 {
@@ -357,6 +422,25 @@ mod tests {
             "spread {:?}",
             last - first
         );
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_thread_gets_the_short_slice_and_keeps_its_nice_value() {
+        // /proc/thread-self/sched shows the thread's slice (`se.slice`) on
+        // kernels with custom slices; the nice value is field 19 of stat.
+        std::thread::spawn(|| {
+            let nice_before = current_nice();
+            ask_for_short_slices().expect("sched_setattr for SCHED_OTHER needs no privilege");
+            assert_eq!(current_nice(), nice_before);
+            let sched = std::fs::read_to_string("/proc/thread-self/sched").unwrap_or_default();
+            if let Some(line) = sched.lines().find(|l| l.starts_with("se.slice")) {
+                let ns: u64 = line.rsplit(':').next().unwrap().trim().parse().unwrap();
+                assert_eq!(ns, SHORT_SLICE_NS, "{line}");
+            }
+        })
+        .join()
+        .unwrap();
     }
 
     #[test]
