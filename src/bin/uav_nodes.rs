@@ -113,11 +113,15 @@ fn main() -> ExitCode {
     let setpoint_runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("setpoints")
-        .on_thread_start(|| {
+        .on_thread_start(formation_keeping::nodes::setpoint_clock::ask_for_short_slices_or_say_so)
+        // Deferral starts at the worker's first park: the runtime's blocking
+        // threads (which run `on_thread_start` too) never park, so they must
+        // never defer.
+        .on_thread_park(|| {
+            ros2_client::dds::rustdds::flush_deferred_writer_wakes();
             ros2_client::dds::rustdds::defer_writer_wakes_on_this_thread();
-            formation_keeping::nodes::setpoint_clock::ask_for_short_slices_or_say_so();
         })
-        .on_thread_park(ros2_client::dds::rustdds::flush_deferred_writer_wakes)
+        .on_thread_stop(ros2_client::dds::rustdds::flush_deferred_writer_wakes)
         .enable_all()
         .build()
     {

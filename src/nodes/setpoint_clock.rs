@@ -14,6 +14,7 @@
 
 use std::future::Future;
 use std::pin::Pin;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, OnceLock};
 use std::task::{Context, Poll, Waker};
 use std::time::{Duration, Instant};
@@ -40,12 +41,19 @@ pub fn next_deadline_ns(fired_ns: u128, now_ns: u128, period_ns: u128, max_slew_
         next += (now_ns - next) / period_ns * period_ns + period_ns;
     }
     let phase = next % period_ns;
-    if phase * 2 > period_ns {
+    let slewed = if phase * 2 > period_ns {
         // Before the next grid point: lengthen.
         next + (period_ns - phase).min(max_slew_ns)
     } else {
         // After the last one: shorten.
         next - phase.min(max_slew_ns)
+    };
+    // Shortened into the past (the tick woke late): the next period instead,
+    // never two ticks at once.
+    if slewed <= now_ns {
+        slewed + period_ns
+    } else {
+        slewed
     }
 }
 
@@ -163,13 +171,14 @@ type Slot = Arc<Mutex<Option<Waker>>>;
 struct Sleeper {
     pending: Mutex<Vec<(Instant, Slot)>>,
     changed: Condvar,
-    running: bool,
+    /// Whether the timer thread runs (cleared if it ever stops).
+    running: AtomicBool,
 }
 
 impl Sleeper {
     /// Adds a deadline; false if the timer thread could not start.
     fn register(&self, deadline: Instant, slot: Slot) -> bool {
-        if !self.running {
+        if !self.running.load(Ordering::Acquire) {
             return false;
         }
         let Ok(mut pending) = self.pending.lock() else {
@@ -238,20 +247,22 @@ fn sleeper() -> &'static Sleeper {
         let probe: &'static Sleeper = Box::leak(Box::new(Sleeper {
             pending: Mutex::new(Vec::new()),
             changed: Condvar::new(),
-            running: true,
+            running: AtomicBool::new(true),
         }));
         let started = std::thread::Builder::new()
             .name("setpoint-clock".into())
             .spawn(move || {
                 ask_for_short_slices_or_say_so();
-                probe.run()
+                probe.run();
+                // Only a poisoned lock ends it: later sleeps use tokio's timer.
+                probe.running.store(false, Ordering::Release);
             });
         match started {
             Ok(_) => probe,
             Err(_) => Box::leak(Box::new(Sleeper {
                 pending: Mutex::new(Vec::new()),
                 changed: Condvar::new(),
-                running: false,
+                running: AtomicBool::new(false),
             })),
         }
     })
@@ -261,7 +272,8 @@ fn sleeper() -> &'static Sleeper {
 pub const SHORT_SLICE_NS: u64 = 100_000;
 
 /// Asks the scheduler to give this thread short time slices
-/// ([`SHORT_SLICE_NS`]), keeping its policy (SCHED_OTHER) and nice value.
+/// ([`SHORT_SLICE_NS`]), if it runs under SCHED_OTHER (any other policy is
+/// left alone), keeping its nice value.
 /// Under Linux's EEVDF scheduler (6.6 on; custom slices since 6.12) a thread
 /// with a shorter slice has an earlier virtual deadline when it wakes, so it
 /// preempts the followers' Monte Carlo rounds at once instead of waiting out
@@ -272,18 +284,40 @@ pub const SHORT_SLICE_NS: u64 = 100_000;
 pub fn ask_for_short_slices() -> std::io::Result<()> {
     #[cfg(target_os = "linux")]
     {
-        let attr = libc::sched_attr {
-            size: u32::try_from(std::mem::size_of::<libc::sched_attr>()).unwrap_or(48),
-            sched_policy: u32::try_from(libc::SCHED_OTHER).unwrap_or(0),
-            // SCHED_FLAG_KEEP_PARAMS would keep the old slice too: set the
-            // policy's defaults and the slice instead, the nice value kept.
+        let size = u32::try_from(std::mem::size_of::<libc::sched_attr>()).unwrap_or(48);
+        let mut attr = libc::sched_attr {
+            size,
+            sched_policy: 0,
             sched_flags: 0,
-            sched_nice: current_nice(),
+            sched_nice: 0,
             sched_priority: 0,
-            sched_runtime: SHORT_SLICE_NS,
+            sched_runtime: 0,
             sched_deadline: 0,
             sched_period: 0,
         };
+        // SAFETY: `sched_getattr(0, attr, size, 0)` writes at most `size`
+        // bytes into the `sched_attr` it is given, which outlives the call.
+        let r = unsafe {
+            libc::syscall(
+                libc::SYS_sched_getattr,
+                0,
+                std::ptr::addr_of_mut!(attr),
+                size,
+                0,
+            )
+        };
+        if r != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        // Only a SCHED_OTHER thread: a real-time, batch or idle policy that
+        // someone chose for it stays as it is.
+        if i64::from(attr.sched_policy) != i64::from(libc::SCHED_OTHER) {
+            return Ok(());
+        }
+        // The policy and nice value as read; only the slice changes.
+        attr.size = size;
+        attr.sched_flags = 0;
+        attr.sched_runtime = SHORT_SLICE_NS;
         // SAFETY: `sched_setattr(0, attr, 0)` reads `size` bytes of a valid,
         // initialised `sched_attr` that outlives the call, and changes only
         // the calling thread's scheduling.
@@ -296,7 +330,7 @@ pub fn ask_for_short_slices() -> std::io::Result<()> {
 }
 
 /// This thread's nice value (0 if it cannot be read).
-#[cfg(target_os = "linux")]
+#[cfg(all(test, target_os = "linux"))]
 fn current_nice() -> i32 {
     // /proc/thread-self/stat: field 19 is the nice value; the command name
     // (field 2) is in parentheses and may hold spaces.
@@ -314,7 +348,12 @@ pub fn ask_for_short_slices_or_say_so() {
     if let Err(e) = ask_for_short_slices() {
         static SAID: std::sync::Once = std::sync::Once::new();
         SAID.call_once(|| {
-            eprintln!("setpoint threads keep the default time slice: sched_setattr: {e}");
+            use std::io::Write;
+            // Never a panic for a closed stderr.
+            let _ = writeln!(
+                std::io::stderr(),
+                "setpoint threads keep the default time slice: sched_setattr: {e}"
+            );
         });
     }
 }
@@ -372,6 +411,17 @@ mod tests {
                 assert!(ticks <= bound, "phase {phase} not settled in {bound} ticks");
             }
         }
+    }
+
+    #[test]
+    fn a_late_tick_is_never_followed_by_one_due_already() {
+        // Woke 19.8 ms late, 3 ms after a grid point: shortening the next
+        // interval by the slew would put it before now.
+        let fired = 10 * P + 3_000_000;
+        let now = fired + P - 200_000;
+        let next = next_deadline_ns(fired, now, P, S);
+        assert!(next > now, "next {next} not after now {now}");
+        assert_eq!(next, fired + 2 * P - S);
     }
 
     #[test]
