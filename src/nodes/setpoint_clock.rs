@@ -107,7 +107,7 @@ impl SetpointClock {
 #[derive(Debug)]
 struct PreciseSleep {
     deadline: Instant,
-    slot: Option<Arc<Mutex<Option<Waker>>>>,
+    slot: Option<Slot>,
 }
 
 impl PreciseSleep {
@@ -241,31 +241,29 @@ impl Sleeper {
     }
 }
 
+/// The process's timer thread, started on first use. If it cannot start (or
+/// ever stops), `register` refuses and the sleeps fall back to tokio's timer.
 fn sleeper() -> &'static Sleeper {
-    static SLEEPER: OnceLock<&'static Sleeper> = OnceLock::new();
-    SLEEPER.get_or_init(|| {
-        let probe: &'static Sleeper = Box::leak(Box::new(Sleeper {
-            pending: Mutex::new(Vec::new()),
-            changed: Condvar::new(),
-            running: AtomicBool::new(true),
-        }));
+    static SLEEPER: Sleeper = Sleeper {
+        pending: Mutex::new(Vec::new()),
+        changed: Condvar::new(),
+        running: AtomicBool::new(true),
+    };
+    static STARTED: std::sync::Once = std::sync::Once::new();
+    STARTED.call_once(|| {
         let started = std::thread::Builder::new()
             .name("setpoint-clock".into())
-            .spawn(move || {
+            .spawn(|| {
                 ask_for_short_slices_or_say_so();
-                probe.run();
-                // Only a poisoned lock ends it: later sleeps use tokio's timer.
-                probe.running.store(false, Ordering::Release);
+                SLEEPER.run();
+                // Only a poisoned lock ends it.
+                SLEEPER.running.store(false, Ordering::Release);
             });
-        match started {
-            Ok(_) => probe,
-            Err(_) => Box::leak(Box::new(Sleeper {
-                pending: Mutex::new(Vec::new()),
-                changed: Condvar::new(),
-                running: AtomicBool::new(false),
-            })),
+        if started.is_err() {
+            SLEEPER.running.store(false, Ordering::Release);
         }
-    })
+    });
+    &SLEEPER
 }
 
 /// The time slice the setpoint threads ask for: the shortest Linux allows.
