@@ -28,6 +28,7 @@ use formation_keeping::wire::{
     ListenPlan, Path, Point, Pose, PoseStamped, PositionFix, Quaternion, Time, TrajectorySetpoint,
     Vector3, WireType,
 };
+use futures::StreamExt;
 use procs::{uav_args, Procs, STOP_GRACE};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -944,5 +945,108 @@ fn an_independent_dds_peer_reads_setpoints_packed_into_one_datagram() {
     assert!(
         sent < bursts * 2 + 10,
         "{sent} datagrams for {bursts} bursts: the setpoints were not packed"
+    );
+}
+
+#[test]
+fn an_independent_dds_peer_takes_acknowledgements_packed_into_one_datagram() {
+    // A cluster's followers composed in one process each read every member's
+    // bearings, and each acknowledges every sample; the patched RustDDS packs
+    // those acknowledgements (INFO_DST + ACKNACK, one pair a reader) into one
+    // datagram to the writer (vendor/rustdds/PATCHED.md). A Cyclone writer
+    // must take every one of them: `wait_for_acks` returns only once each
+    // matched reader has acknowledged. The same run without packing costs a
+    // datagram a reader.
+    let _ = peer_python();
+    if !netns::enter("an_independent_dds_peer_takes_acknowledgements_packed_into_one_datagram") {
+        return;
+    }
+    const DOMAIN: u16 = 34;
+    const READERS: usize = 16;
+    const SAMPLES: usize = 60;
+    let bearings = fy03_round().bearings;
+    let sample = serde_json::to_string(&bearings).unwrap();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let (plain_sent, packed_sent) = runtime.block_on(async {
+        std::env::set_var("RUSTDDS_PACK_DATAGRAMS", "0");
+        let mut plain = DdsPeer::new(DOMAIN, "cyclone_acks_plain");
+        std::env::remove_var("RUSTDDS_PACK_DATAGRAMS");
+        let mut packed = DdsPeer::new(DOMAIN, "cyclone_acks_packed");
+        let readers_of = |peer: &mut DdsPeer, ns: &str| -> Vec<_> {
+            (0..READERS)
+                .map(|_| peer.subscription::<BearingMeasurement>(ns, "bearings", &qos::BEARINGS))
+                .collect()
+        };
+        let plain_readers = readers_of(&mut plain, "/fy03");
+        let packed_readers = readers_of(&mut packed, "/fy04");
+        plain.spin();
+        packed.spin();
+        let mut sent = Vec::new();
+        for (topic, readers) in [
+            ("rt/fy03/bearings", plain_readers),
+            ("rt/fy04/bearings", packed_readers),
+        ] {
+            // Each reader reads as the samples come.
+            let collectors: Vec<_> = readers
+                .into_iter()
+                .map(|r| {
+                    tokio::spawn(async move {
+                        let mut stream = Box::pin(r.async_stream());
+                        let mut read = Vec::new();
+                        while let Ok(Some(sample)) =
+                            tokio::time::timeout(Duration::from_secs(3), stream.next()).await
+                        {
+                            read.push(sample.expect("a sample decodes").0);
+                        }
+                        read
+                    })
+                })
+                .collect();
+            let before = dds_peer::udp_datagrams_sent();
+            let child = peer(
+                DOMAIN,
+                &[
+                    "publish-acked",
+                    topic,
+                    &BearingMeasurement::ros_type_name(),
+                    &sample,
+                    &READERS.to_string(),
+                    &SAMPLES.to_string(),
+                    PEER_TIMEOUT_S,
+                ],
+            );
+            let out = tokio::task::spawn_blocking(move || child.wait_with_output().unwrap())
+                .await
+                .unwrap();
+            let after = dds_peer::udp_datagrams_sent();
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            eprintln!("--- peer stderr\n{stderr}--- peer stdout\n{stdout}---");
+            assert!(
+                out.status.success(),
+                "the Cyclone writer on {topic} did not see every sample acknowledged by all {READERS} readers: {stdout}"
+            );
+            // Every reader has every sample, intact.
+            for c in collectors {
+                let read = c.await.unwrap();
+                assert_eq!(read.len(), SAMPLES, "samples read on {topic}");
+                assert!(read.iter().all(|m| *m == bearings), "on {topic}");
+            }
+            sent.push(after - before);
+        }
+        (sent[0], sent[1])
+    });
+    println!(
+        "{SAMPLES} samples acknowledged by {READERS} readers: {plain_sent} datagrams sent in \
+         the namespace with packing off, {packed_sent} with packing"
+    );
+    // Both runs carry the peer's own discovery and its samples (about 450
+    // datagrams); an acknowledgement of a heartbeat is READERS datagrams
+    // unpacked, one packed, and Cyclone asks for one every one or two samples
+    // (measured: 1,292 against 561).
+    let saved = u64::try_from(SAMPLES * (READERS - 1)).unwrap();
+    assert!(
+        packed_sent + saved / 3 <= plain_sent,
+        "{packed_sent} datagrams packed against {plain_sent} unpacked: the acknowledgements were not packed"
     );
 }

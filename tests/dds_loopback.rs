@@ -376,3 +376,115 @@ fn a_burst_of_several_writers_leaves_in_one_datagram_and_every_sample_arrives() 
         );
     });
 }
+
+/// Reads from `reader` until `want` samples arrived or 3 s passed without one.
+async fn read_rounds(
+    stream: &mut (impl futures::Stream<Item = ros2_client::ReadResult<(Probe, ros2_client::MessageInfo)>>
+              + Unpin),
+    want: usize,
+) -> Vec<u32> {
+    let mut rounds = Vec::new();
+    while rounds.len() < want {
+        match tokio::time::timeout(Duration::from_secs(3), stream.next()).await {
+            Ok(Some(Ok((p, _)))) => rounds.push(p.round),
+            Ok(Some(Err(e))) => panic!("a sample did not decode: {e:?}"),
+            Ok(None) | Err(_) => break,
+        }
+    }
+    rounds
+}
+
+/// Waits until `publisher` has `n` matched readers.
+async fn until_matched(
+    publisher: &ros2_client::Publisher<Probe>,
+    node: &ros2_client::Node,
+    n: usize,
+) {
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while publisher.get_subscription_count(node) != n {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{} readers matched, not {n}",
+            publisher.get_subscription_count(node)
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // The other side's match, seen a little later.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+}
+
+#[test]
+fn the_acknowledgements_of_several_readers_leave_in_one_datagram() {
+    // A sample read by several readers of one participant (the followers of
+    // a cluster composed in uav_nodes each read every member's bearings) is
+    // acknowledged by each of them. The patched RustDDS packs what one pass
+    // of its event loop sends to one address, so the acknowledgements of one
+    // datagram go back in one (vendor/rustdds/PATCHED.md); without packing,
+    // one a reader.
+    if !netns::enter("the_acknowledgements_of_several_readers_leave_in_one_datagram") {
+        return;
+    }
+    const READERS: usize = 8;
+    const SAMPLES: u32 = 30;
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let mut talker = DdsPeer::with(24, &localhost_discovery(), "/formation", "talker");
+        std::env::set_var("RUSTDDS_PACK_DATAGRAMS", "0");
+        let mut plain = DdsPeer::with(24, &localhost_discovery(), "/formation", "plain");
+        std::env::remove_var("RUSTDDS_PACK_DATAGRAMS");
+        let mut packed = DdsPeer::with(24, &localhost_discovery(), "/formation", "packed");
+        let to_plain = talker.publisher::<Probe>("/formation", "acked_plain", &qos::BEARINGS);
+        let to_packed = talker.publisher::<Probe>("/formation", "acked_packed", &qos::BEARINGS);
+        let plain_readers: Vec<_> = (0..READERS)
+            .map(|_| plain.subscription::<Probe>("/formation", "acked_plain", &qos::BEARINGS))
+            .collect();
+        let packed_readers: Vec<_> = (0..READERS)
+            .map(|_| packed.subscription::<Probe>("/formation", "acked_packed", &qos::BEARINGS))
+            .collect();
+        talker.spin();
+        plain.spin();
+        packed.spin();
+        until_matched(&to_plain, &talker.node, READERS).await;
+        until_matched(&to_packed, &talker.node, READERS).await;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+
+        let run = |w: &ros2_client::Publisher<Probe>| {
+            let before = dds_peer::udp_datagrams_sent();
+            for round in 0..SAMPLES {
+                w.publish(Probe { round, value: 0.5 }).unwrap();
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            std::thread::sleep(Duration::from_millis(200));
+            dds_peer::udp_datagrams_sent() - before
+        };
+        let unpacked = run(&to_plain);
+        let acked_packed = run(&to_packed);
+        for readers in [plain_readers, packed_readers] {
+            for r in readers {
+                let mut s = Box::pin(r.async_stream());
+                let n = usize::try_from(SAMPLES).unwrap();
+                assert_eq!(
+                    read_rounds(&mut s, n).await,
+                    (0..SAMPLES).collect::<Vec<_>>(),
+                    "a reader missed samples"
+                );
+            }
+        }
+        let samples = u64::from(SAMPLES);
+        let readers = READERS as u64;
+        println!(
+            "{samples} samples to {readers} readers of one participant: {unpacked} datagrams \
+             sent with packing off, {acked_packed} with packing"
+        );
+        // Off: a sample, then an acknowledgement from each reader.
+        assert!(
+            unpacked >= samples * (1 + readers),
+            "{unpacked} datagrams unpacked"
+        );
+        // On: the sample and one datagram back, and a few for liveliness.
+        assert!(
+            acked_packed <= samples * 2 + 20,
+            "{acked_packed} datagrams for {samples} samples: the acknowledgements were not packed"
+        );
+    });
+}

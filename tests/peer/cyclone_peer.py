@@ -37,6 +37,12 @@ Modes (`ROS_DOMAIN_ID` picks the domain; `CYCLONEDDS_URI` defaults to loopback o
   and "garbage_bearings" (true: bytes that are no BearingMeasurement, written
   under its type name from a second participant).
 
+  publish-acked TOPIC TYPE SAMPLE_JSON READERS N TIMEOUT_S
+      Waits until the writer of TOPIC has READERS matched readers, then writes
+      the sample N times, 20 ms apart, each time waiting (up to 2 s) until every
+      matched reader has acknowledged it (`wait_for_acks`); prints
+      {"written": N, "acked": K} and exits 0 if all N were acknowledged.
+
 TYPE is a ROS interface name such as formation_keeping/msg/PositionFix.
 Diagnostics go to stderr.
 """
@@ -527,12 +533,40 @@ def echo(peer: Peer, readers, deadline: float) -> int:
     return 0
 
 
+def publish_acked(peer: Peer, args, start: float) -> int:
+    if len(args) != 6:
+        raise SystemExit("expected TOPIC TYPE SAMPLE_JSON READERS N TIMEOUT_S")
+    topic, type_name, sample_json, readers, count, timeout = args
+    if type_name not in TYPES:
+        raise SystemExit(f"unknown type {type_name}; known: {sorted(TYPES)}")
+    deadline = start + float(timeout)
+    sample = from_json(TYPES[type_name], json.loads(sample_json), "sample")
+    writer = peer.writer(topic, type_name)
+    while peer.matched.get(f"writer {topic}", 0) < int(readers):
+        if time.monotonic() >= deadline:
+            log(f"timed out with {peer.matched.get(f'writer {topic}', 0)} readers matched")
+            return 1
+        time.sleep(0.02)
+    # A match seen here may not yet be seen by the other side.
+    time.sleep(0.5)
+    acked = 0
+    for _ in range(int(count)):
+        writer.write(sample)
+        if writer.wait_for_acks(duration(seconds=2)):
+            acked += 1
+        time.sleep(0.02)
+    print(json.dumps({"written": int(count), "acked": acked}), flush=True)
+    return 0 if acked == int(count) else 1
+
+
 def main(argv) -> int:
-    if len(argv) < 2 or argv[1] not in ("echo", "publish-round"):
+    if len(argv) < 2 or argv[1] not in ("echo", "publish-round", "publish-acked"):
         print(__doc__, file=sys.stderr)
         return 2
     start = time.monotonic()
     peer = Peer()
+    if argv[1] == "publish-acked":
+        return publish_acked(peer, argv[2:], start)
     if argv[1] == "echo":
         specs, timeout = parse_echo(argv[2:])
         readers = [(peer.reader(t, ty), t, ty, n) for t, ty, n in specs]
