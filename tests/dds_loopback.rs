@@ -414,6 +414,81 @@ async fn until_matched(
 }
 
 #[test]
+fn readers_and_writers_that_come_and_go_take_the_samples_of_their_matches() {
+    // The patched RustDDS finds the readers a sample naming no reader goes to
+    // in an index by writer (vendor/rustdds/PATCHED.md, "the readers of a
+    // writer's samples"), not by asking every reader. The index must follow
+    // every change of the matches: a reader added to a matched writer, a
+    // reader gone, a writer gone and another on the same topic.
+    if !netns::enter("readers_and_writers_that_come_and_go_take_the_samples_of_their_matches") {
+        return;
+    }
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let mut talker = DdsPeer::with(23, &localhost_discovery(), "/formation", "talker");
+        let mut listener = DdsPeer::with(23, &localhost_discovery(), "/formation", "listener");
+        // An unrelated reader first, so that the participant has others to skip.
+        let _other = listener.subscription::<Probe>("/formation", "churn_other", &qos::BEARINGS);
+        let first_writer = talker.publisher::<Probe>("/formation", "churn", &qos::BEARINGS);
+        let first_reader = listener.subscription::<Probe>("/formation", "churn", &qos::BEARINGS);
+        talker.spin();
+        listener.spin();
+        let publish = |w: &ros2_client::Publisher<Probe>, rounds: std::ops::RangeInclusive<u32>| {
+            for round in rounds {
+                w.publish(Probe {
+                    round,
+                    value: f64::from(round),
+                })
+                .unwrap();
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        };
+        until_matched(&first_writer, &talker.node, 1).await;
+        let mut first = Box::pin(first_reader.async_stream());
+        publish(&first_writer, 1..=5);
+        assert_eq!(
+            read_rounds(&mut first, 5).await,
+            (1..=5).collect::<Vec<_>>()
+        );
+
+        // A second reader of the same writer: its samples reach both.
+        let second_reader = listener.subscription::<Probe>("/formation", "churn", &qos::BEARINGS);
+        let mut second = Box::pin(second_reader.async_stream());
+        until_matched(&first_writer, &talker.node, 2).await;
+        publish(&first_writer, 6..=10);
+        assert_eq!(
+            read_rounds(&mut first, 5).await,
+            (6..=10).collect::<Vec<_>>()
+        );
+        // RustDDS hands a reader what its participant's cache of the topic
+        // still holds (rounds 1 to 5); the new samples must follow.
+        let mut read = read_rounds(&mut second, 10).await;
+        read.retain(|&r| r > 5);
+        assert_eq!(read, (6..=10).collect::<Vec<_>>());
+
+        // The first reader gone: the second still takes every sample.
+        drop(first);
+        drop(first_reader);
+        until_matched(&first_writer, &talker.node, 1).await;
+        publish(&first_writer, 11..=15);
+        assert_eq!(
+            read_rounds(&mut second, 5).await,
+            (11..=15).collect::<Vec<_>>()
+        );
+
+        // The writer gone and another on the topic: its samples reach the reader.
+        drop(first_writer);
+        let second_writer = talker.publisher::<Probe>("/formation", "churn", &qos::BEARINGS);
+        until_matched(&second_writer, &talker.node, 1).await;
+        publish(&second_writer, 16..=20);
+        assert_eq!(
+            read_rounds(&mut second, 5).await,
+            (16..=20).collect::<Vec<_>>()
+        );
+    });
+}
+
+#[test]
 fn the_acknowledgements_of_several_readers_leave_in_one_datagram() {
     // A sample read by several readers of one participant (the followers of
     // a cluster composed in uav_nodes each read every member's bearings) is
