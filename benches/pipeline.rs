@@ -42,6 +42,14 @@ const DOMAIN: u16 = 61;
 const ROUND_PERIOD_S: f64 = 1.5;
 const SETPOINT_RATE_HZ: f64 = 50.0;
 
+/// The setpoint rate of this run: `--setpoint-rate-hz`, by default the demo's.
+fn setpoint_rate_hz() -> f64 {
+    args_value("--setpoint-rate-hz")
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .unwrap_or(SETPOINT_RATE_HZ)
+}
+
 fn now_s() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -386,7 +394,7 @@ fn run(
     let planning: LogTimes = Arc::default();
     let mut procs = vec![spawn(Kind::Fake, common(&[]))];
     let pooling = format!("pooled:={pooled}");
-    let rate = format!("setpoint_rate_hz:={SETPOINT_RATE_HZ}");
+    let rate = format!("setpoint_rate_hz:={}", setpoint_rate_hz());
     let intra = format!("use_intra_process_comms:={intra_process}");
     if composition == ProcessPer::Cluster {
         for ids in &by_cluster {
@@ -601,7 +609,7 @@ fn run(
                     let stamp = s.header.stamp.as_secs_f64();
                     if let Some(&(round, prev, prev_stamp)) = last.get(&s.uav_id) {
                         if round == s.round {
-                            let off = |dt_s: f64| (dt_s * 1e3 - 1e3 / SETPOINT_RATE_HZ).abs();
+                            let off = |dt_s: f64| (dt_s * 1e3 - 1e3 / setpoint_rate_hz()).abs();
                             intervals.push((off(at - prev), off(stamp - prev_stamp)));
                         }
                     }
@@ -896,7 +904,7 @@ fn sustained(r: &Report) -> bool {
     let jitter = sorted(r.jitter_ms.clone());
     rates
         .first()
-        .is_some_and(|&lo| lo >= 0.95 * SETPOINT_RATE_HZ)
+        .is_some_and(|&lo| lo >= 0.95 * setpoint_rate_hz())
         && percentile(&jitter, 0.99) <= 2.0
         && r.asked > 0
         && r.answered == r.asked
@@ -1117,7 +1125,7 @@ fn main() {
          `cargo bench --bench pipeline` (benches/pipeline.rs): release node executables, \
          one process per node, the demo's parameters (round every {ROUND_PERIOD_S} s, \
          the clusters' assignments spread over half of it (`cluster_stagger_fraction`, since \
-         session 11), trajectories of 0.8 s, setpoints at {SETPOINT_RATE_HZ} Hz, 1000 Monte Carlo samples, \
+         session 11), trajectories of 0.8 s, setpoints at {} Hz, 1000 Monte Carlo samples, \
          Table A1 clusters with 0.1 deg bearing noise), inside a private network namespace. A probe \
          subscribes every bearings and target topic on one participant, and every setpoint \
          topic on a second one, as a flight controller's bridge reads only setpoints (since \
@@ -1125,7 +1133,8 @@ fn main() {
          from a bearing measurement's stamp (when the fake formation published it) to the \
          probe's receipt of the first setpoint of the plan it led to. The leader starts \
          the rounds after a warm-up for discovery (`--warmup-s`, by default 0.25 s per node; \
-         since session 9), and CPU is counted from then on.\n"
+         since session 9), and CPU is counted from then on.\n",
+        setpoint_rate_hz()
     );
     // The floor and the unpooled comparison first, before the large runs load
     // the machine; their sections follow the pooled runs in the report.
