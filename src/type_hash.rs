@@ -404,7 +404,8 @@ const fn f(name: &'static str, ros_type: &'static str) -> Field {
 /// A topic our processes publish and its ROS type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Published {
-    /// Topic name; `/fyNN/...` stands for every UAV's namespace.
+    /// Topic name; `/fyNN/...` stands for every UAV's namespace, `cluster_NN`
+    /// for every cluster.
     pub topic: &'static str,
     /// `pkg/msg/Name`.
     pub type_name: &'static str,
@@ -424,6 +425,11 @@ const fn published(topic: &'static str, type_name: &'static str, by: &'static st
 pub const PUBLISHED: &[Published] = &[
     published(
         "/formation/leaders",
+        "formation_keeping/msg/LeaderAssignment",
+        wire::PACKAGE,
+    ),
+    published(
+        "/formation/cluster_NN/leaders",
         "formation_keeping/msg/LeaderAssignment",
         wire::PACKAGE,
     ),

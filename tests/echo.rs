@@ -20,6 +20,11 @@ fn our_topic_names_tell_their_types() {
         "formation_keeping/msg/LeaderAssignment"
     );
     assert_eq!(
+        topic_type("/formation/cluster_03/leaders").unwrap().0,
+        "formation_keeping/msg/LeaderAssignment"
+    );
+    assert!(topic_type("/elsewhere/cluster_03/leaders").is_none());
+    assert_eq!(
         topic_type("/fy07/setpoint").unwrap().0,
         "formation_keeping/msg/TrajectorySetpoint"
     );

@@ -56,7 +56,8 @@ fn the_follower_fixes_itself_and_targets_its_slot_over_dds() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (fix, target) = runtime.block_on(async {
         let mut peer = DdsPeer::new(24, "tester");
-        let leader_pub = peer.publisher::<LeaderAssignment>("/formation", "leaders", &qos::LEADERS);
+        let leader_pub =
+            peer.publisher::<LeaderAssignment>("/formation/cluster_00", "leaders", &qos::LEADERS);
         let bearing_pub = peer.publisher::<BearingMeasurement>("/fy03", "bearings", &qos::BEARINGS);
         let fix_sub = peer.subscription::<PositionFix>("/formation", "fixes", &qos::FIXES);
         let target_sub = peer.subscription::<EndpointTarget>("/fy03", "target", &qos::TARGET);
@@ -99,80 +100,134 @@ fn the_follower_fixes_itself_and_targets_its_slot_over_dds() {
     );
 }
 
-/// Test idea: with two clusters the leader publishes both clusters'
-/// assignments each round; a follower of cluster 0 that starts after both
-/// were published still gets its own cluster's (the transient-local history
-/// keeps one per cluster) and answers the round. With keep last 1 it got only
-/// cluster 1's, published last, and sat the round out. Another reader is
-/// matched before the round is published, as the fake formation and the other
-/// followers are in a running formation: RustDDS 0.15 evicts nothing from a
-/// durable writer's history while no reader is matched (nor before its next
-/// history trim), which would hide the depth.
+/// Test idea: with two clusters the leader publishes each assignment on
+/// `/formation/leaders` and on its cluster's `/formation/cluster_NN/leaders`.
+/// A follower of cluster 0 that starts after round 1 of both clusters was
+/// published reads its own cluster's topic only: it gets cluster 0's
+/// assignment (transient local), answers the round, and never receives
+/// cluster 1's. A second follower remapped to the formation-wide topic (`-r
+/// /formation/cluster_00/leaders:=/formation/leaders`) receives both and
+/// still answers: that topic's history keeps one per cluster, so cluster 1's,
+/// published last, does not push out cluster 0's (with keep last 1 it did,
+/// and the follower sat the round out). Another reader is matched before the
+/// round is published, as the fake formation and the other followers are in a
+/// running formation: RustDDS 0.15 evicts nothing from a durable writer's
+/// history while no reader is matched (nor before its next history trim),
+/// which would hide the depth.
 #[test]
-fn a_late_follower_gets_its_own_clusters_assignment_of_two() {
-    if !netns::enter("a_late_follower_gets_its_own_clusters_assignment_of_two") {
+fn a_late_follower_reads_its_own_clusters_assignment_and_no_other() {
+    if !netns::enter("a_late_follower_reads_its_own_clusters_assignment_and_no_other") {
         return;
     }
     let mut procs = Procs::new("follower_node_two_clusters");
     let c0 = Cluster::circle(0, 0, 9, 100.0).unwrap();
     let c1 = Cluster::circle(1, 10, 9, 100.0).unwrap();
+    let (a0, a1) = (
+        assignment(&c0, 1, 3, &FY03_HEARS),
+        assignment(&c1, 1, 13, &[10, 11, 12, 15]),
+    );
     let runtime = tokio::runtime::Runtime::new().unwrap();
-    let (follower, target) = runtime.block_on(async {
+    let (own, remapped, targets) = runtime.block_on(async {
         let mut peer = DdsPeer::new(26, "tester");
         let mut other = DdsPeer::new(26, "other_reader");
-        let leader_pub =
-            peer.publisher::<LeaderAssignment>("/formation", "leaders", &qos::leaders(2));
+        let all_pub = peer.publisher::<LeaderAssignment>("/formation", "leaders", &qos::leaders(2));
+        let c0_pub =
+            peer.publisher::<LeaderAssignment>("/formation/cluster_00", "leaders", &qos::LEADERS);
+        let c1_pub =
+            peer.publisher::<LeaderAssignment>("/formation/cluster_01", "leaders", &qos::LEADERS);
         let _other_sub =
             other.subscription::<LeaderAssignment>("/formation", "leaders", &qos::leaders(2));
         let bearing_pub = peer.publisher::<BearingMeasurement>("/fy03", "bearings", &qos::BEARINGS);
-        let target_sub = peer.subscription::<EndpointTarget>("/fy03", "target", &qos::TARGET);
+        let own_sub = peer.subscription::<EndpointTarget>("/fy03", "target", &qos::TARGET);
+        let remapped_sub =
+            peer.subscription::<EndpointTarget>("/fy03", "target_remapped", &qos::TARGET);
         peer.spin();
         other.spin();
         tokio::time::timeout(
             Duration::from_secs(10),
-            leader_pub.wait_for_subscription(&peer.node),
+            all_pub.wait_for_subscription(&peer.node),
         )
         .await
         .expect("the other reader matches the assignments");
-        // As the leader does: cluster 0, then cluster 1; then the follower starts.
-        leader_pub
-            .publish(assignment(&c0, 1, 3, &FY03_HEARS))
-            .unwrap();
-        leader_pub
-            .publish(assignment(&c1, 1, 13, &[10, 11, 12, 15]))
-            .unwrap();
+        // As the leader does: cluster 0, then cluster 1, each on its own
+        // topic first; then the followers start.
+        c0_pub.publish(a0.clone()).unwrap();
+        all_pub.publish(a0).unwrap();
+        c1_pub.publish(a1.clone()).unwrap();
+        all_pub.publish(a1).unwrap();
         // RustDDS trims a writer's history to its depth (of what every matched
         // reader acknowledged) every 6 s (`cache_cleaning_period`), not at each
         // write: a follower that joins before that still gets both. Wait past it.
         tokio::time::sleep(Duration::from_secs(7)).await;
-        let follower = procs.spawn(
+        let own = procs.spawn(
             "fy03 follower",
             env!("CARGO_BIN_EXE_follower_node"),
             &uav_args(3, &["pooled:=false", "formation.clusters:=2"]),
             &[("ROS_DOMAIN_ID", "26")],
         );
-        tokio::time::timeout(
-            Duration::from_secs(10),
-            bearing_pub.wait_for_subscription(&peer.node),
-        )
+        let mut args = uav_args(3, &["pooled:=false", "formation.clusters:=2"]);
+        args.extend(
+            [
+                "-r",
+                "__node:=remapped_follower",
+                "-r",
+                "/formation/cluster_00/leaders:=/formation/leaders",
+                "-r",
+                "target:=target_remapped",
+            ]
+            .map(String::from),
+        );
+        let remapped = procs.spawn(
+            "fy03 follower on /formation/leaders",
+            env!("CARGO_BIN_EXE_follower_node"),
+            &args,
+            &[("ROS_DOMAIN_ID", "26")],
+        );
+        tokio::time::timeout(Duration::from_secs(10), async {
+            while bearing_pub.get_subscription_count(&peer.node) < 2 {
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        })
         .await
-        .expect("the follower subscribes to its bearings");
+        .expect("both followers subscribe to the bearings");
         tokio::time::sleep(Duration::from_millis(300)).await;
         bearing_pub.publish(fy03_bearings(&c0, 1)).unwrap();
-        let mut target_stream = Box::pin(target_sub.async_stream());
-        let target = tokio::time::timeout(Duration::from_secs(10), target_stream.next())
-            .await
-            .map(|t| t.unwrap().unwrap().0);
-        (follower, target)
+        let mut targets = Vec::new();
+        for sub in [&own_sub, &remapped_sub] {
+            let mut stream = Box::pin(sub.async_stream());
+            targets.push(
+                tokio::time::timeout(Duration::from_secs(10), stream.next())
+                    .await
+                    .ok()
+                    .flatten()
+                    .and_then(Result::ok)
+                    .map(|t| t.0),
+            );
+        }
+        (own, remapped, targets)
     });
-    let ended = procs.stop_one(follower, STOP_GRACE);
-    let err = procs.log(follower);
-    let target =
-        target.unwrap_or_else(|_| panic!("no target for round 1; the follower's log:\n{err}"));
-    assert!(ended.success(), "{err}");
-    assert_eq!((target.uav_id, target.round), (3, 1));
+    let own_ended = procs.stop_one(own, STOP_GRACE);
+    let remapped_ended = procs.stop_one(remapped, STOP_GRACE);
+    let (own_log, remapped_log) = (procs.log(own), procs.log(remapped));
     let slot = c0.slot(3).unwrap().position_m;
-    assert!((target.target.x - slot.x).abs() < 1e-9 && (target.target.y - slot.y).abs() < 1e-9);
+    for (target, log) in targets.iter().zip([&own_log, &remapped_log]) {
+        let target = target
+            .as_ref()
+            .unwrap_or_else(|| panic!("no target for round 1; the follower's log:\n{log}"));
+        assert_eq!((target.uav_id, target.round), (3, 1));
+        assert!((target.target.x - slot.x).abs() < 1e-9 && (target.target.y - slot.y).abs() < 1e-9);
+    }
+    assert!(own_ended.success(), "{own_log}");
+    assert!(remapped_ended.success(), "{remapped_log}");
+    // The shutdown lines count what each follower received, by topic.
+    assert!(
+        own_log.contains("samples received: /formation/cluster_00/leaders=1 /fy03/bearings=1"),
+        "{own_log}"
+    );
+    assert!(
+        remapped_log.contains("samples received: /formation/leaders=2 /fy03/bearings=1"),
+        "{remapped_log}"
+    );
 }
 
 /// Test idea: `uav_nodes` composes FY03's follower and trajectory node; the
@@ -207,8 +262,11 @@ fn composed_nodes_hand_the_target_over_in_the_process_unless_told_not_to() {
         let runtime = tokio::runtime::Runtime::new().unwrap();
         let setpoint = runtime.block_on(async {
             let mut peer = DdsPeer::new(domain, "tester");
-            let leader_pub =
-                peer.publisher::<LeaderAssignment>("/formation", "leaders", &qos::LEADERS);
+            let leader_pub = peer.publisher::<LeaderAssignment>(
+                "/formation/cluster_00",
+                "leaders",
+                &qos::LEADERS,
+            );
             let bearing_pub =
                 peer.publisher::<BearingMeasurement>("/fy03", "bearings", &qos::BEARINGS);
             let setpoint_sub =

@@ -325,15 +325,17 @@ fn round_messages(round: u32) -> (LeaderAssignment, BearingMeasurement) {
     )
 }
 
-/// Publishes round 7 on /formation/leaders and /fy03/bearings every 200 ms,
+/// Publishes round 7 on /formation/cluster_00/leaders (the follower's) and
+/// /fy03/bearings every 200 ms,
 /// forever, from `ctx`.
 fn inject(ctx: Context, name: &'static str) {
     let mut n = node(&ctx, name);
-    let lt = topic::<LeaderAssignment>(&mut n, "/formation", "leaders", &qos::LEADERS).unwrap();
+    let lt = topic::<LeaderAssignment>(&mut n, "/formation/cluster_00", "leaders", &qos::LEADERS)
+        .unwrap();
     let bt = topic::<BearingMeasurement>(&mut n, "/fy03", "bearings", &qos::BEARINGS).unwrap();
     // Padded, so that only the credentials keep them out (not RustDDS 0.15.1's
     // payload bug, see `padded_samples_pass_both_ways_where_unpadded_ones_never_do`).
-    let leaders = padded::<LeaderAssignment>(&mut n, &lt, "rt/formation/leaders");
+    let leaders = padded::<LeaderAssignment>(&mut n, &lt, "rt/formation/cluster_00/leaders");
     let bearings = padded::<BearingMeasurement>(&mut n, &bt, "rt/fy03/bearings");
     tokio::spawn(n.spinner().unwrap().spin());
     tokio::spawn(async move {
@@ -395,9 +397,11 @@ fn a_follower_ignores_bearings_and_assignments_from_intruders() {
         );
         let ctx = context(DOMAIN, Some((&ks, "/formation/tester"))).unwrap();
         let mut n = node(&ctx, "tester");
-        let lt = topic::<LeaderAssignment>(&mut n, "/formation", "leaders", &qos::LEADERS).unwrap();
+        let lt =
+            topic::<LeaderAssignment>(&mut n, "/formation/cluster_00", "leaders", &qos::LEADERS)
+                .unwrap();
         let bt = topic::<BearingMeasurement>(&mut n, "/fy03", "bearings", &qos::BEARINGS).unwrap();
-        let leaders = padded::<LeaderAssignment>(&mut n, &lt, "rt/formation/leaders");
+        let leaders = padded::<LeaderAssignment>(&mut n, &lt, "rt/formation/cluster_00/leaders");
         let bearings = padded::<BearingMeasurement>(&mut n, &bt, "rt/fy03/bearings");
         tokio::spawn(n.spinner().unwrap().spin());
         let _ = tokio::time::timeout(

@@ -52,6 +52,7 @@ pub fn topic_type(topic: &str) -> Option<(&'static str, QosProfile)> {
     let last = topic.rsplit('/').next().unwrap_or("");
     Some(match (topic, last) {
         ("/formation/leaders", _) => (KNOWN_TYPES[0], qos::leaders(ECHO_LEADERS_DEPTH)),
+        (t, "leaders") if t.starts_with("/formation/cluster_") => (KNOWN_TYPES[0], qos::LEADERS),
         (_, "bearings") => (KNOWN_TYPES[1], qos::BEARINGS),
         ("/formation/fixes", _) => (KNOWN_TYPES[2], qos::FIXES),
         (_, "target") => (KNOWN_TYPES[3], qos::TARGET),

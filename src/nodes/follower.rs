@@ -341,7 +341,12 @@ impl Follower {
         self.cluster.members().map(|s| s.id).collect()
     }
 
-    /// Whether the cluster's bearings are pooled.
+    /// The number of the follower's cluster.
+    pub fn cluster_id(&self) -> u16 {
+        self.cluster.cluster_id
+    }
+
+    /// Whether the follower pools the cluster's bearings.
     pub fn is_pooled(&self) -> bool {
         self.settings.pooled
     }

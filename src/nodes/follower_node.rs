@@ -1,6 +1,7 @@
 //! `follower_node`: one UAV's passive fix and Monte Carlo target.
 //!
-//! Subscribes `/formation/leaders` (`LeaderAssignment`, transient local) and
+//! Subscribes its cluster's `/formation/cluster_NN/leaders` (`LeaderAssignment`,
+//! transient local; see [`cluster_leaders_topic`]) and
 //! `bearings` (`BearingMeasurement`), and with `pooled: true` (the default) also
 //! every other cluster member's `/fyNN/bearings`, to run the pooled estimator
 //! with the members' moves that the assignments relay (`member_targets`; see
@@ -16,7 +17,7 @@ use crate::nodes::follower::{
     Follower, FollowerError, FollowerSettings, MAX_TRAJECTORY_DURATION_S,
 };
 use crate::nodes::intra::TargetSender;
-use crate::nodes::leader_node::{uav_inputs, uav_topic, UavInput};
+use crate::nodes::leader_node::{cluster_leaders_topic, uav_inputs, uav_topic, UavInput};
 use crate::nodes::trajectory_node::now_s;
 use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
@@ -173,8 +174,17 @@ pub async fn run_composed(
         .clusters
         .len();
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
-    let leaders =
-        ros.subscribe::<LeaderAssignment>("/formation/leaders", &qos::leaders(clusters))?;
+    // Its own cluster's assignments only. The depth is the formation-wide
+    // topic's, so that a follower remapped to `/formation/leaders` (`-r
+    // /formation/cluster_00/leaders:=/formation/leaders`, as before there were
+    // cluster topics) still gets its cluster's from a burst of them all.
+    let leaders_topic = cluster_leaders_topic(follower.cluster_id());
+    let leaders = ros.subscribe::<LeaderAssignment>(&leaders_topic, &qos::leaders(clusters))?;
+    // Counted by the name it has after remapping.
+    let leaders_topic = setup
+        .args
+        .resolve_topic(&leaders_topic)
+        .unwrap_or(leaders_topic);
     // Its own bearings first, then (pooled) every other member's bearings. The
     // members' moves come relayed in the assignments (`member_targets`), not
     // from each member's target topic: that would be n(n-1) deliveries in every
@@ -223,7 +233,7 @@ pub async fn run_composed(
             received = leader_stream.next() => match received {
                 Some(Ok((a, _))) => {
                     received_s = now_s();
-                    counted_in.add("/formation/leaders");
+                    counted_in.add(&leaders_topic);
                     follower.on_assignment(a, received_s).map_err(Refusal::Logic)
                 }
                 Some(Err(e)) => Err(Refusal::Decode(format!("{e:?}"))),

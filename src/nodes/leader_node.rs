@@ -3,7 +3,9 @@
 //! published and the displacements of their targets) and publishes the next
 //! round's assignment on `/formation/leaders` (reliable, transient local),
 //! each cluster's in its own slot of the period (`cluster_stagger_fraction`,
-//! see [`publish_offsets_s`]).
+//! see [`publish_offsets_s`]), and each also on its cluster's own
+//! `/formation/cluster_NN/leaders` (see [`cluster_leaders_topic`]), which the
+//! followers read.
 //!
 //! Subscribes every member's `/fyNN/bearings` and `/fyNN/target`.
 //!
@@ -227,6 +229,15 @@ pub fn uav_inputs<'a>(
     select_all(streams)
 }
 
+/// The topic of one cluster's assignments, `/formation/cluster_NN/leaders`:
+/// the leader publishes each assignment there as well as on
+/// `/formation/leaders`, and a follower reads only its own cluster's, so an
+/// assignment wakes the ten followers it is for rather than every follower
+/// of the formation (each of which decoded it to drop it).
+pub fn cluster_leaders_topic(cluster_id: u16) -> String {
+    format!("/formation/cluster_{cluster_id:02}/leaders")
+}
+
 /// Runs the node until Ctrl-C or SIGTERM.
 pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
     run_until(setup, shutdown_signal()).await
@@ -247,6 +258,13 @@ pub async fn run_until(
         "/formation/leaders",
         &qos::leaders(leader.clusters().count()),
     )?;
+    // Keep last 1 each: a cluster's assignments are a round period apart.
+    let mut cluster_leaders = BTreeMap::new();
+    for c in leader.clusters() {
+        let topic = cluster_leaders_topic(c.cluster_id);
+        let publisher = ros.publisher::<LeaderAssignment>(&topic, &qos::LEADERS)?;
+        cluster_leaders.insert(c.cluster_id, (topic, publisher));
+    }
     let viz = match params.viz {
         Some(config) => Some((
             config,
@@ -306,6 +324,17 @@ pub async fn run_until(
                 tx.join(" ")
             ),
         );
+        // Its own cluster's topic first: the followers wait for it, while
+        // the fake formation's bearings wait for the formation-wide copy.
+        if let Some((topic, publisher)) = cluster_leaders.get(&a.cluster_id) {
+            match publisher.publish(a.clone()) {
+                Ok(()) => counted_out.add(topic),
+                Err(e) => ros.log(
+                    LogLevel::Warn,
+                    &format!("assignment not published on {topic}: {e:?}"),
+                ),
+            }
+        }
         match leaders.publish(a) {
             Ok(()) => counted_out.add("/formation/leaders"),
             Err(e) => ros.log(LogLevel::Warn, &format!("assignment not published: {e:?}")),

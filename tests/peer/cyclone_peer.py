@@ -25,8 +25,9 @@ Modes (`ROS_DOMAIN_ID` picks the domain; `CYCLONEDDS_URI` defaults to loopback o
 
   publish-round ROUND_JSON [TOPIC TYPE N ... TIMEOUT_S]
       ROUND_JSON is {"assignment": LeaderAssignment, "bearings": BearingMeasurement}.
-      Opens the echo readers given (if any), publishes the assignment on
-      rt/formation/leaders (transient local, so no wait), waits until the
+      Opens the echo readers given (if any), publishes the assignment on its
+      cluster's rt/formation/cluster_NN/leaders, which a follower reads
+      (transient local, so no wait), waits until the
       bearings writer on rt/fyNN/bearings (NN = receiver_id) and every echo
       reader are matched, publishes the bearings, then echoes as above.
 
@@ -581,14 +582,15 @@ def main(argv) -> int:
     assignment = from_json(LeaderAssignment, round_json["assignment"], "assignment")
     bearings = from_json(BearingMeasurement, round_json["bearings"], "bearings")
     readers = [(peer.reader(t, ty), t, ty, n) for t, ty, n in specs]
-    leaders = peer.writer("rt/formation/leaders", "formation_keeping/msg/LeaderAssignment")
+    leaders_topic = f"rt/formation/cluster_{assignment.cluster_id:02d}/leaders"
+    leaders = peer.writer(leaders_topic, "formation_keeping/msg/LeaderAssignment")
     bearings_topic = f"rt/fy{bearings.receiver_id:02d}/bearings"
     bearing_writer = peer.writer(bearings_topic, "formation_keeping/msg/BearingMeasurement")
     if round_json.get("bad_assignments") or round_json.get("oversized_assignment"):
         # Keep last 1: a reader that matches after these writes gets only the
         # last of them from the transient-local history, so wait for the match.
-        if not peer.wait_matched(["writer rt/formation/leaders"], deadline):
-            log("timed out waiting for a match of writer rt/formation/leaders")
+        if not peer.wait_matched([f"writer {leaders_topic}"], deadline):
+            log(f"timed out waiting for a match of writer {leaders_topic}")
             return 1
         time.sleep(0.5)
     for i, bad in enumerate(round_json.get("bad_assignments", [])):

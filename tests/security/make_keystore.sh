@@ -168,14 +168,14 @@ enclave() {
 }
 
 enclave /formation/leader \
-    "$common_pub rt/formation/leaders rt/formation/markers rt/formation/fix_poses" \
+    "$common_pub rt/formation/leaders rt/formation/cluster_*/leaders rt/formation/markers rt/formation/fix_poses" \
     "$common_sub rt/fy*/bearings rt/fy*/target rt/formation/fixes"
 enclave /formation/fake \
     "$common_pub rt/fy*/bearings rt/formation/truth" \
     "$common_sub rt/formation/leaders rt/formation/fixes rt/fy*/setpoint"
 enclave /formation/uav \
     "$common_pub rt/formation/fixes rt/fy*/target rt/fy*/setpoint rt/fy*/planned_path rt/fy*/setpoint_pose rt/fy*/fmu/in/*" \
-    "$common_sub rt/formation/leaders rt/fy*/bearings rt/fy*/target rt/fy*/planned_path"
+    "$common_sub rt/formation/leaders rt/formation/cluster_*/leaders rt/fy*/bearings rt/fy*/target rt/fy*/planned_path"
 enclave /formation/tester "$common_pub rt/*" "$common_sub rt/*"
 enclave /intruder/other "$common_pub rt/other" "$common_sub rt/other"
 enclave /intruder/forged "$common_pub rt/*" "$common_sub rt/*" "$ks/rogue"
