@@ -580,6 +580,8 @@ fn run(
         let mut answered_rounds: BTreeMap<u32, (usize, usize)> = BTreeMap::new();
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(duration_s);
         let mut check = tokio::time::interval(Duration::from_secs(1));
+        // Once: `setpoint_rate_hz` reads the command line.
+        let period_ms = 1e3 / setpoint_rate_hz();
         loop {
             let next = tokio::select! {
                 _ = check.tick() => {
@@ -609,7 +611,7 @@ fn run(
                     let stamp = s.header.stamp.as_secs_f64();
                     if let Some(&(round, prev, prev_stamp)) = last.get(&s.uav_id) {
                         if round == s.round {
-                            let off = |dt_s: f64| (dt_s * 1e3 - 1e3 / setpoint_rate_hz()).abs();
+                            let off = |dt_s: f64| (dt_s * 1e3 - period_ms).abs();
                             intervals.push((off(at - prev), off(stamp - prev_stamp)));
                         }
                     }
