@@ -46,7 +46,10 @@ def subscribers(topic, nodes):
     followers = [n for n in nodes if n.endswith("/follower_node")]
     cluster = lambda n: uav(n + "/") // 10  # noqa: E731 (cluster c is FY(10c)..FY(10c+9))
     if topic == "/formation/leaders":
-        return followers + ["/fake_formation_node"]
+        return ["/fake_formation_node"]
+    m = re.fullmatch(r"/formation/cluster_(\d+)/leaders", topic)
+    if m:
+        return [f for f in followers if cluster(f) == int(m.group(1))]
     if topic == "/formation/fixes":
         return ["/fake_formation_node"]
     u = uav(topic)
@@ -65,7 +68,7 @@ def subscribers(topic, nodes):
 
 
 def family(topic):
-    return re.sub(r"/fy\d+/", "/fyNN/", topic)
+    return re.sub(r"/cluster_\d+/", "/cluster_NN/", re.sub(r"/fy\d+/", "/fyNN/", topic))
 
 
 def main():
@@ -138,7 +141,8 @@ def main():
                 shortfalls.append((t, s, n, got))
             else:
                 f[5] += got - n
-    qos = {"/formation/leaders": "reliable, transient local", "/fyNN/bearings": "reliable",
+    qos = {"/formation/leaders": "reliable, transient local",
+           "/formation/cluster_NN/leaders": "reliable, transient local", "/fyNN/bearings": "reliable",
            "/fyNN/target": "reliable, transient local", "/formation/fixes": "reliable",
            "/fyNN/setpoint": "best effort (no guarantee)", "/formation/truth": "reliable, transient local",
            "/fyNN/planned_path": "reliable, transient local"}

@@ -219,13 +219,14 @@ fn a_late_follower_reads_its_own_clusters_assignment_and_no_other() {
     }
     assert!(own_ended.success(), "{own_log}");
     assert!(remapped_ended.success(), "{remapped_log}");
-    // The shutdown lines count what each follower received, by topic.
+    // The shutdown lines count what each follower received, by the topic it
+    // subscribed (before remapping).
     assert!(
         own_log.contains("samples received: /formation/cluster_00/leaders=1 /fy03/bearings=1"),
         "{own_log}"
     );
     assert!(
-        remapped_log.contains("samples received: /formation/leaders=2 /fy03/bearings=1"),
+        remapped_log.contains("samples received: /formation/cluster_00/leaders=2 /fy03/bearings=1"),
         "{remapped_log}"
     );
 }

@@ -176,15 +176,12 @@ pub async fn run_composed(
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
     // Its own cluster's assignments only. The depth is the formation-wide
     // topic's, so that a follower remapped to `/formation/leaders` (`-r
-    // /formation/cluster_00/leaders:=/formation/leaders`, as before there were
-    // cluster topics) still gets its cluster's from a burst of them all.
+    // /formation/cluster_NN/leaders:=/formation/leaders` with its cluster's
+    // NN, as before there were cluster topics) still gets its cluster's from a
+    // burst of them all. Counted, as every topic in the shutdown line, by the
+    // name subscribed (before remapping).
     let leaders_topic = cluster_leaders_topic(follower.cluster_id());
     let leaders = ros.subscribe::<LeaderAssignment>(&leaders_topic, &qos::leaders(clusters))?;
-    // Counted by the name it has after remapping.
-    let leaders_topic = setup
-        .args
-        .resolve_topic(&leaders_topic)
-        .unwrap_or(leaders_topic);
     // Its own bearings first, then (pooled) every other member's bearings. The
     // members' moves come relayed in the assignments (`member_targets`), not
     // from each member's target topic: that would be n(n-1) deliveries in every

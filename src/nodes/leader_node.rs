@@ -258,7 +258,10 @@ pub async fn run_until(
         "/formation/leaders",
         &qos::leaders(leader.clusters().count()),
     )?;
-    // Keep last 1 each: a cluster's assignments are a round period apart.
+    // Keep last 1 each: RustDDS drops no sample a matched reliable reader has
+    // not acknowledged (so two of one cluster's assignments sent back to back,
+    // as an overloaded tick can, both reach its followers), and a late joiner
+    // needs only the cluster's newest.
     let mut cluster_leaders = BTreeMap::new();
     for c in leader.clusters() {
         let topic = cluster_leaders_topic(c.cluster_id);
@@ -326,14 +329,18 @@ pub async fn run_until(
         );
         // Its own cluster's topic first: the followers wait for it, while
         // the fake formation's bearings wait for the formation-wide copy.
-        if let Some((topic, publisher)) = cluster_leaders.get(&a.cluster_id) {
-            match publisher.publish(a.clone()) {
+        match cluster_leaders.get(&a.cluster_id) {
+            Some((topic, publisher)) => match publisher.publish(a.clone()) {
                 Ok(()) => counted_out.add(topic),
                 Err(e) => ros.log(
                     LogLevel::Warn,
                     &format!("assignment not published on {topic}: {e:?}"),
                 ),
-            }
+            },
+            None => ros.log(
+                LogLevel::Warn,
+                &format!("cluster {} has no assignment topic", a.cluster_id),
+            ),
         }
         match leaders.publish(a) {
             Ok(()) => counted_out.add("/formation/leaders"),
