@@ -487,6 +487,7 @@ fn credentials_for_other_topics_do_not_open_ours() {
     for (ns, name) in [
         ("/fy03", "bearings"),
         ("/formation", "leaders"),
+        ("/formation/cluster_00", "leaders"),
         ("/formation", "fixes"),
     ] {
         let refused = topic::<BearingMeasurement>(&mut n, ns, name, &qos::BEARINGS)
