@@ -18,7 +18,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use formation_keeping::config::AssignmentConfig;
 use formation_keeping::cooperative::{
-    plan_round, ClusterEstimator, EstimatorConfig, ReceiverBearings,
+    plan_round, ClusterEstimator, EstimatorConfig, ReceiverBearings, SharedRounds,
 };
 use formation_keeping::geometry::{table_a1_positions_m, Cluster};
 use nalgebra::{Matrix2, Vector2};
@@ -137,6 +137,22 @@ fn bench_cooperative(c: &mut Criterion) {
         b.iter_batched_ref(
             || full.clone(),
             |e| e.add_round(black_box(&next)),
+            BatchSize::SmallInput,
+        )
+    });
+    // The same round taken, solved, from another follower composed in the
+    // process: the state and bearings compared bit for bit, the result copied.
+    let shared = SharedRounds::default();
+    let (solved, reused) = shared.add_round(&mut full.clone(), &next);
+    assert!(solved.is_ok() && !reused);
+    group.bench_function("add_round_full_window_shared", |b| {
+        b.iter_batched_ref(
+            || full.clone(),
+            |e| {
+                let (r, reused) = shared.add_round(e, black_box(&next));
+                assert!(reused);
+                r
+            },
             BatchSize::SmallInput,
         )
     });

@@ -231,9 +231,13 @@ def main():
     w("| --- | ---: |")
     w(f"| `plan_round` (deviations, weights, assignment) | {fmt_time(m('cooperative/plan_round'))} |")
     w(f"| `add_round`, window of 64 full | {fmt_time(m('cooperative/add_round_full_window'))} |")
+    w(f"| the same round taken solved from another follower in the process (`SharedRounds`) | {fmt_time(m('cooperative/add_round_full_window_shared'))} |")
     w("")
     w("The steady-state round is Gauss-Newton over the 64 stored rounds; round 1")
     w("has one. The window length (`estimator.window_rounds`) sets this cost.")
+    w("Followers composed in one process (`uav_nodes` with `uav_ids`) solve a")
+    w("round once for the cluster: the others compare their state and the")
+    w("bearings with the solver's, bit for bit, and copy its result.")
     w("")
 
     notes = read(os.path.join(HERE, "profile_notes.md"))

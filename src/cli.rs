@@ -1016,6 +1016,8 @@ pub fn run_demo(
             setup("leader_assignment_node", "/", &[])?,
             stop(stop_rx.clone()),
         )));
+        // Each cluster's followers pool a round once between them.
+        let rounds = crate::cooperative::SharedRounds::default();
         for cluster in &formation.clusters {
             for slot in &cluster.ring {
                 let ns = format!("/fy{:02}", slot.id);
@@ -1026,6 +1028,7 @@ pub fn run_demo(
                     setup("follower_node", &ns, &[("uav_id", id.clone())])?,
                     stop(stop_rx.clone()),
                     Some(handing),
+                    Some(rounds.clone()),
                 )));
                 tasks.push(tokio::spawn(trajectory_node::run_composed(
                     setup("trajectory_node", &ns, &[("uav_id", id)])?,

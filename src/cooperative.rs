@@ -336,8 +336,13 @@ impl ClusterEstimator {
         }
     }
 
-    /// Records that a member flew the displacement `delta_m` (exact odometry).
-    pub fn apply_motion(&mut self, id: UavId, delta_m: Vector2<f64>) -> Result<(), EstimatorError> {
+    /// Whether [`Self::apply_motion`] would take `delta_m` for `id`: the
+    /// member's (index, unknown's index), or why not.
+    pub fn check_motion(
+        &self,
+        id: UavId,
+        delta_m: Vector2<f64>,
+    ) -> Result<(usize, usize), EstimatorError> {
         let k = self.index(id)?;
         let v = self.var[k].ok_or(EstimatorError::AnchorMoved { id })?;
         if !(delta_m.x.is_finite() && delta_m.y.is_finite()) {
@@ -347,6 +352,12 @@ impl ClusterEstimator {
                 allowed: "finite",
             });
         }
+        Ok((k, v))
+    }
+
+    /// Records that a member flew the displacement `delta_m` (exact odometry).
+    pub fn apply_motion(&mut self, id: UavId, delta_m: Vector2<f64>) -> Result<(), EstimatorError> {
+        let (k, v) = self.check_motion(id, delta_m)?;
         self.estimate_m[k] += delta_m;
         // The prior speaks of the position before the move: shift its mean.
         let mut d = DVector::zeros(self.prior_vec.len());
@@ -418,6 +429,80 @@ impl ClusterEstimator {
             self.fold_oldest();
         }
         Ok(report)
+    }
+
+    /// Whether `other` holds this estimator's state to the last bit (-0 is not
+    /// +0 here): then both give the same result, bit for bit, for the same input.
+    pub fn same_bits(&self, other: &ClusterEstimator) -> bool {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        self.state_words(&mut a);
+        other.state_words(&mut b);
+        a == b
+    }
+
+    /// Every bit of the estimator's state, as words: two estimators with the
+    /// same words give the same result, bit for bit, for the same input (the
+    /// arithmetic is deterministic). [`SharedRounds`] compares these.
+    fn state_words(&self, out: &mut Vec<u64>) {
+        // Destructured without `..`: a field added later fails to compile here
+        // until it is written too.
+        let Self {
+            config,
+            cluster_id,
+            ids,
+            is_anchor,
+            var,
+            estimate_m,
+            prior_info,
+            prior_vec,
+            rounds,
+            covariance,
+        } = self;
+        let EstimatorConfig {
+            initial_stddev_m,
+            bearing_stddev_rad,
+            window_rounds,
+            max_iterations,
+            max_residual_sigmas,
+        } = config;
+        out.clear();
+        out.extend([
+            initial_stddev_m.to_bits(),
+            bearing_stddev_rad.to_bits(),
+            *window_rounds as u64,
+            *max_iterations as u64,
+            max_residual_sigmas.to_bits(),
+            u64::from(*cluster_id),
+            ids.len() as u64,
+        ]);
+        out.extend(ids.iter().map(|&id| u64::from(id)));
+        out.extend(is_anchor.iter().map(|&a| u64::from(a)));
+        out.extend(var.iter().map(|v| v.map_or(u64::MAX, |v| v as u64)));
+        let floats = |out: &mut Vec<u64>, values: &[f64]| {
+            out.push(values.len() as u64);
+            out.extend(values.iter().map(|v| v.to_bits()));
+        };
+        for p in estimate_m {
+            floats(out, p.as_slice());
+        }
+        floats(out, prior_info.as_slice());
+        floats(out, prior_vec.as_slice());
+        floats(out, covariance.as_slice());
+        out.push(rounds.len() as u64);
+        for StoredRound { groups, shift_m } in rounds {
+            out.push(groups.len() as u64);
+            for Group { receiver, bearings } in groups {
+                out.push(*receiver as u64);
+                out.push(bearings.len() as u64);
+                for StoredBearing { transmitter, unit } in bearings {
+                    out.push(*transmitter as u64);
+                    floats(out, unit.as_slice());
+                }
+            }
+            for s in shift_m {
+                floats(out, s.as_slice());
+            }
+        }
     }
 
     fn weight(&self) -> f64 {
@@ -856,10 +941,17 @@ pub fn plan_round(
 pub const MOVES_REMEMBERED_ROUNDS: u32 = 8;
 
 /// A cluster's estimator fed in the order things happened: the bearings of a
-/// round, then the displacements flown after them. Displacements may arrive
-/// before their round is pooled (they wait) or after (they apply at once), and
-/// each (UAV, round) counts once. The leader and every pooling follower keep
-/// one per cluster.
+/// round, then the displacements flown after them. Displacements wait, in
+/// whatever order they arrive, and are applied in (round, UAV) order just
+/// before the next round is pooled, or at [`Self::settle`]; each (UAV, round)
+/// counts once. The leader and every pooling follower keep one per cluster.
+///
+/// The fixed order makes the estimate independent of the order the moves came
+/// in, to the last bit: a receiver learns its own move when it answers and
+/// the others' when the next assignment relays them, so two followers of a
+/// cluster would otherwise add the same displacements to the prior in
+/// different orders, and round differently. With equal states, followers
+/// composed in one process can pool each round once ([`SharedRounds`]).
 ///
 /// A round the estimator refuses ([`EstimatorError::is_refused_round`]) is
 /// still taken, and the estimator starts afresh from the slots: bearings that
@@ -882,6 +974,10 @@ pub struct PooledCluster {
     pending: std::collections::BTreeMap<(u32, UavId), Vector2<f64>>,
     /// (UAV, round) of the displacements taken, for the last rounds.
     taken: std::collections::BTreeSet<(UavId, u32)>,
+    /// Rounds pooled by another follower in the process, if sharing.
+    shared: Option<SharedRounds>,
+    /// Rounds taken from `shared` rather than solved here.
+    rounds_shared: u32,
 }
 
 impl PooledCluster {
@@ -895,7 +991,21 @@ impl PooledCluster {
             pooled_round: 0,
             pending: Default::default(),
             taken: Default::default(),
+            shared: None,
+            rounds_shared: 0,
         }
+    }
+
+    /// Pools each round through `shared`: a round this estimator is asked to
+    /// add with the same bearings, from the same state to the bit, as one
+    /// already solved there is taken from it.
+    pub fn share_rounds(&mut self, shared: SharedRounds) {
+        self.shared = Some(shared);
+    }
+
+    /// Rounds taken from [`SharedRounds`] (solved by another follower).
+    pub fn rounds_shared(&self) -> u32 {
+        self.rounds_shared
     }
 
     /// The estimator.
@@ -937,22 +1047,26 @@ impl PooledCluster {
         {
             return Ok(());
         }
-        if !self.taken.insert((uav, round)) {
-            return Ok(());
+        // Checked now, applied later: a displacement the estimator cannot take
+        // is refused here, not when the next round is pooled.
+        self.estimator.check_motion(uav, delta_m)?;
+        if self.taken.insert((uav, round)) {
+            self.pending.insert((round, uav), delta_m);
         }
-        if round <= self.pooled_round {
-            self.estimator.apply_motion(uav, delta_m)
-        } else {
-            *self
-                .pending
-                .entry((round, uav))
-                .or_insert_with(Vector2::zeros) += delta_m;
-            Ok(())
-        }
+        Ok(())
     }
 
-    /// Pools round `round`: the waiting displacements of earlier rounds, its
-    /// bearings (none: nothing to add), then its own waiting displacements.
+    /// Applies the displacements of the rounds pooled so far (in (round, UAV)
+    /// order), so that [`Self::estimator`] shows where the UAVs are now.
+    /// Pooling the next round does this first.
+    pub fn settle(&mut self) -> Result<(), EstimatorError> {
+        self.apply_pending_before(self.pooled_round.saturating_add(1))
+    }
+
+    /// Pools round `round`: the waiting displacements of earlier rounds, then
+    /// its bearings (none: nothing to add). Its own displacements wait, as
+    /// those arriving later do, for the next round or [`Self::settle`]; they
+    /// leave the other members' estimates as they are.
     ///
     /// When the estimator refuses the bearings, the round is taken all the
     /// same, the estimator starts afresh from the slots, the round's
@@ -966,7 +1080,17 @@ impl PooledCluster {
         self.apply_pending_before(round)?;
         let mut refused = None;
         if !bearings.is_empty() {
-            match self.estimator.add_round(bearings) {
+            let added = match &self.shared {
+                Some(shared) => {
+                    let (added, reused) = shared.add_round(&mut self.estimator, bearings);
+                    if reused {
+                        self.rounds_shared = self.rounds_shared.saturating_add(1);
+                    }
+                    added
+                }
+                None => self.estimator.add_round(bearings),
+            };
+            match added {
                 Ok(_) => {}
                 Err(e) if e.is_refused_round() => {
                     // Afresh from the slots, where the moves of this round
@@ -981,7 +1105,6 @@ impl PooledCluster {
             }
         }
         self.pooled_round = round;
-        self.apply_pending_before(round.saturating_add(1))?;
         let oldest = round.saturating_sub(MOVES_REMEMBERED_ROUNDS);
         self.taken.retain(|&(_, r)| r >= oldest);
         refused.map_or(Ok(()), Err)
@@ -996,6 +1119,102 @@ impl PooledCluster {
             self.estimator.apply_motion(uav, delta)?;
         }
         Ok(())
+    }
+}
+
+/// Rounds kept per cluster by [`SharedRounds`]: a follower whose state has
+/// left the others' (it restarted, or missed a move) solves its own rounds
+/// without pushing out theirs.
+const SHARED_ROUNDS_KEPT: usize = 4;
+
+/// The pooled rounds of the followers composed in one process (`uav_nodes`
+/// with `uav_ids`, `formation demo`), solved once for all of a cluster.
+///
+/// Each follower of a cluster pools the same bearings into an estimator that
+/// holds, to the bit, the same state as the others' ([`PooledCluster`] applies
+/// the moves in one order), so each would solve the same Gauss-Newton problem
+/// to the same result: the first to get there solves it, and the others take a
+/// copy of its result. A follower whose state or bearings differ in any bit
+/// (it restarted, timed out waiting for a receiver, missed a move) solves its
+/// own. Followers on separate flight computers share nothing: this is the
+/// composed process's saving, as intra-process communication is.
+#[derive(Debug, Clone, Default)]
+pub struct SharedRounds {
+    clusters: std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<u16, SharedCluster>>>,
+}
+
+type SharedCluster = std::sync::Arc<std::sync::Mutex<VecDeque<SolvedRound>>>;
+
+/// One round as solved: the estimator's state before it and the bearings
+/// added (as [`ClusterEstimator::state_words`] and [`bearing_words`]), and
+/// what came of them.
+#[derive(Debug)]
+struct SolvedRound {
+    before: Vec<u64>,
+    bearings: Vec<u64>,
+    after: ClusterEstimator,
+    result: Result<SolveReport, EstimatorError>,
+}
+
+/// The bearings of a round as words, bit for bit (-0 is not +0, and one NaN
+/// equals itself).
+fn bearing_words(round: &[ReceiverBearings], out: &mut Vec<u64>) {
+    out.clear();
+    out.push(round.len() as u64);
+    for rb in round {
+        out.push(u64::from(rb.receiver));
+        out.push(rb.bearings.len() as u64);
+        for &(tx, b) in &rb.bearings {
+            out.push(u64::from(tx));
+            out.push(b.to_bits());
+        }
+    }
+}
+
+impl SharedRounds {
+    /// [`ClusterEstimator::add_round`], or its result taken from a follower
+    /// that added the same bearings to the same state; also whether it was taken.
+    pub fn add_round(
+        &self,
+        estimator: &mut ClusterEstimator,
+        round: &[ReceiverBearings],
+    ) -> (Result<SolveReport, EstimatorError>, bool) {
+        let cluster = {
+            // A follower that panicked holding the lock left the map whole
+            // (an insert is the only change): carry on with it.
+            let mut clusters = self
+                .clusters
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            clusters.entry(estimator.cluster_id).or_default().clone()
+        };
+        let mut before = Vec::new();
+        estimator.state_words(&mut before);
+        let mut bearings = Vec::new();
+        bearing_words(round, &mut bearings);
+        // Held while solving: the cluster's other followers, woken by the same
+        // bearings, wait for this result rather than solve it again.
+        let mut solved = cluster
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(s) = solved
+            .iter()
+            .find(|s| s.before == before && s.bearings == bearings)
+        {
+            *estimator = s.after.clone();
+            return (s.result.clone(), true);
+        }
+        let result = estimator.add_round(round);
+        if solved.len() >= SHARED_ROUNDS_KEPT {
+            solved.pop_back();
+        }
+        solved.push_front(SolvedRound {
+            before,
+            bearings,
+            after: estimator.clone(),
+            result: result.clone(),
+        });
+        (result, false)
     }
 }
 
@@ -1079,24 +1298,27 @@ mod tests {
         let cluster = Cluster::circle(0, 0, 9, 100.0).unwrap();
         let estimator = ClusterEstimator::new(&cluster, EstimatorConfig::default()).unwrap();
         let mut pool = PooledCluster::new(estimator);
-        let at = |pool: &PooledCluster| pool.estimator().estimate(3).unwrap().0;
+        let at = |pool: &mut PooledCluster| {
+            pool.settle().unwrap();
+            pool.estimator().estimate(3).unwrap().0
+        };
         pool.pool(1, &[]).unwrap();
-        let before = at(&pool);
+        let before = at(&mut pool);
         pool.on_move(3, 1, Vector2::new(1.0, 0.0)).unwrap();
-        assert_eq!(at(&pool), before + Vector2::new(1.0, 0.0));
+        assert_eq!(at(&mut pool), before + Vector2::new(1.0, 0.0));
         // A copy within the rounds remembered counts once.
         pool.on_move(3, 1, Vector2::new(1.0, 0.0)).unwrap();
-        assert_eq!(at(&pool), before + Vector2::new(1.0, 0.0));
+        assert_eq!(at(&mut pool), before + Vector2::new(1.0, 0.0));
         for round in 2..=20 {
             pool.pool(round, &[]).unwrap();
         }
         // Past them (a restarted leader relays every member's newest target,
         // however old), it is still a copy, not a new move.
         pool.on_move(3, 1, Vector2::new(1.0, 0.0)).unwrap();
-        assert_eq!(at(&pool), before + Vector2::new(1.0, 0.0));
+        assert_eq!(at(&mut pool), before + Vector2::new(1.0, 0.0));
         // A move of a recent round is taken.
         pool.on_move(3, 20, Vector2::new(0.0, 2.0)).unwrap();
-        assert_eq!(at(&pool), before + Vector2::new(1.0, 2.0));
+        assert_eq!(at(&mut pool), before + Vector2::new(1.0, 2.0));
     }
 
     proptest! {

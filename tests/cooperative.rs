@@ -3,6 +3,7 @@
 
 use formation_keeping::cooperative::{
     ClusterEstimator, EstimatorConfig, EstimatorError, PooledCluster, ReceiverBearings,
+    SharedRounds,
 };
 use formation_keeping::geometry::{table_a1_positions_m, Cluster, UavId};
 use nalgebra::Vector2;
@@ -344,4 +345,144 @@ fn a_refused_round_restarts_the_pool_from_the_slots_and_drops_its_moves() {
         .unwrap();
     let err = (pool.estimator().estimate(6).unwrap().0 - truth[6]).norm();
     assert!(err < 1e-6, "{err}");
+}
+
+/// One round's bearings and the displacements flown after them.
+type FlownRound = (Vec<ReceiverBearings>, Vec<(UavId, Vector2<f64>)>);
+
+/// Rounds of a cluster flying toward its slots, for the pools below: each
+/// round's bearings (its transmitters rotate) and the displacements its
+/// receivers fly after them.
+fn flown_rounds(seed: u64, rounds: u32) -> Vec<FlownRound> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut truth = table_a1_positions_m();
+    (1..=rounds)
+        .map(|r| {
+            let t = [0, 1, 2 + (r as u16 % 8)];
+            let bearings = round(&truth, &t, 0.1f64.to_radians(), &mut rng);
+            let moves: Vec<(UavId, Vector2<f64>)> = bearings
+                .iter()
+                .map(|rb| {
+                    let d = Vector2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
+                    (rb.receiver, d)
+                })
+                .collect();
+            for &(uav, d) in &moves {
+                truth[uav as usize] += d;
+            }
+            (bearings, moves)
+        })
+        .collect()
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    /// Two followers learn a round's moves in different orders (each its own
+    /// first, as it answers; the others from the next assignment, in its
+    /// order; some before the round is pooled): their estimators stay equal
+    /// to the bit. Added in arrival order, the prior's mean would be summed in
+    /// different orders and round differently.
+    #[test]
+    fn the_moves_order_leaves_no_bit_of_the_estimate(
+        seed in 0u64..1_000,
+        own_a in 0usize..6,
+        own_b in 0usize..6,
+        early in 0usize..6,
+    ) {
+        let rounds = flown_rounds(seed, 8);
+        let estimator = ClusterEstimator::new(
+            &cluster(),
+            // A short window: folded rounds make the prior's information
+            // dense, and a move then shifts every entry of its mean.
+            EstimatorConfig {
+                bearing_stddev_rad: 0.1f64.to_radians(),
+                window_rounds: 2,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut a = PooledCluster::new(estimator.clone());
+        let mut b = PooledCluster::new(estimator);
+        for (r, (bearings, moves)) in rounds.iter().enumerate() {
+            let round = r as u32 + 1;
+            let own = |k: usize| moves[k % moves.len()];
+            // B heard one member's move before the round's bearings came in.
+            let first = own(early);
+            b.on_move(first.0, round, first.1).unwrap();
+            a.pool(round, bearings).unwrap();
+            b.pool(round, bearings).unwrap();
+            let (oa, ob) = (own(own_a), own(own_b));
+            a.on_move(oa.0, round, oa.1).unwrap();
+            b.on_move(ob.0, round, ob.1).unwrap();
+            for &(uav, d) in moves {
+                a.on_move(uav, round, d).unwrap();
+            }
+            for &(uav, d) in moves.iter().rev() {
+                b.on_move(uav, round, d).unwrap();
+            }
+            a.settle().unwrap();
+            b.settle().unwrap();
+            proptest::prop_assert!(
+                a.estimator().same_bits(b.estimator()),
+                "round {round}: the estimators differ"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_round_solved_once_is_taken_only_by_an_estimator_equal_to_the_bit() {
+    let rounds = flown_rounds(3, 3);
+    let config = EstimatorConfig {
+        bearing_stddev_rad: 0.1f64.to_radians(),
+        ..Default::default()
+    };
+    let fresh = ClusterEstimator::new(&cluster(), config).unwrap();
+    let shared = SharedRounds::default();
+    let (bearings, _) = &rounds[0];
+    let mut alone = fresh.clone();
+    let solved = alone.add_round(bearings).unwrap();
+    let mut first = fresh.clone();
+    assert_eq!(shared.add_round(&mut first, bearings), (Ok(solved), false));
+    let mut second = fresh.clone();
+    assert_eq!(shared.add_round(&mut second, bearings), (Ok(solved), true));
+    assert!(second.same_bits(&alone) && first.same_bits(&alone));
+    // A move too small to change a bit leaves the state the same; one of a
+    // few ulps of the position (1e-13 m at about 100 m) does not: solved afresh.
+    let mut unmoved = fresh.clone();
+    unmoved.apply_motion(3, Vector2::new(1e-300, 0.0)).unwrap();
+    assert!(unmoved.same_bits(&fresh));
+    let mut moved = fresh.clone();
+    moved.apply_motion(3, Vector2::new(1e-13, 0.0)).unwrap();
+    assert!(!moved.same_bits(&fresh));
+    let mut expected = moved.clone();
+    let expected_report = expected.add_round(bearings).unwrap();
+    assert_eq!(
+        shared.add_round(&mut moved, bearings),
+        (Ok(expected_report), false)
+    );
+    assert!(moved.same_bits(&expected));
+    // One bit of the bearings apart (-0 for +0, whose sine differs in sign).
+    let mut flipped = bearings.clone();
+    flipped[0].bearings[0].1 = 0.0;
+    let mut negated = flipped.clone();
+    negated[0].bearings[0].1 = -0.0;
+    let mut plus = fresh.clone();
+    assert!(!shared.add_round(&mut plus, &flipped).1);
+    let mut minus = fresh.clone();
+    assert!(!shared.add_round(&mut minus, &negated).1);
+    // And a refusal is shared as a refusal, the estimator left as it was.
+    let bad = vec![ReceiverBearings {
+        receiver: 4,
+        bearings: vec![(0, f64::NAN), (1, 0.5)],
+    }];
+    let mut x = fresh.clone();
+    let mut y = fresh.clone();
+    let refused = shared.add_round(&mut x, &bad);
+    assert!(matches!(
+        refused,
+        (Err(EstimatorError::BadMeasurement { .. }), false)
+    ));
+    assert_eq!(shared.add_round(&mut y, &bad), (refused.0, true));
+    assert!(y.same_bits(&fresh));
 }

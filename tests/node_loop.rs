@@ -44,6 +44,30 @@ fn run_nodes_with_cut(
     cut: Option<(u16, std::ops::RangeInclusive<u32>)>,
     resend_missed: bool,
 ) -> Vec<FormationErrors> {
+    run_nodes_sharing(config, rounds, pooled, cut, resend_missed, None).errors
+}
+
+/// What `run_nodes_sharing` saw.
+struct NodesRun {
+    errors: Vec<FormationErrors>,
+    /// Every answer, in order: the UAV, round, and the bits of its fix
+    /// (position, covariance) and target.
+    answers: Vec<Vec<u64>>,
+    /// Rounds the followers took solved from `shared`, all together.
+    rounds_shared: u32,
+}
+
+/// As `run_nodes_with_cut`, with every follower pooling through `shared` when
+/// given (as followers composed in one process do).
+fn run_nodes_sharing(
+    config: &PlanConfig,
+    rounds: u32,
+    pooled: bool,
+    cut: Option<(u16, std::ops::RangeInclusive<u32>)>,
+    resend_missed: bool,
+    shared: Option<formation_keeping::cooperative::SharedRounds>,
+) -> NodesRun {
+    let mut answers = Vec::new();
     let mut missed: Vec<(
         formation_keeping::wire::LeaderAssignment,
         Vec<formation_keeping::wire::BearingMeasurement>,
@@ -67,9 +91,16 @@ fn run_nodes_with_cut(
             samples: config.target.samples,
             seed: config.simulation.seed,
             pooled,
+            initial_stddev_m: config.estimator.initial_stddev_m,
+            window_rounds: config.estimator.window_rounds,
+            max_residual_sigmas: config.estimator.max_residual_sigmas,
             ..FollowerSettings::new(s.id)
         };
-        followers.insert(s.id, Follower::new(settings, &cluster).unwrap());
+        let mut follower = Follower::new(settings, &cluster).unwrap();
+        if let Some(shared) = &shared {
+            follower.share_rounds(shared.clone());
+        }
+        followers.insert(s.id, follower);
         trackers.insert(s.id, Tracker::new(s.id, "formation"));
     }
     let mut errors = Vec::new();
@@ -159,6 +190,15 @@ fn run_nodes_with_cut(
             for out in outputs {
                 fake.on_fix(&out.fix);
                 let t = out.target.expect("a target");
+                let mut bits = vec![u64::from(t.uav_id), u64::from(t.round)];
+                bits.extend(
+                    [out.fix.position.x, out.fix.position.y]
+                        .iter()
+                        .chain(&out.fix.covariance)
+                        .chain(&[t.target.x, t.target.y, t.expected_cost])
+                        .map(|v| v.to_bits()),
+                );
+                answers.push(bits);
                 // The followers learn it from the leader's next assignment
                 // (`member_targets`), as the nodes do.
                 leader.on_target(&t, now).unwrap();
@@ -171,7 +211,11 @@ fn run_nodes_with_cut(
         now += 2.0;
         errors.push(fake.errors());
     }
-    errors
+    NodesRun {
+        errors,
+        answers,
+        rounds_shared: followers.values().map(Follower::rounds_shared).sum(),
+    }
 }
 
 fn run_plan(config: &PlanConfig, rounds: u32) -> Vec<FormationErrors> {
@@ -513,4 +557,56 @@ fn a_cluster_still_flying_is_sent_no_round_until_its_members_arrive() {
         .on_target(&target(3, 1000.1, 5.0), 2000.0)
         .unwrap();
     assert_eq!(restarted.flying_at(0, 2000.0), None);
+}
+
+#[test]
+fn followers_pooling_each_round_once_between_them_answer_as_each_alone_to_the_bit() {
+    // Composed in one process, a cluster's followers solve each pooled round
+    // once (`SharedRounds`): one solves it, the others take its result. That
+    // is only right if each would have solved it to the same bits: they apply
+    // the members' moves in one order, whatever order they learnt them in (a
+    // receiver its own at once, the others' from the next assignment).
+    for (noise_deg, loss) in [(0.1, 0.0), (0.5, 0.3)] {
+        let mut config = config(noise_deg, 7);
+        config.simulation.bearing_drop_probability = loss;
+        // Rounds folded into the prior from round 5 on: its information is
+        // dense then, and a move shifts every entry of its mean, so the order
+        // the moves are applied in shows in the last bits.
+        config.estimator.window_rounds = 4;
+        let rounds = 12;
+        let alone = run_nodes_sharing(&config, rounds, true, None, false, None);
+        let shared = formation_keeping::cooperative::SharedRounds::default();
+        let together = run_nodes_sharing(&config, rounds, true, None, false, Some(shared));
+        assert_eq!(alone.rounds_shared, 0);
+        assert!(!alone.answers.is_empty());
+        assert_eq!(
+            together.answers, alone.answers,
+            "noise {noise_deg} deg, loss {loss}: every fix and target to the bit"
+        );
+        assert_eq!(
+            format!("{:?}", together.errors),
+            format!("{:?}", alone.errors)
+        );
+        // Table A1's cluster has 8 followers (the centre and the reference
+        // are anchors); each pools every round, and 7 of them take it solved.
+        assert_eq!(
+            together.rounds_shared,
+            7 * rounds,
+            "noise {noise_deg} deg, loss {loss}: one solve per round"
+        );
+    }
+    // A UAV cut off for rounds 2..=6 restarts its estimator from the slots
+    // when it rejoins: its state is its own from then on, and it solves its
+    // rounds itself, while the others still share theirs.
+    let mut config = config(0.1, 1);
+    config.estimator.window_rounds = 4;
+    let cut = || Some((3, 2..=6));
+    let alone = run_nodes_sharing(&config, 12, true, cut(), false, None);
+    let shared = formation_keeping::cooperative::SharedRounds::default();
+    let together = run_nodes_sharing(&config, 12, true, cut(), false, Some(shared));
+    assert_eq!(together.answers, alone.answers, "with a cut: to the bit");
+    // Round 1: 7 of the 8 take it. Rounds 2-6: 6 of the 7 others (FY03
+    // hears nothing). Rounds 7-12: 6 of the 7 others again, FY03 solving its
+    // own.
+    assert_eq!(together.rounds_shared, 7 + 11 * 6);
 }

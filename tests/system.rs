@@ -30,7 +30,8 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 type Jumps = (f64, u32);
 
 /// What a run saw: the truths by round, each watched UAV's [`Jumps`], and each
-/// process's "targets taken" shutdown line (trajectory nodes).
+/// process's "targets taken" shutdown lines (trajectory nodes) and "pooled
+/// rounds taken" lines (followers composed with others).
 type Run = (
     Vec<FormationTruth>,
     Vec<(u16, Jumps)>,
@@ -326,7 +327,9 @@ fn run_system_once(s: Scenario) -> Result<Run, String> {
             procs
                 .log(k)
                 .lines()
-                .filter(|l| l.contains("targets taken:"))
+                .filter(|l| {
+                    l.contains("targets taken:") || l.contains("pooled rounds taken, solved")
+                })
                 .map(|l| (name.clone(), l.to_string()))
                 .collect::<Vec<_>>()
         })
@@ -458,6 +461,26 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
     // show: a copy planned milliseconds later starts from almost the same
     // place); the separate trajectory nodes had only DDS.
     println!("{taken:?}");
+    // FY05's, FY07's and FY09's followers, composed, solved each pooled round
+    // once between them: in a round that all three pooled, two took it solved.
+    let (shared, taken): (Vec<_>, Vec<_>) = taken
+        .into_iter()
+        .partition(|(_, line)| line.contains("pooled rounds taken, solved"));
+    assert_eq!(shared.len(), 3, "{shared:?}");
+    let rounds_shared: u64 = shared
+        .iter()
+        .map(|(name, line)| {
+            assert!(name.starts_with("fy05+fy07+fy09"), "{name}: {line}");
+            line.rsplit(' ')
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap()
+        })
+        .sum();
+    assert!(
+        rounds_shared >= compared as u64,
+        "{rounds_shared} rounds taken solved in {compared} rounds: {shared:?}"
+    );
     let counts = |line: &str| -> (u64, u64) {
         let n = |before: &str| {
             line.split(before)

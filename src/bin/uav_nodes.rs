@@ -11,6 +11,11 @@
 //! `-p use_intra_process_comms:=false` leaves the trajectory node on the DDS
 //! copy alone.
 //!
+//! Composed with `uav_ids`, the followers of one cluster pool each round once
+//! between them (`formation_keeping::cooperative::SharedRounds`): their
+//! estimators hold the same state to the bit, so one solves the round and the
+//! others take a copy. `-p share_pooled_rounds:=false` has each solve its own.
+//!
 //! The followers run on two tokio workers, the trajectory nodes on a third
 //! (thread `setpoints`): a 50 Hz setpoint timer then never waits for a
 //! follower's pooled round and Monte Carlo target to yield a worker.
@@ -24,6 +29,7 @@
 //! under DDS Security, whose participants do not deliver to themselves.
 
 use formation_keeping::config::ParamReader;
+use formation_keeping::cooperative::SharedRounds;
 use formation_keeping::nodes::{follower_node, intra, trajectory_node};
 use formation_keeping::params::ParamValue;
 use formation_keeping::ros::node::{shutdown_signal, ExitDeadline, NodeSetup, SHUTDOWN_GRACE};
@@ -35,6 +41,7 @@ use std::process::ExitCode;
 /// either node (`-p trajectory_node:use_intra_process_comms:=false`).
 const INTRA: &str = "use_intra_process_comms";
 const UAV_IDS: &str = "uav_ids";
+const SHARE: &str = "share_pooled_rounds";
 
 /// One UAV's two nodes and the in-process link between them.
 struct Uav {
@@ -42,6 +49,8 @@ struct Uav {
     trajectory: NodeSetup,
     handing: Option<intra::TargetSender>,
     taking: Option<intra::TargetReceiver>,
+    /// The pooled rounds of the followers composed in the process.
+    rounds: Option<SharedRounds>,
 }
 
 fn main() -> ExitCode {
@@ -148,6 +157,7 @@ fn main() -> ExitCode {
                 uav.follower,
                 stop(stop_rx.clone()),
                 uav.handing,
+                uav.rounds,
             )));
             let trajectory =
                 trajectory_node::run_composed(uav.trajectory, stop(stop_rx.clone()), uav.taking);
@@ -185,11 +195,15 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
     // False wins.
     let intra_process = intra_switch(&follower.args.params).map_err(|e| e.to_string())?
         && intra_switch(&trajectory.args.params).map_err(|e| e.to_string())?;
+    let share_switch = |params| ParamReader::new(params).boolean(SHARE, true);
+    let share = share_switch(&follower.args.params).map_err(|e| e.to_string())?
+        && share_switch(&trajectory.args.params).map_err(|e| e.to_string())?;
     let ids = |params| ParamReader::new(params).uav_ids();
     let follower_ids = ids(&follower.args.params).map_err(|e| e.to_string())?;
     let trajectory_ids = ids(&trajectory.args.params).map_err(|e| e.to_string())?;
     for s in [&mut follower, &mut trajectory] {
         s.args.params.remove(INTRA);
+        s.args.params.remove(SHARE);
         s.args.params.remove(UAV_IDS);
     }
     let link = || match intra_process.then(intra::target_link) {
@@ -204,6 +218,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
                 trajectory,
                 handing,
                 taking,
+                rounds: None,
             }]);
         }
         (Some(f), Some(t)) if f == t => f,
@@ -242,6 +257,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
             ));
         }
     }
+    let rounds = (share && ids.len() > 1).then(SharedRounds::default);
     let mut uavs = Vec::with_capacity(ids.len());
     for id in ids {
         // Parsed again with the UAV's namespace as the first rule (the first
@@ -261,6 +277,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
         let mut pair = pair(&own)?;
         for s in [&mut pair.0, &mut pair.1] {
             s.args.params.remove(INTRA);
+            s.args.params.remove(SHARE);
             s.args.params.remove(UAV_IDS);
             s.args
                 .params
@@ -278,6 +295,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
             trajectory: pair.1,
             handing,
             taking,
+            rounds: rounds.clone(),
         });
     }
     Ok(uavs)

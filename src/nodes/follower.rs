@@ -23,7 +23,9 @@
 //! published, and the displacements the UAVs flew. Time and randomness are
 //! arguments.
 
-use crate::cooperative::{ClusterEstimator, EstimatorConfig, PooledCluster, ReceiverBearings};
+use crate::cooperative::{
+    ClusterEstimator, EstimatorConfig, PooledCluster, ReceiverBearings, SharedRounds,
+};
 use crate::fix::{solve, Bearing, Fix, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{Cluster, UavId};
 use crate::monte_carlo::{endpoint_target, SampleSource, TargetProblem};
@@ -259,6 +261,10 @@ pub struct Follower {
     rounds_heard: std::collections::BTreeSet<u32>,
     /// When the last target (a move) was published, seconds.
     moved_at_s: Option<f64>,
+    /// The pooled rounds of the cluster's followers in this process, if shared.
+    shared_rounds: Option<SharedRounds>,
+    /// Rounds taken from `shared_rounds` by estimators since dropped (restarts).
+    rounds_shared_before: u32,
 }
 
 /// Rounds kept in `Follower::rounds_heard` (memory stays bounded).
@@ -311,7 +317,26 @@ impl Follower {
             last_refusal: String::new(),
             rounds_heard: std::collections::BTreeSet::new(),
             moved_at_s: None,
+            shared_rounds: None,
+            rounds_shared_before: 0,
         })
+    }
+
+    /// Pools the rounds through `shared`, which the followers of the cluster
+    /// composed in this process hold too: each round is solved once for those
+    /// whose estimators agree to the bit (see [`SharedRounds`]). Pooled mode only.
+    pub fn share_rounds(&mut self, shared: SharedRounds) {
+        if let Some(pool) = self.pool.as_mut() {
+            pool.share_rounds(shared.clone());
+        }
+        self.shared_rounds = Some(shared);
+    }
+
+    /// Pooled rounds taken, solved, from another follower in the process
+    /// ([`Follower::share_rounds`]).
+    pub fn rounds_shared(&self) -> u32 {
+        self.rounds_shared_before
+            .saturating_add(self.pool.as_ref().map_or(0, |p| p.rounds_shared()))
     }
 
     /// Times the pooled estimator started afresh because rounds were flown
@@ -541,7 +566,11 @@ impl Follower {
             let estimator =
                 ClusterEstimator::new(&self.cluster, self.settings.estimator_config(0.0))
                     .map_err(|e| FollowerError::Estimator(e.to_string()))?;
-            self.pool = Some(PooledCluster::new(estimator));
+            let mut pool = PooledCluster::new(estimator);
+            if let Some(shared) = &self.shared_rounds {
+                pool.share_rounds(shared.clone());
+            }
+            self.pool = Some(pool);
         }
         self.pool
             .as_mut()
@@ -688,6 +717,7 @@ impl Follower {
         if !missed {
             return;
         }
+        self.rounds_shared_before = self.rounds_shared();
         self.pool = None;
         self.first_round = Some(round);
         self.believed_m = self.slot_m;

@@ -12,6 +12,7 @@
 //! parameters (`formation.*`, `target.*`; the CUMCM Table A1 circle by default).
 
 use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
+use crate::cooperative::SharedRounds;
 use crate::nodes::counts::{shutdown_line, SampleCounts};
 use crate::nodes::follower::{
     Follower, FollowerError, FollowerSettings, MAX_TRAJECTORY_DURATION_S,
@@ -156,17 +157,24 @@ pub async fn run_until(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<(), StartError> {
-    run_composed(setup, stop, None).await
+    run_composed(setup, stop, None, None).await
 }
 
 /// [`run_until`], also handing every target to the UAV's trajectory node in
-/// this process through `link` (see [`crate::nodes::intra`]).
+/// this process through `link` (see [`crate::nodes::intra`]), and pooling
+/// each round through `rounds`, which the other followers composed in this
+/// process hold too (see [`SharedRounds`]).
 pub async fn run_composed(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
     link: Option<TargetSender>,
+    rounds: Option<SharedRounds>,
 ) -> Result<(), StartError> {
     let (params, plan, mut follower) = follower_from_params(&setup.args.params)?;
+    let sharing = rounds.is_some() && follower.is_pooled();
+    if let Some(rounds) = rounds {
+        follower.share_rounds(rounds);
+    }
     let clusters = plan
         .formation
         .build()
@@ -323,6 +331,15 @@ pub async fn run_composed(
                 );
             }
         }
+    }
+    if sharing {
+        ros.log(
+            LogLevel::Info,
+            &format!(
+                "pooled rounds taken, solved, from another follower in this process: {}",
+                follower.rounds_shared()
+            ),
+        );
     }
     ros.log(LogLevel::Info, &shutdown_line(&counted_in, &counted_out));
     ros.log(LogLevel::Info, "shutting down");

@@ -304,6 +304,12 @@ impl Leader {
                     })
                 }
             }
+            // The round's moves, heard since its bearings: the plan is made
+            // from where the members are now.
+            state.pool.settle().map_err(|e| LeaderError::Cluster {
+                cluster_id: state.cluster.cluster_id,
+                message: e.to_string(),
+            })?;
         }
         if self.round == 0 && self.resume_after > 0 {
             // One number is skipped: the previous leader may have published a
