@@ -34,7 +34,8 @@ use crate::geometry::{atan2_fast, behind_centre_pairs, wrap_angle_rad, Cluster, 
 use crate::weights::{weights, Weights, WeightsError};
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use serde::Serialize;
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use thiserror::Error;
 
 /// Parameters of the estimator.
@@ -1122,9 +1123,9 @@ impl PooledCluster {
     }
 }
 
-/// Rounds kept per cluster by [`SharedRounds`]: a follower whose state has
-/// left the others' (it restarted, or missed a move) solves its own rounds
-/// without pushing out theirs.
+/// Rounds kept per cluster by [`SharedRounds`], the last taken first: a
+/// follower whose state has left the others' (it restarted, or missed a move)
+/// solves its own rounds without pushing out theirs.
 const SHARED_ROUNDS_KEPT: usize = 4;
 
 /// The pooled rounds of the followers composed in one process (`uav_nodes`
@@ -1134,24 +1135,43 @@ const SHARED_ROUNDS_KEPT: usize = 4;
 /// holds, to the bit, the same state as the others' ([`PooledCluster`] applies
 /// the moves in one order), so each would solve the same Gauss-Newton problem
 /// to the same result: the first to get there solves it, and the others take a
-/// copy of its result. A follower whose state or bearings differ in any bit
-/// (it restarted, timed out waiting for a receiver, missed a move) solves its
-/// own. Followers on separate flight computers share nothing: this is the
-/// composed process's saving, as intra-process communication is.
+/// copy of its result (one that comes while it is being solved waits for it).
+/// A follower whose state or bearings differ in any bit (it restarted, timed
+/// out waiting for a receiver, missed a move) solves its own, and holds no
+/// one up meanwhile. Followers on separate flight computers share nothing:
+/// this is the composed process's saving, as intra-process communication is.
 #[derive(Debug, Clone, Default)]
 pub struct SharedRounds {
-    clusters: std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<u16, SharedCluster>>>,
+    clusters: Arc<Mutex<BTreeMap<u16, Arc<SharedCluster>>>>,
 }
 
-type SharedCluster = std::sync::Arc<std::sync::Mutex<VecDeque<SolvedRound>>>;
+/// One cluster's rounds: those solved, those being solved, and a signal for
+/// each solve that ends.
+#[derive(Debug, Default)]
+struct SharedCluster {
+    rounds: Mutex<ClusterRounds>,
+    solved: Condvar,
+}
 
-/// One round as solved: the estimator's state before it and the bearings
-/// added (as [`ClusterEstimator::state_words`] and [`bearing_words`]), and
-/// what came of them.
-#[derive(Debug)]
-struct SolvedRound {
+#[derive(Debug, Default)]
+struct ClusterRounds {
+    done: VecDeque<SolvedRound>,
+    /// The (state, bearings) of the solves under way.
+    solving: Vec<RoundKey>,
+}
+
+/// A round's input: the estimator's state before it (as
+/// [`ClusterEstimator::state_words`]) and its bearings (as [`bearing_words`]).
+#[derive(Debug, Clone, PartialEq)]
+struct RoundKey {
     before: Vec<u64>,
     bearings: Vec<u64>,
+}
+
+/// One round as solved: its input, and what came of it.
+#[derive(Debug)]
+struct SolvedRound {
+    key: RoundKey,
     after: ClusterEstimator,
     result: Result<SolveReport, EstimatorError>,
 }
@@ -1171,6 +1191,31 @@ fn bearing_words(round: &[ReceiverBearings], out: &mut Vec<u64>) {
     }
 }
 
+/// Locks `m`. A follower that panicked while holding it left the data whole
+/// (each change is one insert or removal, made after its solve): go on with it.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// A solve under way: when it ends, however it ends (a panic included), its
+/// key is removed and the followers waiting for it are woken, to take its
+/// result or, if there is none, to solve it themselves.
+struct Solving<'a> {
+    cluster: &'a SharedCluster,
+    key: RoundKey,
+}
+
+impl Drop for Solving<'_> {
+    fn drop(&mut self) {
+        let mut rounds = lock(&self.cluster.rounds);
+        if let Some(i) = rounds.solving.iter().position(|k| *k == self.key) {
+            rounds.solving.swap_remove(i);
+        }
+        drop(rounds);
+        self.cluster.solved.notify_all();
+    }
+}
+
 impl SharedRounds {
     /// [`ClusterEstimator::add_round`], or its result taken from a follower
     /// that added the same bearings to the same state; also whether it was taken.
@@ -1179,41 +1224,52 @@ impl SharedRounds {
         estimator: &mut ClusterEstimator,
         round: &[ReceiverBearings],
     ) -> (Result<SolveReport, EstimatorError>, bool) {
-        let cluster = {
-            // A follower that panicked holding the lock left the map whole
-            // (an insert is the only change): carry on with it.
-            let mut clusters = self
-                .clusters
-                .lock()
-                .unwrap_or_else(std::sync::PoisonError::into_inner);
-            clusters.entry(estimator.cluster_id).or_default().clone()
+        let cluster = lock(&self.clusters)
+            .entry(estimator.cluster_id)
+            .or_default()
+            .clone();
+        let mut key = RoundKey {
+            before: Vec::new(),
+            bearings: Vec::new(),
         };
-        let mut before = Vec::new();
-        estimator.state_words(&mut before);
-        let mut bearings = Vec::new();
-        bearing_words(round, &mut bearings);
-        // Held while solving: the cluster's other followers, woken by the same
-        // bearings, wait for this result rather than solve it again.
-        let mut solved = cluster
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        if let Some(s) = solved
-            .iter()
-            .find(|s| s.before == before && s.bearings == bearings)
-        {
-            *estimator = s.after.clone();
-            return (s.result.clone(), true);
+        estimator.state_words(&mut key.before);
+        bearing_words(round, &mut key.bearings);
+        let mut rounds = lock(&cluster.rounds);
+        loop {
+            if let Some(i) = rounds.done.iter().position(|s| s.key == key) {
+                if let Some(s) = rounds.done.remove(i) {
+                    *estimator = s.after.clone();
+                    let result = s.result.clone();
+                    rounds.done.push_front(s);
+                    return (result, true);
+                }
+            }
+            // The cluster's other followers, woken by the same bearings, wait
+            // for the one solving them rather than solve them again.
+            if !rounds.solving.contains(&key) {
+                break;
+            }
+            rounds = cluster
+                .solved
+                .wait(rounds)
+                .unwrap_or_else(PoisonError::into_inner);
         }
+        rounds.solving.push(key.clone());
+        drop(rounds);
+        let solving = Solving {
+            cluster: &cluster,
+            key,
+        };
         let result = estimator.add_round(round);
-        if solved.len() >= SHARED_ROUNDS_KEPT {
-            solved.pop_back();
-        }
-        solved.push_front(SolvedRound {
-            before,
-            bearings,
+        let mut rounds = lock(&cluster.rounds);
+        rounds.done.push_front(SolvedRound {
+            key: solving.key.clone(),
             after: estimator.clone(),
             result: result.clone(),
         });
+        rounds.done.truncate(SHARED_ROUNDS_KEPT);
+        drop(rounds);
+        drop(solving);
         (result, false)
     }
 }

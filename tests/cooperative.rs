@@ -329,9 +329,12 @@ fn a_refused_round_restarts_the_pool_from_the_slots_and_drops_its_moves() {
     assert!(refused.is_refused_round(), "{refused:?}");
     assert_eq!(pool.refused_rounds(), 1);
     assert_eq!(pool.pooled_round(), 2, "the round is taken all the same");
+    // Moves wait for the next round: settled, those kept would show.
+    pool.settle().unwrap();
     assert_eq!(snapshot(pool.estimator()), slots, "afresh from the slots");
     pool.on_move(3, 2, Vector2::new(1.0, 0.0)).unwrap();
     pool.on_move(4, 1, Vector2::new(1.0, 0.0)).unwrap();
+    pool.settle().unwrap();
     assert_eq!(
         snapshot(pool.estimator()),
         slots,
@@ -430,16 +433,23 @@ proptest::proptest! {
     }
 }
 
-#[test]
-fn a_round_solved_once_is_taken_only_by_an_estimator_equal_to_the_bit() {
-    let rounds = flown_rounds(3, 3);
+/// An estimator at the slots, weighting 0.1 deg bearings, and the first of
+/// `flown_rounds(seed, _)`.
+fn fresh_and_first_round(seed: u64) -> (ClusterEstimator, Vec<ReceiverBearings>) {
     let config = EstimatorConfig {
         bearing_stddev_rad: 0.1f64.to_radians(),
         ..Default::default()
     };
     let fresh = ClusterEstimator::new(&cluster(), config).unwrap();
+    let (bearings, _) = flown_rounds(seed, 1).swap_remove(0);
+    (fresh, bearings)
+}
+
+#[test]
+fn a_round_solved_once_is_taken_only_by_an_estimator_equal_to_the_bit() {
+    let (fresh, bearings) = fresh_and_first_round(3);
+    let bearings = &bearings;
     let shared = SharedRounds::default();
-    let (bearings, _) = &rounds[0];
     let mut alone = fresh.clone();
     let solved = alone.add_round(bearings).unwrap();
     let mut first = fresh.clone();
@@ -485,4 +495,70 @@ fn a_round_solved_once_is_taken_only_by_an_estimator_equal_to_the_bit() {
     ));
     assert_eq!(shared.add_round(&mut y, &bad), (refused.0, true));
     assert!(y.same_bits(&fresh));
+}
+
+#[test]
+fn followers_solving_the_same_round_at_once_solve_it_once() {
+    // Eight threads, as a cluster's followers on the workers of one process,
+    // pool the same round into the same full window at the same moment: one
+    // solves it (about 0.3 ms), the others wait for it and take its result.
+    // Without the wait, most would find nothing solved yet and solve it too.
+    let truth = table_a1_positions_m();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let config = EstimatorConfig {
+        bearing_stddev_rad: 0.1f64.to_radians(),
+        ..Default::default()
+    };
+    let mut full = ClusterEstimator::new(&cluster(), config).unwrap();
+    for r in 0..config.window_rounds {
+        let t = [0, 1, 2 + (r as u16 % 8)];
+        full.add_round(&round(&truth, &t, 0.1f64.to_radians(), &mut rng))
+            .unwrap();
+    }
+    let next = round(&truth, &[0, 1, 4], 0.1f64.to_radians(), &mut rng);
+    let mut alone = full.clone();
+    let expected = alone.add_round(&next).unwrap();
+    for attempt in 0..5 {
+        let shared = SharedRounds::default();
+        let start = std::sync::Barrier::new(8);
+        let taken: Vec<bool> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..8)
+                .map(|_| {
+                    s.spawn(|| {
+                        let mut mine = full.clone();
+                        start.wait();
+                        let (result, taken) = shared.add_round(&mut mine, &next);
+                        assert_eq!(result, Ok(expected));
+                        assert!(mine.same_bits(&alone));
+                        taken
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        let solved = taken.iter().filter(|t| !**t).count();
+        assert_eq!(solved, 1, "attempt {attempt}: {taken:?}");
+    }
+}
+
+#[test]
+fn a_round_taken_again_stays_kept_while_others_solve_their_own() {
+    // Followers whose states left the others' solve their own rounds; the
+    // round the others keep taking is not pushed out by them.
+    let (fresh, bearings) = fresh_and_first_round(9);
+    let bearings = &bearings;
+    let shared = SharedRounds::default();
+    assert!(!shared.add_round(&mut fresh.clone(), bearings).1);
+    // Five others' states, each its own: each solves, and the first round,
+    // taken again meanwhile, stays (the last taken is kept first).
+    for k in 1..=5u32 {
+        let mut own = fresh.clone();
+        own.apply_motion(3, Vector2::new(1e-3 * f64::from(k), 0.0))
+            .unwrap();
+        assert!(!shared.add_round(&mut own, bearings).1);
+        assert!(
+            shared.add_round(&mut fresh.clone(), bearings).1,
+            "after {k}"
+        );
+    }
 }

@@ -477,8 +477,11 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
                 .unwrap()
         })
         .sum();
+    // Every compared round matched formation plan, so each follower pooled
+    // every receiver's bearings (none timed out with fewer) and the three
+    // states stayed equal; the last round may be cut short by the shutdown.
     assert!(
-        rounds_shared >= compared as u64,
+        rounds_shared >= 2 * (compared as u64).saturating_sub(1),
         "{rounds_shared} rounds taken solved in {compared} rounds: {shared:?}"
     );
     let counts = |line: &str| -> (u64, u64) {

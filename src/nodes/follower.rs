@@ -902,8 +902,8 @@ impl Follower {
         }
     }
 
-    /// Adds a round to the pooled estimator, with the motions before and after it
-    /// in order; returns this UAV's estimate.
+    /// Adds a round to the pooled estimator, after the motions before it (those
+    /// after it wait for the next round); returns this UAV's estimate.
     fn pool_round(
         &mut self,
         round: u32,
