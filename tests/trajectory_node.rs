@@ -165,21 +165,21 @@ fn setpoints_fly_the_target_and_arrive_on_time() {
     );
 }
 
-/// `uav_nodes`' switch for the in-process hand-off of the target is a boolean;
-/// anything else stops it at start, naming the parameter.
+/// `uav_nodes`' switches (the in-process hand-off of the target, the pooled
+/// rounds shared between composed followers) are booleans; anything else
+/// stops it at start, naming the parameter.
 #[test]
-fn uav_nodes_refuses_an_intra_process_switch_that_is_not_a_boolean() {
-    let out = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
-        .args(uav_args(3, &["use_intra_process_comms:=3"]))
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("use_intra_process_comms") && err.contains("bool"),
-        "{err}"
-    );
+fn uav_nodes_refuses_a_container_switch_that_is_not_a_boolean() {
+    for switch in ["use_intra_process_comms", "share_pooled_rounds"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_uav_nodes"))
+            .args(uav_args(3, &[&format!("{switch}:=3")]))
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{switch}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(switch) && err.contains("bool"), "{err}");
+    }
 }
 
 /// `uav_ids` names the UAVs a composing `uav_nodes` runs: each wrong form is
