@@ -42,6 +42,8 @@ use std::process::ExitCode;
 const INTRA: &str = "use_intra_process_comms";
 const UAV_IDS: &str = "uav_ids";
 const SHARE: &str = "share_pooled_rounds";
+/// The container's options, taken out of both nodes' parameters.
+const CONTAINER_OPTIONS: [&str; 3] = [INTRA, SHARE, UAV_IDS];
 
 /// One UAV's two nodes and the in-process link between them.
 struct Uav {
@@ -191,20 +193,21 @@ fn main() -> ExitCode {
 /// one per `uav_ids` entry.
 fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
     let (mut follower, mut trajectory) = pair(argv)?;
-    let intra_switch = |params| ParamReader::new(params).boolean(INTRA, true);
-    // False wins.
-    let intra_process = intra_switch(&follower.args.params).map_err(|e| e.to_string())?
-        && intra_switch(&trajectory.args.params).map_err(|e| e.to_string())?;
-    let share_switch = |params| ParamReader::new(params).boolean(SHARE, true);
-    let share = share_switch(&follower.args.params).map_err(|e| e.to_string())?
-        && share_switch(&trajectory.args.params).map_err(|e| e.to_string())?;
+    // A switch given to either node; false wins.
+    let switch = |name| -> Result<bool, String> {
+        let on = |params| ParamReader::new(params).boolean(name, true);
+        Ok(on(&follower.args.params).map_err(|e| e.to_string())?
+            && on(&trajectory.args.params).map_err(|e| e.to_string())?)
+    };
+    let intra_process = switch(INTRA)?;
+    let share = switch(SHARE)?;
     let ids = |params| ParamReader::new(params).uav_ids();
     let follower_ids = ids(&follower.args.params).map_err(|e| e.to_string())?;
     let trajectory_ids = ids(&trajectory.args.params).map_err(|e| e.to_string())?;
     for s in [&mut follower, &mut trajectory] {
-        s.args.params.remove(INTRA);
-        s.args.params.remove(SHARE);
-        s.args.params.remove(UAV_IDS);
+        for option in CONTAINER_OPTIONS {
+            s.args.params.remove(option);
+        }
     }
     let link = || match intra_process.then(intra::target_link) {
         Some((tx, rx)) => (Some(tx), Some(rx)),
@@ -276,9 +279,9 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
         }
         let mut pair = pair(&own)?;
         for s in [&mut pair.0, &mut pair.1] {
-            s.args.params.remove(INTRA);
-            s.args.params.remove(SHARE);
-            s.args.params.remove(UAV_IDS);
+            for option in CONTAINER_OPTIONS {
+                s.args.params.remove(option);
+            }
             s.args
                 .params
                 .insert("uav_id".into(), ParamValue::Integer(i64::from(id)));
