@@ -106,6 +106,8 @@ def main():
         ("trajectory", "one setpoint, `evaluate_into`, 1-segment plan", "trajectory_sample/evaluate_into_1seg", 50),
         ("trajectory", "one setpoint, `evaluate_into`, 1,000 segments", "trajectory_sample/evaluate_into_1000seg", 50),
         ("trajectory", "one setpoint, `state_at` (allocates; not on the tracker's path)", "trajectory_sample/state_at_1seg", None),
+        ("trajectory", "a target planned by the trajectory node's tracker (0.8 s, 1 segment)", "trajectory_tracker_target", None),
+        ("trajectory", "the same, checked against 9 peers' planned paths (minimum separation)", "trajectory_tracker_target_separation_9_peers", None),
         ("cooperative", "round 1: `plan_round` + `add_round`, 10 UAVs", "cooperative/round_1", 1e6),
         ("cooperative", "steady state: round 65, window of 64 full (folds one)", "cooperative/round_65_full_window", 1e6),
     ]

@@ -6,7 +6,9 @@
 //! wavy loop of about 100 m, starting and ending at rest.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use formation_keeping::nodes::tracker::{SeparationPolicy, SeparationSettings, Tracker};
 use formation_keeping::trajectory::{plan, plan_from_state, State, TrajectoryRequest};
+use formation_keeping::wire::{EndpointTarget, Point, Time};
 use std::hint::black_box;
 
 fn request(segments: usize) -> TrajectoryRequest {
@@ -92,5 +94,56 @@ fn bench_sample(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_plan, bench_sample);
+/// A UAV's round as its trajectory node plans it: a target 0.8 s
+/// ahead, with and without the minimum-separation check against the latest
+/// paths of 9 other UAVs (10 on a 100 m ring; each path 0.8 s at 10 Hz, as
+/// published).
+fn bench_tracker(c: &mut Criterion) {
+    let now_s = 1_000.0;
+    let target = |uav: u16, angle_deg: f64| {
+        let (s, c) = angle_deg.to_radians().sin_cos();
+        EndpointTarget {
+            uav_id: uav,
+            round: 1,
+            start: Point::new(100.0 * c, 100.0 * s, 0.0),
+            target: Point::new(100.5 * c, 100.5 * s, 0.0),
+            arrival_time: Time::from_secs_f64(now_s + 0.8).expect("a time"),
+            samples: 1000,
+            ..EndpointTarget::default()
+        }
+    };
+    let settings = SeparationSettings {
+        min_separation_m: 2.0,
+        policy: SeparationPolicy::Hold,
+        brake_time_s: 0.5,
+    };
+    let mut checking = Tracker::new(1, "formation").with_separation(settings);
+    for peer in 2..=10u16 {
+        let mut t = Tracker::new(peer, "formation");
+        t.on_target(&target(peer, 36.0 * f64::from(peer - 1)), now_s)
+            .expect("a valid target");
+        let path = t
+            .path(10.0, Time::from_secs_f64(now_s).expect("a time"))
+            .expect("a plan");
+        checking
+            .on_peer_path(peer, &path, now_s)
+            .expect("a valid path");
+    }
+    let mut alone = Tracker::new(1, "formation");
+    let own = target(1, 0.0);
+    for (name, tracker) in [
+        ("trajectory_tracker_target", &mut alone),
+        (
+            "trajectory_tracker_target_separation_9_peers",
+            &mut checking,
+        ),
+    ] {
+        tracker.on_target(&own, now_s).expect("clear of the peers");
+        c.bench_function(name, |b| {
+            b.iter(|| tracker.on_target(black_box(&own), black_box(now_s)))
+        });
+    }
+}
+
+criterion_group!(benches, bench_plan, bench_sample, bench_tracker);
 criterion_main!(benches);

@@ -189,9 +189,9 @@ pub struct Approach {
 
 /// The closest approach between the own plan `own` (time -> formation position)
 /// and `peer` from `from_s` on, until both have ended (`own_end_s` and the
-/// peer's last pose).
+/// peer's last pose). `own` is called at increasing times, once each.
 pub fn closest_approach(
-    own: impl Fn(f64) -> [f64; 2],
+    mut own: impl FnMut(f64) -> [f64; 2],
     from_s: f64,
     own_end_s: f64,
     peer: &PeerPath,
@@ -200,7 +200,7 @@ pub fn closest_approach(
     let span_s = to_s - from_s;
     let steps = ((span_s / CHECK_STEP_S).ceil() as usize).clamp(1, MAX_CHECK_STEPS);
     let step_s = span_s / steps as f64;
-    let relative = |t: f64| {
+    let mut relative = |t: f64| {
         let a = own(t);
         let b = peer.position_at(t);
         [a[0] - b[0], a[1] - b[1]]

@@ -216,13 +216,16 @@ impl Tracker {
 
     /// The closest approach of `trajectory` to any peer's path from `from_s` on.
     fn closest(&self, trajectory: &Trajectory, from_s: f64) -> Option<Approach> {
-        let own = |t: f64| {
-            let s = trajectory.state_at(t);
-            [s.position_m[0], s.position_m[1]]
+        // One state for every evaluation: `state_at` would allocate four
+        // vectors for each of the check's 40 steps per peer.
+        let mut state = State::zeros(trajectory.dimension());
+        let mut own = |t: f64| {
+            trajectory.evaluate_into(t, &mut state);
+            [state.position_m[0], state.position_m[1]]
         };
         self.peers
             .values()
-            .map(|p| closest_approach(own, from_s, trajectory.arrival_time_s(), p))
+            .map(|p| closest_approach(&mut own, from_s, trajectory.arrival_time_s(), p))
             .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
     }
 
@@ -253,8 +256,8 @@ impl Tracker {
         let outcome = match &self.running {
             Some(r) if r.status != TrajectorySetpoint::STATUS_SEPARATION_HOLD => {
                 let own = |t: f64| {
-                    let s = r.trajectory.state_at(t);
-                    [s.position_m[0], s.position_m[1]]
+                    r.trajectory.evaluate_into(t, &mut self.scratch);
+                    [self.scratch.position_m[0], self.scratch.position_m[1]]
                 };
                 let a = closest_approach(own, now_s, r.trajectory.arrival_time_s(), &peer);
                 if a.distance_m >= settings.min_separation_m {
