@@ -1018,6 +1018,13 @@ pub fn run_demo(
         )));
         // Each cluster's followers pool a round once between them.
         let rounds = crate::cooperative::SharedRounds::default();
+        // The trajectory nodes read each other's plans in-process.
+        let plans = crate::nodes::intra::PlanBoard::new(
+            formation
+                .clusters
+                .iter()
+                .flat_map(|c| c.ring.iter().map(|s| s.id)),
+        );
         for cluster in &formation.clusters {
             for slot in &cluster.ring {
                 let ns = format!("/fy{:02}", slot.id);
@@ -1034,6 +1041,7 @@ pub fn run_demo(
                     setup("trajectory_node", &ns, &[("uav_id", id)])?,
                     stop(stop_rx.clone()),
                     Some(taking),
+                    Some(plans.clone()),
                 )));
             }
         }

@@ -328,7 +328,9 @@ fn run_system_once(s: Scenario) -> Result<Run, String> {
                 .log(k)
                 .lines()
                 .filter(|l| {
-                    l.contains("targets taken:") || l.contains("pooled rounds taken, solved")
+                    l.contains("targets taken:")
+                        || l.contains("pooled rounds taken, solved")
+                        || l.contains("planned paths taken in-process")
                 })
                 .map(|l| (name.clone(), l.to_string()))
                 .collect::<Vec<_>>()
@@ -484,6 +486,22 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
         rounds_shared >= 2 * (compared as u64).saturating_sub(1),
         "{rounds_shared} rounds taken solved in {compared} rounds: {shared:?}"
     );
+    // Their trajectory nodes read each other's plans (the default minimum
+    // separation's check) in the process: each of the other two planned in
+    // at least two rounds.
+    let (plans, taken): (Vec<_>, Vec<_>) = taken
+        .into_iter()
+        .partition(|(_, line)| line.contains("planned paths taken in-process"));
+    assert_eq!(plans.len(), 3, "{plans:?}");
+    for (name, line) in &plans {
+        assert!(name.starts_with("fy05+fy07+fy09"), "{name}: {line}");
+        let (peers, paths) = line
+            .rsplit_once("peers composed in this process: ")
+            .and_then(|(_, rest)| rest.split_once("; planned paths taken in-process: "))
+            .unwrap();
+        assert_eq!(peers, "2", "{line}");
+        assert!(paths.parse::<u64>().unwrap() >= 4, "{line}");
+    }
     let counts = |line: &str| -> (u64, u64) {
         let n = |before: &str| {
             line.split(before)

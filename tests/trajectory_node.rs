@@ -256,20 +256,14 @@ where
     seen
 }
 
-/// Two trajectory nodes of one cluster: FY02's target would cross FY01's
-/// planned path as FY01 flies it, so FY02 refuses it (logging the distance)
-/// and keeps flying its running plan; a target clear of FY01 is then taken.
-#[test]
-fn a_plan_crossing_another_uavs_plan_is_not_flown() {
-    if !netns::enter("a_plan_crossing_another_uavs_plan_is_not_flown") {
-        return;
-    }
-    let mut procs = Procs::new("trajectory_node-separation");
-    let fy01 = trajectory_node(&mut procs, 1, "24", &["safety.min_separation_m:=5.0"]);
-    let fy02 = trajectory_node(&mut procs, 2, "24", &["safety.min_separation_m:=5.0"]);
+/// FY02 hovers at (0, -20) while FY01 flies west to east through the origin;
+/// FY02 is then sent south to north through the origin (crossing FY01's
+/// plan), then to (0, -10), clear of it. FY02's setpoints after each of the
+/// last two targets, read by a peer on `domain`.
+fn cross_fy01s_plan(domain: u16) -> (Vec<TrajectorySetpoint>, Vec<TrajectorySetpoint>) {
     let runtime = tokio::runtime::Runtime::new().unwrap();
-    let positions = runtime.block_on(async {
-        let mut peer = DdsPeer::new(24, "tester");
+    runtime.block_on(async {
+        let mut peer = DdsPeer::new(domain, "tester");
         let to01 = peer.publisher::<EndpointTarget>("/fy01", "target", &qos::TARGET);
         let to02 = peer.publisher::<EndpointTarget>("/fy02", "target", &qos::TARGET);
         let setpoints =
@@ -278,7 +272,6 @@ fn a_plan_crossing_another_uavs_plan_is_not_flown() {
         let mut stream = Box::pin(setpoints.async_stream());
         // Both nodes and their paths' subscriptions discover each other first.
         tokio::time::sleep(Duration::from_millis(1500)).await;
-        // FY02 hovers at (0, -20); FY01 flies west to east through the origin.
         to02.publish(target(2, 1, (0.0, -20.0), (0.0, -20.0), now_s() + 0.5))
             .unwrap();
         let t0 = now_s();
@@ -294,10 +287,12 @@ fn a_plan_crossing_another_uavs_plan_is_not_flown() {
             .unwrap();
         let moved = collect(&mut stream, now_s() + 2.0).await;
         (held, moved)
-    });
-    let (held, moved) = positions;
-    let _ = stop(&mut procs, fy01, STOP_GRACE);
-    let err02 = stop(&mut procs, fy02, STOP_GRACE);
+    })
+}
+
+/// FY02 refused the crossing target (its log `err02` naming FY01 and the
+/// distance), kept flying its running plan, and flew the clear one.
+fn assert_fy02_gave_way(held: &[TrajectorySetpoint], moved: &[TrajectorySetpoint], err02: &str) {
     assert!(held.len() > 20, "FY02 kept streaming: {}", held.len());
     assert!(
         held.iter()
@@ -314,6 +309,82 @@ fn a_plan_crossing_another_uavs_plan_is_not_flown() {
     let last = moved.last().expect("setpoints after the clear target");
     assert_eq!(last.round, 3);
     assert!((last.position.y + 10.0).abs() < 1e-6, "{last:?}");
+}
+
+/// Two trajectory nodes of one cluster: FY02's target would cross FY01's
+/// planned path as FY01 flies it, so FY02 refuses it (logging the distance)
+/// and keeps flying its running plan; a target clear of FY01 is then taken.
+#[test]
+fn a_plan_crossing_another_uavs_plan_is_not_flown() {
+    if !netns::enter("a_plan_crossing_another_uavs_plan_is_not_flown") {
+        return;
+    }
+    let mut procs = Procs::new("trajectory_node-separation");
+    let fy01 = trajectory_node(&mut procs, 1, "24", &["safety.min_separation_m:=5.0"]);
+    let fy02 = trajectory_node(&mut procs, 2, "24", &["safety.min_separation_m:=5.0"]);
+    let (held, moved) = cross_fy01s_plan(24);
+    let _ = stop(&mut procs, fy01, STOP_GRACE);
+    let err02 = stop(&mut procs, fy02, STOP_GRACE);
+    assert_fy02_gave_way(&held, &moved, &err02);
+    assert!(err02.contains("/fy01/planned_path="), "{err02}");
+}
+
+/// Test idea: the trajectory nodes of one `uav_nodes` (`uav_ids:=[1, 2]`)
+/// read each other's plans in the process, not over DDS: FY02 gives way to
+/// FY01's plan as a node of its own does, its shutdown line counts no
+/// `/fy01/planned_path` received over DDS, and it counts FY01's plans taken
+/// in-process (FY01's first, the one it flies through the origin, and none
+/// it did not post). With `use_intra_process_comms:=false` the same comes
+/// over DDS, and nothing in-process.
+#[test]
+fn composed_trajectory_nodes_check_each_others_plans_in_the_process() {
+    if !netns::enter("composed_trajectory_nodes_check_each_others_plans_in_the_process") {
+        return;
+    }
+    for (intra, domain) in [(true, 25u16), (false, 26)] {
+        let mut procs = Procs::new(&format!("uav_nodes-separation-{intra}"));
+        let both = procs.spawn(
+            "fy01+fy02",
+            env!("CARGO_BIN_EXE_uav_nodes"),
+            &[
+                "--ros-args",
+                "-p",
+                "uav_ids:=[1, 2]",
+                "-p",
+                "safety.min_separation_m:=5.0",
+                "-p",
+                &format!("use_intra_process_comms:={intra}"),
+            ]
+            .map(String::from),
+            &[("ROS_DOMAIN_ID", &domain.to_string())],
+        );
+        let (held, moved) = cross_fy01s_plan(domain);
+        let log = stop(&mut procs, both, STOP_GRACE);
+        let fy02: String = log
+            .lines()
+            .filter(|l| l.contains("[/fy02/trajectory_node]"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_fy02_gave_way(&held, &moved, &fy02);
+        let in_process = fy02
+            .lines()
+            .find(|l| l.contains("planned paths taken in-process"))
+            .map(|l| l.to_string());
+        if intra {
+            assert!(!fy02.contains("/fy01/planned_path="), "{fy02}");
+            // FY01 planned once: its plan, and nothing else, was taken.
+            let line = in_process.expect("the in-process line");
+            assert!(
+                line.ends_with(
+                    "peers composed in this process: 1; planned paths taken in-process: 1"
+                ),
+                "{line}"
+            );
+        } else {
+            assert!(fy02.contains("/fy01/planned_path=1"), "{fy02}");
+            assert_eq!(in_process, None, "{fy02}");
+        }
+    }
 }
 
 /// Test idea: with `px4.enabled:=true` and `pose_setpoint.enabled:=true` the

@@ -11,6 +11,11 @@
 //! `-p use_intra_process_comms:=false` leaves the trajectory node on the DDS
 //! copy alone.
 //!
+//! Composed with `uav_ids`, the trajectory nodes also read each other's
+//! planned paths (for the minimum-separation check) in the process rather
+//! than over DDS (`PlanBoard` in `src/nodes/intra.rs`), as well as publishing
+//! them; `use_intra_process_comms:=false` puts them back on DDS.
+//!
 //! Composed with `uav_ids`, the followers of one cluster pool each round once
 //! between them (`formation_keeping::cooperative::SharedRounds`): their
 //! estimators hold the same state to the bit, so one solves the round and the
@@ -53,6 +58,8 @@ struct Uav {
     taking: Option<intra::TargetReceiver>,
     /// The pooled rounds of the followers composed in the process.
     rounds: Option<SharedRounds>,
+    /// The planned paths of the trajectory nodes composed in the process.
+    plans: Option<intra::PlanBoard>,
 }
 
 fn main() -> ExitCode {
@@ -161,8 +168,12 @@ fn main() -> ExitCode {
                 uav.handing,
                 uav.rounds,
             )));
-            let trajectory =
-                trajectory_node::run_composed(uav.trajectory, stop(stop_rx.clone()), uav.taking);
+            let trajectory = trajectory_node::run_composed(
+                uav.trajectory,
+                stop(stop_rx.clone()),
+                uav.taking,
+                uav.plans,
+            );
             nodes.push(setpoints.spawn(trajectory));
         }
         // The first node that cannot start stops the process.
@@ -222,6 +233,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
                 handing,
                 taking,
                 rounds: None,
+                plans: None,
             }]);
         }
         (Some(f), Some(t)) if f == t => f,
@@ -261,6 +273,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
         }
     }
     let rounds = (share && ids.len() > 1).then(SharedRounds::default);
+    let plans = (intra_process && ids.len() > 1).then(|| intra::PlanBoard::new(ids.clone()));
     let mut uavs = Vec::with_capacity(ids.len());
     for id in ids {
         // Parsed again with the UAV's namespace as the first rule (the first
@@ -299,6 +312,7 @@ fn compose(argv: &[String]) -> Result<Vec<Uav>, String> {
             handing,
             taking,
             rounds: rounds.clone(),
+            plans: plans.clone(),
         });
     }
     Ok(uavs)

@@ -7,8 +7,17 @@
 //! tools read it); the trajectory node takes whichever copy comes first and
 //! drops the other as the same target (see [`SeenTargets`]). Like the target
 //! topic's QoS (keep last 1), only the latest target is kept.
+//!
+//! The trajectory nodes composed in one process also share their planned
+//! paths through a [`PlanBoard`], for the cluster's minimum-separation check:
+//! a node reads the paths of the peers in its process there and subscribes
+//! over DDS only to those of peers elsewhere. Each path is still published on
+//! DDS (RViz, peers in other processes).
 
-use crate::wire::EndpointTarget;
+use crate::wire::{EndpointTarget, Path};
+use crate::UavId;
+use std::collections::BTreeMap;
+use std::sync::Arc;
 use tokio::sync::watch;
 
 /// The follower's end.
@@ -91,6 +100,90 @@ impl SeenTargets {
     }
 }
 
+/// The latest planned path of each trajectory node composed in one process,
+/// as the `planned_path` topic's QoS keeps it (transient local, keep last 1):
+/// a node that starts, or looks, later gets its peers' latest at once.
+///
+/// A node in a cluster of ten reads nine peers' paths a round. Over DDS on one
+/// participant that is ninety deliveries (and their acknowledgements) in the
+/// event loop during the round's burst, which the setpoints of the process
+/// wait behind (benches/dds_notes.md, session 20).
+#[derive(Debug, Clone, Default)]
+pub struct PlanBoard {
+    plans: Arc<BTreeMap<UavId, watch::Sender<Option<Arc<Path>>>>>,
+}
+
+impl PlanBoard {
+    /// A board for the trajectory nodes of these UAVs.
+    pub fn new(uavs: impl IntoIterator<Item = UavId>) -> Self {
+        Self {
+            plans: Arc::new(
+                uavs.into_iter()
+                    .map(|uav| (uav, watch::channel(None).0))
+                    .collect(),
+            ),
+        }
+    }
+
+    /// Whether `uav`'s trajectory node runs in this process.
+    pub fn holds(&self, uav: UavId) -> bool {
+        self.plans.contains_key(&uav)
+    }
+
+    /// Posts `uav`'s new plan, replacing its last; false when `uav` is not on
+    /// the board.
+    pub fn post(&self, uav: UavId, path: &Path) -> bool {
+        match self.plans.get(&uav) {
+            Some(tx) => {
+                tx.send_replace(Some(Arc::new(path.clone())));
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// `uav`'s plans from its latest on (`None` when `uav` is not on the board).
+    pub fn watch(&self, uav: UavId) -> Option<PlanWatch> {
+        let mut rx = self.plans.get(&uav)?.subscribe();
+        // The plan posted before this node looked is its first.
+        rx.mark_changed();
+        Some(PlanWatch { uav, rx })
+    }
+}
+
+/// One peer's plans on a [`PlanBoard`].
+#[derive(Debug)]
+pub struct PlanWatch {
+    uav: UavId,
+    rx: watch::Receiver<Option<Arc<Path>>>,
+}
+
+impl PlanWatch {
+    /// The peer.
+    pub fn uav(&self) -> UavId {
+        self.uav
+    }
+
+    /// The peer's next plan (its latest, if several were posted since the
+    /// last); never `None` while the board lives.
+    pub async fn next(&mut self) -> Option<Arc<Path>> {
+        loop {
+            self.rx.changed().await.ok()?;
+            if let Some(p) = self.rx.borrow_and_update().clone() {
+                return Some(p);
+            }
+        }
+    }
+
+    /// The peer's plans as a stream of (peer, plan).
+    pub fn into_stream(self) -> impl futures::Stream<Item = (UavId, Arc<Path>)> + Send {
+        futures::stream::unfold(self, |mut w| async move {
+            let path = w.next().await?;
+            Some(((w.uav, path), w))
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,6 +206,34 @@ mod tests {
         assert_eq!(rx.next().await.map(|t| t.round), Some(3));
         drop(tx);
         assert_eq!(rx.next().await, None);
+    }
+
+    fn path(stamp_s: f64) -> Path {
+        let mut p = Path::default();
+        p.header.stamp = crate::wire::Time::from_secs_f64(stamp_s).unwrap();
+        p
+    }
+
+    #[tokio::test]
+    async fn a_peer_that_looks_late_gets_the_latest_plan_then_each_new_one() {
+        let board = PlanBoard::new([1, 2]);
+        assert!(board.holds(2) && !board.holds(3));
+        assert!(!board.post(3, &path(1.0)));
+        assert!(board.watch(3).is_none());
+        assert!(board.post(2, &path(1.0)));
+        assert!(board.post(2, &path(2.0)));
+        let mut w = board.watch(2).unwrap();
+        assert_eq!(w.uav(), 2);
+        assert_eq!(w.next().await.unwrap().header.stamp.as_secs_f64(), 2.0);
+        board.post(2, &path(3.0));
+        assert_eq!(w.next().await.unwrap().header.stamp.as_secs_f64(), 3.0);
+        // Nothing new: nothing to take.
+        let waited = tokio::time::timeout(std::time::Duration::from_millis(20), w.next()).await;
+        assert!(waited.is_err());
+        // A peer with no plan yet is waited for, not taken as empty.
+        let mut none_yet = board.watch(1).unwrap();
+        let waited = tokio::time::timeout(std::time::Duration::from_millis(20), none_yet.next());
+        assert!(waited.await.is_err());
     }
 
     #[test]

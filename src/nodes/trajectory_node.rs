@@ -19,7 +19,7 @@
 use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
 use crate::frames::{WorldFrame, FRAMES};
 use crate::nodes::counts::{shutdown_line, SampleCounts};
-use crate::nodes::intra::{SeenTargets, TargetReceiver, TargetSource};
+use crate::nodes::intra::{PlanBoard, SeenTargets, TargetReceiver, TargetSource};
 use crate::nodes::leader_node::uav_topic;
 use crate::nodes::px4::{
     is_valid_namespace, offboard_heartbeat, pose_setpoint, px4_setpoint, px4_topic, timestamp_us,
@@ -278,6 +278,40 @@ impl Outputs {
     }
 }
 
+/// What the node's loop acts on, besides its timers.
+enum Incoming {
+    /// A target, and where it came from.
+    Target(EndpointTarget, TargetSource),
+    /// A peer's new plan, over DDS or from the board of this process.
+    PeerPlan(UavId, std::sync::Arc<Path>),
+}
+
+/// Where the node's planned paths go: the `planned_path` topic, and the board
+/// of the trajectory nodes composed in this process.
+struct PathOutput {
+    publisher: crate::ros::aligned::Publisher<Path>,
+    board: Option<PlanBoard>,
+    uav_id: UavId,
+    /// The topic, as counted in the shutdown line.
+    topic: String,
+}
+
+impl PathOutput {
+    /// Posts `path` on the board and publishes it, counting it when published.
+    fn publish(
+        &self,
+        path: Path,
+        counted_out: &mut SampleCounts,
+    ) -> Result<(), crate::ros::aligned::PublishError> {
+        if let Some(board) = &self.board {
+            board.post(self.uav_id, &path);
+        }
+        self.publisher.publish(path)?;
+        counted_out.add(&self.topic);
+        Ok(())
+    }
+}
+
 /// The next target from the follower in this process; never, without a link
 /// or once the follower has stopped.
 async fn next_handed(link: &mut Option<TargetReceiver>) -> Option<EndpointTarget> {
@@ -301,16 +335,19 @@ pub async fn run_until(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<(), StartError> {
-    run_composed(setup, stop, None).await
+    run_composed(setup, stop, None, None).await
 }
 
 /// [`run_until`], also taking targets from the UAV's follower in this process
-/// through `link` (see [`crate::nodes::intra`]); a target that comes both ways
-/// is planned once.
+/// through `link` (see [`crate::nodes::intra`]; a target that comes both ways
+/// is planned once), and sharing planned paths with the trajectory nodes
+/// composed in this process through `plans`: the paths of the peers on the
+/// board are read there instead of over DDS.
 pub async fn run_composed(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
     mut link: Option<TargetReceiver>,
+    plans: Option<PlanBoard>,
 ) -> Result<(), StartError> {
     let params = TrajectoryParams::from_params(&setup.args.params)
         .map_err(|e| StartError::Config(e.to_string()))?;
@@ -318,13 +355,25 @@ pub async fn run_composed(
     let mut ros = RosNode::start(&setup, &params.declared())?;
     let targets = ros.subscribe::<EndpointTarget>("target", &qos::TARGET)?;
     let setpoints = ros.publisher::<TrajectorySetpoint>("setpoint", &qos::SETPOINT)?;
-    let paths = ros.publisher::<Path>("planned_path", &qos::PLANNED_PATH)?;
-    // The other members' plans, for the minimum-separation check.
+    let paths = PathOutput {
+        publisher: ros.publisher::<Path>("planned_path", &qos::PLANNED_PATH)?,
+        board: plans.clone(),
+        uav_id: params.uav_id,
+        topic: uav_topic(params.uav_id, "planned_path"),
+    };
+    // The other members' plans, for the minimum-separation check: from the
+    // board for those composed in this process, over DDS for the rest.
     let mut peer_subs = Vec::new();
+    let mut composed_peers = Vec::new();
     if params.separation.is_some() {
         for &uav in &peers {
-            let sub = ros.subscribe::<Path>(&uav_topic(uav, "planned_path"), &qos::PLANNED_PATH)?;
-            peer_subs.push((uav, sub));
+            match plans.as_ref().and_then(|b| b.watch(uav)) {
+                Some(w) => composed_peers.push(Box::pin(w.into_stream())),
+                None => {
+                    let topic = uav_topic(uav, "planned_path");
+                    peer_subs.push((uav, ros.subscribe::<Path>(&topic, &qos::PLANNED_PATH)?));
+                }
+            }
         }
     }
     let mut peer_streams = futures::stream::select_all(
@@ -332,6 +381,8 @@ pub async fn run_composed(
             .iter()
             .map(|(uav, sub)| Box::pin(sub.async_stream().map(move |m| (*uav, m)))),
     );
+    let mut composed_streams = futures::stream::select_all(composed_peers);
+    let composed_peer_count = composed_streams.len();
     let px4 = match &params.px4_namespace {
         Some(ns) => Some((
             ros.publisher::<Px4Setpoint>(
@@ -398,6 +449,8 @@ pub async fn run_composed(
     let mut seen = SeenTargets::default();
     // Targets planned, by where they came from, and second copies dropped.
     let (mut taken_intra, mut taken_dds, mut copies) = (0u64, 0u64, 0u64);
+    // Peers' plans taken from the board of this process.
+    let mut composed_plans = 0u64;
     loop {
         // In this order: the stream's ticks (rarely ready, and never starved
         // by a flood of messages), then a target handed over in the process
@@ -421,11 +474,11 @@ pub async fn run_composed(
                 outputs.heartbeat(now_s());
                 None
             }
-            handed = next_handed(&mut link) => handed.map(|t| (t, TargetSource::IntraProcess)),
+            handed = next_handed(&mut link) => handed.map(|t| Incoming::Target(t, TargetSource::IntraProcess)),
             received = target_stream.next() => match received {
                 Some(Ok((target, _info))) => {
                     counted_in.add(&target_topic);
-                    Some((target, TargetSource::Dds))
+                    Some(Incoming::Target(target, TargetSource::Dds))
                 }
                 Some(Err(e)) => {
                     refused += 1;
@@ -434,8 +487,25 @@ pub async fn run_composed(
                 }
                 None => break,
             },
-            Some((uav, received)) = peer_streams.next(), if !peer_streams.is_empty() => { if received.is_ok() { counted_in.add(&uav_topic(uav, "planned_path")); } match received {
-                Ok((path, _info)) => match tracker.on_peer_path(uav, &path, now_s()) {
+            Some((uav, received)) = peer_streams.next(), if !peer_streams.is_empty() => match received {
+                Ok((path, _info)) => {
+                    counted_in.add(&uav_topic(uav, "planned_path"));
+                    Some(Incoming::PeerPlan(uav, std::sync::Arc::new(path)))
+                }
+                Err(e) => {
+                    ros.log(LogLevel::Warn, &format!("undecodable planned_path of FY{uav:02}: {e:?}"));
+                    None
+                }
+            },
+            Some((uav, path)) = composed_streams.next(), if !composed_streams.is_empty() => {
+                composed_plans += 1;
+                Some(Incoming::PeerPlan(uav, path))
+            }
+        };
+        let (target, source) = match incoming {
+            None => continue,
+            Some(Incoming::PeerPlan(uav, path)) => {
+                match tracker.on_peer_path(uav, &path, now_s()) {
                     Ok(PeerOutcome::Clear) => {}
                     Ok(PeerOutcome::Stopping(a)) => {
                         ros.log(LogLevel::Warn, &format!(
@@ -449,9 +519,7 @@ pub async fn run_composed(
                             }
                         }
                         if let Some(path) = tracker.path(10.0, stamp(now)) {
-                            if paths.publish(path).is_ok() {
-                                counted_out.add(&uav_topic(params.uav_id, "planned_path"));
-                            }
+                            let _ = paths.publish(path, &mut counted_out);
                         }
                     }
                     Ok(PeerOutcome::Conflict(a)) => ros.log(LogLevel::Warn, &format!(
@@ -459,15 +527,13 @@ pub async fn run_composed(
                         a.peer, a.distance_m, a.time_s
                     )),
                     Err(e) => ros.log(LogLevel::Warn, &format!("peer path ignored: {e}")),
-                },
-                Err(e) => ros.log(LogLevel::Warn, &format!("undecodable planned_path of FY{uav:02}: {e:?}")),
-            }; None },
+                }
+                continue;
+            }
+            Some(Incoming::Target(target, source)) => (target, source),
         };
         // The same target twice (both ways when composed, or delivered again)
         // is planned once.
-        let Some((target, source)) = incoming else {
-            continue;
-        };
         if !seen.is_new(&target) {
             copies += 1;
             continue;
@@ -514,12 +580,11 @@ pub async fn run_composed(
                     }
                 }
                 if let Some(path) = tracker.path(10.0, stamp(now)) {
-                    match paths.publish(path) {
-                        Ok(()) => counted_out.add(&uav_topic(params.uav_id, "planned_path")),
-                        Err(e) => ros.log(
+                    if let Err(e) = paths.publish(path, &mut counted_out) {
+                        ros.log(
                             LogLevel::Warn,
                             &format!("planned_path not published: {e:?}"),
-                        ),
+                        );
                     }
                 }
             }
@@ -539,6 +604,14 @@ pub async fn run_composed(
             "targets taken: {taken_intra} intra-process, {taken_dds} over DDS; {copies} copies of a target already taken dropped"
         ),
     );
+    if composed_peer_count > 0 {
+        ros.log(
+            LogLevel::Info,
+            &format!(
+                "peers composed in this process: {composed_peer_count}; planned paths taken in-process: {composed_plans}"
+            ),
+        );
+    }
     ros.log(LogLevel::Info, "shutting down");
     Ok(())
 }
