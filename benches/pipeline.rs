@@ -291,7 +291,8 @@ fn list(name: &str, default: &[usize]) -> Vec<usize> {
 }
 
 /// `intra_process` applies to composed runs: the follower hands its target to
-/// the trajectory node in the process, as well as over DDS.
+/// the trajectory node in the process, as well as over DDS, and (one process
+/// per cluster) the trajectory nodes read each other's plans in the process.
 fn run(
     clusters: usize,
     rounds: u32,

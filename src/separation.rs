@@ -189,7 +189,7 @@ pub struct Approach {
 
 /// The closest approach between the own plan `own` (time -> formation position)
 /// and `peer` from `from_s` on, until both have ended (`own_end_s` and the
-/// peer's last pose). `own` is called at increasing times, once each.
+/// peer's last pose). `own` is called at non-decreasing times.
 pub fn closest_approach(
     mut own: impl FnMut(f64) -> [f64; 2],
     from_s: f64,

@@ -104,10 +104,10 @@ impl SeenTargets {
 /// as the `planned_path` topic's QoS keeps it (transient local, keep last 1):
 /// a node that starts, or looks, later gets its peers' latest at once.
 ///
-/// A node in a cluster of ten reads nine peers' paths a round. Over DDS on one
-/// participant that is ninety deliveries (and their acknowledgements) in the
-/// event loop during the round's burst, which the setpoints of the process
-/// wait behind (benches/dds_notes.md, session 20).
+/// Each of a Table A1 cluster's 8 flying UAVs reads up to 7 peers' paths a
+/// round. Over DDS on one participant that is up to 56 deliveries (and their
+/// acknowledgements) in the event loop during the round's burst, which the
+/// setpoints of the process wait behind (benches/dds_notes.md, session 20).
 #[derive(Debug, Clone, Default)]
 pub struct PlanBoard {
     plans: Arc<BTreeMap<UavId, watch::Sender<Option<Arc<Path>>>>>,
@@ -222,11 +222,19 @@ mod tests {
         assert!(board.watch(3).is_none());
         assert!(board.post(2, &path(1.0)));
         assert!(board.post(2, &path(2.0)));
+        // What must come comes at once: a lost plan fails here, not hangs.
+        async fn next_stamp(w: &mut PlanWatch) -> Option<f64> {
+            let next = tokio::time::timeout(std::time::Duration::from_secs(5), w.next());
+            next.await
+                .ok()
+                .flatten()
+                .map(|p| p.header.stamp.as_secs_f64())
+        }
         let mut w = board.watch(2).unwrap();
         assert_eq!(w.uav(), 2);
-        assert_eq!(w.next().await.unwrap().header.stamp.as_secs_f64(), 2.0);
+        assert_eq!(next_stamp(&mut w).await, Some(2.0));
         board.post(2, &path(3.0));
-        assert_eq!(w.next().await.unwrap().header.stamp.as_secs_f64(), 3.0);
+        assert_eq!(next_stamp(&mut w).await, Some(3.0));
         // Nothing new: nothing to take.
         let waited = tokio::time::timeout(std::time::Duration::from_millis(20), w.next()).await;
         assert!(waited.is_err());
@@ -234,6 +242,8 @@ mod tests {
         let mut none_yet = board.watch(1).unwrap();
         let waited = tokio::time::timeout(std::time::Duration::from_millis(20), none_yet.next());
         assert!(waited.await.is_err());
+        board.post(1, &path(4.0));
+        assert_eq!(next_stamp(&mut none_yet).await, Some(4.0));
     }
 
     #[test]

@@ -216,6 +216,9 @@ impl Tracker {
 
     /// The closest approach of `trajectory` to any peer's path from `from_s` on.
     fn closest(&self, trajectory: &Trajectory, from_s: f64) -> Option<Approach> {
+        if self.peers.is_empty() {
+            return None;
+        }
         // One state for every evaluation: `state_at` would allocate four
         // vectors for each of the check's 40 steps per peer.
         let mut state = State::zeros(trajectory.dimension());

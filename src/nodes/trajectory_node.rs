@@ -454,7 +454,8 @@ pub async fn run_composed(
     loop {
         // In this order: the stream's ticks (rarely ready, and never starved
         // by a flood of messages), then a target handed over in the process
-        // before its DDS copy, which is then dropped.
+        // before its DDS copy, which is then dropped, and last the peers'
+        // plans (over DDS, then from the board of this process).
         let incoming = tokio::select! {
             biased;
             _ = &mut stop => break,
