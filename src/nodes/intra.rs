@@ -45,11 +45,17 @@ impl TargetSender {
 impl TargetReceiver {
     /// The next target handed over; `None` once the follower has stopped.
     pub async fn next(&mut self) -> Option<EndpointTarget> {
-        loop {
-            self.0.changed().await.ok()?;
-            if let Some(t) = self.0.borrow_and_update().clone() {
-                return Some(t);
-            }
+        next_value(&mut self.0).await
+    }
+}
+
+/// The next value sent on a watch that starts empty; `None` once its sender
+/// is gone.
+async fn next_value<T: Clone>(rx: &mut watch::Receiver<Option<T>>) -> Option<T> {
+    loop {
+        rx.changed().await.ok()?;
+        if let Some(v) = rx.borrow_and_update().clone() {
+            return Some(v);
         }
     }
 }
@@ -167,12 +173,7 @@ impl PlanWatch {
     /// The peer's next plan (its latest, if several were posted since the
     /// last); never `None` while the board lives.
     pub async fn next(&mut self) -> Option<Arc<Path>> {
-        loop {
-            self.rx.changed().await.ok()?;
-            if let Some(p) = self.rx.borrow_and_update().clone() {
-                return Some(p);
-            }
-        }
+        next_value(&mut self.rx).await
     }
 
     /// The peer's plans as a stream of (peer, plan).
