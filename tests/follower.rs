@@ -301,6 +301,12 @@ fn bearings_of(receiver: u16, round: u32) -> BearingMeasurement {
     m
 }
 
+/// `out` pooled the bearings of `receivers` receivers.
+fn assert_pooled(out: &formation_keeping::nodes::follower::FollowerOutput, receivers: usize) {
+    let wanted = format!("pooled {receivers} receivers");
+    assert!(out.fix.message.contains(&wanted), "{}", out.fix.message);
+}
+
 fn pooled(timeout_s: f64) -> Follower {
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
     let settings = FollowerSettings {
@@ -333,11 +339,7 @@ fn pooled_followers_wait_for_every_receiver_of_the_round() {
         "{}",
         out.fix.message
     );
-    assert!(
-        out.fix.message.contains("pooled 2 receivers"),
-        "{}",
-        out.fix.message
-    );
+    assert_pooled(&out, 2);
     assert!(out.target.is_some());
     // The round is answered once; its bearings again are stale.
     assert!(matches!(
@@ -354,11 +356,105 @@ fn pooled_followers_answer_with_what_arrived_after_the_timeout() {
     assert_eq!(f.on_tick(10.2), Ok(None));
     let out = f.on_tick(10.3).unwrap().expect("answered after 0.25 s");
     assert_eq!(out.fix.round, 1);
-    assert!(
-        out.fix.message.contains("pooled 1 receivers"),
+    assert_pooled(&out, 1);
+}
+
+/// Test idea: a cluster held back while its members fly (flights longer than
+/// several round periods) is next sent a round whose number skipped the
+/// held ones, and the fake formation's or the UAVs' bearings of that round
+/// can reach a follower before its assignment does. They wait for it and the
+/// round is answered; before, a round more than 4 ahead was refused as too far
+/// ahead and the cluster lost it.
+#[test]
+fn bearings_of_the_round_after_a_long_hold_wait_for_its_assignment() {
+    let mut f = pooled(10.0);
+    // Round 1 is assigned (its bearings lost on the way); rounds 2 to 8 were
+    // held: round 9's bearings come before its assignment.
+    f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+    assert_eq!(f.on_bearings(bearings_of(4, 9), 8.0), Ok(None));
+    assert_eq!(
+        f.on_bearings(bearings_of(3, 9), 8.0),
+        Err(FollowerError::NoAssignment(9))
+    );
+    let out = f
+        .on_assignment(pooled_assignment(9), 8.001)
+        .unwrap()
+        .expect("round 9 answered");
+    assert_eq!(out.fix.round, 9);
+    assert_eq!(
+        out.fix.status,
+        PositionFix::STATUS_OK,
         "{}",
         out.fix.message
     );
+    assert_pooled(&out, 2);
+}
+
+/// Test idea: memory stays bounded whatever rounds a peer sends: of the rounds
+/// ahead believed (what one held flight can skip), only the nearest 5 are
+/// kept. A round further than all of them is refused while they are there, a
+/// nearer one takes the farthest's place, and a round beyond what a hold can
+/// skip is refused as too far ahead.
+#[test]
+fn of_the_rounds_ahead_only_the_nearest_are_kept() {
+    use formation_keeping::nodes::follower::MAX_TRAJECTORY_DURATION_S;
+    use formation_keeping::nodes::follower::{ROUNDS_AHEAD_BELIEVED, ROUNDS_AHEAD_KEPT};
+    use formation_keeping::nodes::leader_node::MIN_ROUND_PERIOD_S;
+    assert!(
+        f64::from(ROUNDS_AHEAD_BELIEVED) >= MAX_TRAJECTORY_DURATION_S / MIN_ROUND_PERIOD_S + 1.0
+    );
+    assert_eq!(ROUNDS_AHEAD_KEPT, 4);
+    let mut f = pooled(10.0);
+    f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+    for round in [10, 20, 30, 40, 50] {
+        assert_eq!(f.on_bearings(bearings_of(4, round), 0.0), Ok(None));
+    }
+    let refused = f.on_bearings(bearings_of(4, 60), 0.0);
+    assert_eq!(
+        refused,
+        Err(FollowerError::NoRoom {
+            current: 1,
+            got: 60,
+            nearest: 10,
+            farthest: 50
+        })
+    );
+    println!("{}", refused.unwrap_err());
+    // Round 5 is nearer: round 50 goes.
+    assert_eq!(f.on_bearings(bearings_of(4, 5), 0.0), Ok(None));
+    assert!(matches!(
+        f.on_bearings(bearings_of(4, 50), 0.0),
+        Err(FollowerError::NoRoom {
+            nearest: 5,
+            farthest: 40,
+            ..
+        })
+    ));
+    // Round 40 is still there: its second copy is one.
+    assert!(matches!(
+        f.on_bearings(bearings_of(4, 40), 0.0),
+        Err(FollowerError::Duplicate { uav: 4, round: 40 })
+    ));
+    let far = 1 + ROUNDS_AHEAD_BELIEVED;
+    assert!(matches!(
+        f.on_bearings(bearings_of(4, far), 0.0),
+        Err(FollowerError::NoRoom { .. })
+    ));
+    assert_eq!(
+        f.on_bearings(bearings_of(4, far + 1), 0.0),
+        Err(FollowerError::FarFuture {
+            current: 1,
+            got: far + 1,
+            limit: ROUNDS_AHEAD_BELIEVED
+        })
+    );
+    // The kept round 5 is answered when it is assigned.
+    assert_eq!(f.on_assignment(pooled_assignment(5), 1.0), Ok(None));
+    let out = f
+        .on_bearings(bearings_of(3, 5), 1.0)
+        .unwrap()
+        .expect("round 5");
+    assert_pooled(&out, 2);
 }
 
 #[test]

@@ -37,12 +37,22 @@ use nalgebra::{Matrix2, Vector2};
 use std::collections::BTreeMap;
 use thiserror::Error;
 
-/// Rounds ahead of the current assignment whose bearings or targets are kept;
-/// anything further ahead is refused (memory stays bounded).
+/// Rounds ahead of the current assignment whose targets are taken, and of
+/// rounds beyond the current one whose bearings are kept: at most this many
+/// plus one rounds of bearings are held (memory stays bounded).
 pub const ROUNDS_AHEAD_KEPT: u32 = 4;
 
 /// The longest flight a follower plans (`trajectory_duration_s`'s upper bound), s.
 pub const MAX_TRAJECTORY_DURATION_S: f64 = 600.0;
+
+/// How far ahead of the current assignment a round's bearings are believed.
+/// The leader numbers the formation's rounds, one every `round_period_s` (at
+/// least [`crate::nodes::leader_node::MIN_ROUND_PERIOD_S`]), and holds a
+/// cluster's assignment back while its members fly (at most
+/// [`MAX_TRAJECTORY_DURATION_S`]): the next round a cluster is sent can skip
+/// up to 12,000 numbers, and its bearings can arrive before its assignment.
+/// Of the rounds believed, the [`ROUNDS_AHEAD_KEPT`] + 1 nearest are kept.
+pub const ROUNDS_AHEAD_BELIEVED: u32 = 12_001;
 
 /// Combines two independent Gaussian estimates of one position by their
 /// information; falls back to the second when either covariance is singular.
@@ -87,12 +97,31 @@ pub enum FollowerError {
         got: u32,
     },
     /// A round too far ahead of the current one to be believed.
-    #[error("round {got} is too far ahead of round {current} (at most {ROUNDS_AHEAD_KEPT} kept)")]
+    #[error("round {got} is too far ahead of round {current} (at most {limit} ahead)")]
     FarFuture {
         /// Current round.
         current: u32,
         /// The message's.
         got: u32,
+        /// The rounds ahead believed.
+        limit: u32,
+    },
+    /// Bearings of a round further ahead than every round kept, with no
+    /// room left for more.
+    #[error(
+        "round {got}'s bearings are not kept: the {} rounds after round {current} kept are \
+         rounds {nearest} to {farthest}, nearer",
+        ROUNDS_AHEAD_KEPT + 1
+    )]
+    NoRoom {
+        /// Current round.
+        current: u32,
+        /// The message's.
+        got: u32,
+        /// The nearest round kept.
+        nearest: u32,
+        /// The farthest round kept.
+        farthest: u32,
     },
     /// The same receiver's bearings twice in one round.
     #[error("FY{uav:02} already sent bearings for round {round}")]
@@ -470,23 +499,45 @@ impl Follower {
                 got: m.round,
             });
         }
-        if self.assignment.is_some() && m.round > current.saturating_add(ROUNDS_AHEAD_KEPT) {
+        if self.assignment.is_some() && m.round > current.saturating_add(ROUNDS_AHEAD_BELIEVED) {
             return Err(FollowerError::FarFuture {
                 current,
                 got: m.round,
+                limit: ROUNDS_AHEAD_BELIEVED,
             });
         }
         let round = m.round;
         let receiver = m.receiver_id;
-        let slot = self.inbox.entry(round).or_default();
-        if slot.contains_key(&receiver) {
+        if self
+            .inbox
+            .get(&round)
+            .is_some_and(|slot| slot.contains_key(&receiver))
+        {
             return Err(FollowerError::Duplicate {
                 uav: receiver,
                 round,
             });
         }
-        slot.insert(receiver, m);
-        // Before any assignment, keep only the newest few rounds.
+        // At most ROUNDS_AHEAD_KEPT + 1 rounds: after an assignment the
+        // nearest (the next to be assigned), before any the newest (the
+        // assignment to come is the latest).
+        let full = self.inbox.len() > ROUNDS_AHEAD_KEPT as usize;
+        if full && !self.inbox.contains_key(&round) && self.assignment.is_some() {
+            if let (Some((&nearest, _)), Some((&farthest, _))) =
+                (self.inbox.first_key_value(), self.inbox.last_key_value())
+            {
+                if round > farthest {
+                    return Err(FollowerError::NoRoom {
+                        current,
+                        got: round,
+                        nearest,
+                        farthest,
+                    });
+                }
+                self.inbox.pop_last();
+            }
+        }
+        self.inbox.entry(round).or_default().insert(receiver, m);
         while self.inbox.len() > (ROUNDS_AHEAD_KEPT + 1) as usize {
             self.inbox.pop_first();
         }
@@ -521,10 +572,12 @@ impl Follower {
             return Ok(());
         }
         let current = self.current_round();
+        // The moves an assignment relays are of its round or before.
         if t.round > current.saturating_add(ROUNDS_AHEAD_KEPT) {
             return Err(FollowerError::FarFuture {
                 current,
                 got: t.round,
+                limit: ROUNDS_AHEAD_KEPT,
             });
         }
         let delta = Vector2::new(t.target.x - t.start.x, t.target.y - t.start.y);

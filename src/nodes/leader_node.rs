@@ -52,11 +52,14 @@ pub struct LeaderParams {
     pub viz: Option<VizConfig>,
 }
 
+/// The shortest `round_period_s` a leader takes, s.
+pub const MIN_ROUND_PERIOD_S: f64 = 0.05;
+
 impl LeaderParams {
     /// Reads and validates the parameters.
     pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
         let mut r = ParamReader::new(map);
-        let round_period_s = r.double("round_period_s", 2.0, 0.05, 3600.0)?;
+        let round_period_s = r.double("round_period_s", 2.0, MIN_ROUND_PERIOD_S, 3600.0)?;
         let cluster_stagger_fraction = r.double("cluster_stagger_fraction", 0.5, 0.0, 0.9)?;
         let bearing_noise_deg = r.double("bearing_noise_deg", 0.0, 0.0, 10.0)?;
         let viz_enabled = r.boolean("viz.enabled", true)?;
