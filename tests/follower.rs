@@ -390,6 +390,28 @@ fn bearings_of_the_round_after_a_long_hold_wait_for_its_assignment() {
     assert_pooled(&out, 2);
 }
 
+/// Test idea: bearings of a round far ahead (kept, as those of the round
+/// after a long hold are) do not hold back the pool timeout of the round
+/// assigned and waiting for a lost receiver: each round's timeout runs from
+/// its own first bearings.
+#[test]
+fn a_round_ahead_does_not_hold_back_the_assigned_rounds_timeout() {
+    let mut f = pooled(0.25);
+    f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+    assert!(matches!(
+        f.on_bearings(bearings_of(3, 1), 10.0),
+        Err(FollowerError::Waiting { round: 1, .. })
+    ));
+    assert_eq!(f.on_bearings(bearings_of(4, 100), 10.1), Ok(None));
+    assert_eq!(f.on_tick(10.2), Ok(None));
+    let out = f
+        .on_tick(10.3)
+        .unwrap()
+        .expect("answered 0.25 s after its bearings");
+    assert_eq!(out.fix.round, 1);
+    assert_pooled(&out, 1);
+}
+
 /// Test idea: memory stays bounded whatever rounds a peer sends: of the rounds
 /// ahead believed (what one held flight can skip), only the nearest 5 are
 /// kept. A round further than all of them is refused while they are there, a
@@ -397,12 +419,15 @@ fn bearings_of_the_round_after_a_long_hold_wait_for_its_assignment() {
 /// skip is refused as too far ahead.
 #[test]
 fn of_the_rounds_ahead_only_the_nearest_are_kept() {
-    use formation_keeping::nodes::follower::MAX_TRAJECTORY_DURATION_S;
-    use formation_keeping::nodes::follower::{ROUNDS_AHEAD_BELIEVED, ROUNDS_AHEAD_KEPT};
+    use formation_keeping::nodes::follower::{
+        MAX_ANSWER_DELAY_S, MAX_POOL_TIMEOUT_S, MAX_TRAJECTORY_DURATION_S, ROUNDS_AHEAD_BELIEVED,
+        ROUNDS_AHEAD_KEPT,
+    };
     use formation_keeping::nodes::leader_node::MIN_ROUND_PERIOD_S;
-    assert!(
-        f64::from(ROUNDS_AHEAD_BELIEVED) >= MAX_TRAJECTORY_DURATION_S / MIN_ROUND_PERIOD_S + 1.0
-    );
+    // What one held flight can skip, from the round's bearings to the last
+    // target the leader takes.
+    let held_s = MAX_TRAJECTORY_DURATION_S + MAX_POOL_TIMEOUT_S + MAX_ANSWER_DELAY_S;
+    assert!(f64::from(ROUNDS_AHEAD_BELIEVED) >= held_s / MIN_ROUND_PERIOD_S + 1.0);
     assert_eq!(ROUNDS_AHEAD_KEPT, 4);
     let mut f = pooled(10.0);
     f.on_assignment(pooled_assignment(1), 0.0).unwrap();

@@ -45,14 +45,24 @@ pub const ROUNDS_AHEAD_KEPT: u32 = 4;
 /// The longest flight a follower plans (`trajectory_duration_s`'s upper bound), s.
 pub const MAX_TRAJECTORY_DURATION_S: f64 = 600.0;
 
+/// The longest `pool_timeout_s` a follower takes, s.
+pub const MAX_POOL_TIMEOUT_S: f64 = 60.0;
+
+/// The longest `max_answer_delay_s` a follower takes, s.
+pub const MAX_ANSWER_DELAY_S: f64 = 3600.0;
+
 /// How far ahead of the current assignment a round's bearings are believed.
 /// The leader numbers the formation's rounds, one every `round_period_s` (at
 /// least [`crate::nodes::leader_node::MIN_ROUND_PERIOD_S`]), and holds a
-/// cluster's assignment back while its members fly (at most
-/// [`MAX_TRAJECTORY_DURATION_S`]): the next round a cluster is sent can skip
-/// up to 12,000 numbers, and its bearings can arrive before its assignment.
-/// Of the rounds believed, the [`ROUNDS_AHEAD_KEPT`] + 1 nearest are kept.
-pub const ROUNDS_AHEAD_BELIEVED: u32 = 12_001;
+/// cluster's next assignment back until its members' planned arrival: at
+/// most one flight ([`MAX_TRAJECTORY_DURATION_S`]) after it took their
+/// targets, which come at most [`MAX_POOL_TIMEOUT_S`] +
+/// [`MAX_ANSWER_DELAY_S`] after the round's bearings. So the round a cluster
+/// is sent next skips fewer than (600 + 60 + 3600) s / 0.05 s = 85,200
+/// numbers (100,000 leaves room for the targets' way to the leader), and its
+/// bearings can arrive before its assignment. Of the rounds believed, the
+/// [`ROUNDS_AHEAD_KEPT`] + 1 nearest are kept.
+pub const ROUNDS_AHEAD_BELIEVED: u32 = 100_000;
 
 /// Combines two independent Gaussian estimates of one position by their
 /// information; falls back to the second when either covariance is singular.
@@ -109,8 +119,8 @@ pub enum FollowerError {
     /// Bearings of a round further ahead than every round kept, with no
     /// room left for more.
     #[error(
-        "round {got}'s bearings are not kept: the {} rounds after round {current} kept are \
-         rounds {nearest} to {farthest}, nearer",
+        "round {got}'s bearings are not kept: {} rounds are, {nearest} to {farthest}, all nearer \
+         to round {current}",
         ROUNDS_AHEAD_KEPT + 1
     )]
     NoRoom {
@@ -269,10 +279,8 @@ pub struct Follower {
     /// exact, so flying keeps it).
     believed_cov_m2: Option<Matrix2<f64>>,
     assignment: Option<LeaderAssignment>,
-    /// Bearings of rounds not answered yet, per round and receiver.
-    inbox: BTreeMap<u32, BTreeMap<UavId, BearingMeasurement>>,
-    /// When the first bearings of a waiting round arrived.
-    first_arrived_s: Option<(u32, f64)>,
+    /// Bearings of rounds not answered yet, per round.
+    inbox: BTreeMap<u32, RoundInbox>,
     last_answered: Option<u32>,
     pool: Option<PooledCluster>,
     /// The round of the first assignment taken.
@@ -294,6 +302,16 @@ pub struct Follower {
     shared_rounds: Option<SharedRounds>,
     /// Rounds taken from `shared_rounds` by estimators since dropped (restarts).
     rounds_shared_before: u32,
+}
+
+/// One round's bearings, as they came in.
+#[derive(Debug, Clone, Default)]
+struct RoundInbox {
+    /// When the round's first bearings arrived: its pool timeout runs from
+    /// then, s.
+    first_arrived_s: f64,
+    /// Per receiver.
+    heard: BTreeMap<UavId, BearingMeasurement>,
 }
 
 /// Rounds kept in `Follower::rounds_heard` (memory stays bounded).
@@ -337,7 +355,6 @@ impl Follower {
             believed_cov_m2: None,
             assignment: None,
             inbox: BTreeMap::new(),
-            first_arrived_s: None,
             last_answered: None,
             pool: None,
             first_round: None,
@@ -511,7 +528,7 @@ impl Follower {
         if self
             .inbox
             .get(&round)
-            .is_some_and(|slot| slot.contains_key(&receiver))
+            .is_some_and(|r| r.heard.contains_key(&receiver))
         {
             return Err(FollowerError::Duplicate {
                 uav: receiver,
@@ -537,12 +554,16 @@ impl Follower {
                 self.inbox.pop_last();
             }
         }
-        self.inbox.entry(round).or_default().insert(receiver, m);
+        self.inbox
+            .entry(round)
+            .or_insert_with(|| RoundInbox {
+                first_arrived_s: now_s,
+                heard: BTreeMap::new(),
+            })
+            .heard
+            .insert(receiver, m);
         while self.inbox.len() > (ROUNDS_AHEAD_KEPT + 1) as usize {
             self.inbox.pop_first();
-        }
-        if self.first_arrived_s.is_none_or(|(r, _)| r != round) {
-            self.first_arrived_s = Some((round, now_s));
         }
         match &self.assignment {
             Some(a) if a.round == round => self.try_answer(now_s, false),
@@ -599,16 +620,15 @@ impl Follower {
         Ok(())
     }
 
-    /// Answers a waiting round once `pool_timeout_s` has passed since its first
-    /// bearings arrived, with the receivers heard so far.
+    /// Answers the assigned round once `pool_timeout_s` has passed since its
+    /// first bearings arrived, with the receivers heard so far.
     pub fn on_tick(&mut self, now_s: f64) -> Result<Option<FollowerOutput>, FollowerError> {
-        match self.first_arrived_s {
-            Some((round, at)) if now_s - at >= self.settings.pool_timeout_s => {
-                if self.assignment.as_ref().is_some_and(|a| a.round == round) {
-                    self.try_answer(now_s, true)
-                } else {
-                    Ok(None)
-                }
+        let Some(round) = self.assignment.as_ref().map(|a| a.round) else {
+            return Ok(None);
+        };
+        match self.inbox.get(&round) {
+            Some(r) if now_s - r.first_arrived_s >= self.settings.pool_timeout_s => {
+                self.try_answer(now_s, true)
             }
             _ => Ok(None),
         }
@@ -654,7 +674,7 @@ impl Follower {
             self.inbox.pop_first();
         }
         let me = self.settings.uav_id;
-        let Some(heard) = self.inbox.get(&round) else {
+        let Some(heard) = self.inbox.get(&round).map(|r| &r.heard) else {
             return Ok(None);
         };
         let receives = a.plans.iter().any(|p| p.receiver_id == me);
@@ -675,9 +695,12 @@ impl Follower {
             }
         }
         // The round is taken now, answered or dropped below.
-        let heard = self.inbox.remove(&round).unwrap_or_default();
+        let heard = self
+            .inbox
+            .remove(&round)
+            .map(|r| r.heard)
+            .unwrap_or_default();
         self.last_answered = Some(round);
-        self.first_arrived_s = None;
         // Bearings too old to fly on, or measured before the move this UAV is
         // flying, belong to a round it missed (a stamp of 0 is unset: no
         // check); see `FollowerError::TooLate` and `FollowerError::Superseded`.

@@ -15,7 +15,8 @@ use crate::config::{ConfigError, ParamReader, PlanConfig, PACKAGE_PARAMETERS};
 use crate::cooperative::SharedRounds;
 use crate::nodes::counts::{shutdown_line, SampleCounts};
 use crate::nodes::follower::{
-    Follower, FollowerError, FollowerSettings, MAX_TRAJECTORY_DURATION_S,
+    Follower, FollowerError, FollowerSettings, MAX_ANSWER_DELAY_S, MAX_POOL_TIMEOUT_S,
+    MAX_TRAJECTORY_DURATION_S,
 };
 use crate::nodes::intra::TargetSender;
 use crate::nodes::leader_node::{cluster_leaders_topic, uav_inputs, uav_topic, UavInput};
@@ -65,8 +66,8 @@ impl FollowerParams {
         )? as u64;
         let frame_id = r.choice("frame_id", "formation", &["formation"])?;
         let pooled = r.boolean("pooled", true)?;
-        let pool_timeout_s = r.double("pool_timeout_s", 0.25, 0.0, 60.0)?;
-        let max_answer_delay_s = r.double("max_answer_delay_s", 1.0, 0.0, 3600.0)?;
+        let pool_timeout_s = r.double("pool_timeout_s", 0.25, 0.0, MAX_POOL_TIMEOUT_S)?;
+        let max_answer_delay_s = r.double("max_answer_delay_s", 1.0, 0.0, MAX_ANSWER_DELAY_S)?;
         r.finish_sharing(PACKAGE_PARAMETERS)?;
         Ok(Self {
             uav_id,
