@@ -121,6 +121,24 @@ pub fn publish_offsets_s(clusters: usize, period_s: f64, fraction: f64) -> Vec<f
     (0..clusters).map(|k| k as f64 * spacing_s).collect()
 }
 
+/// The assignments of a round that the markers show: those that will go
+/// out. A cluster still flying at its assignment's publication (`offsets_s`
+/// after `now_s`, as [`publish_offsets_s`] spreads them) is held back then
+/// ([`Leader::release`]), and shows no round.
+pub fn shown_in_markers(
+    leader: &Leader,
+    assignments: &[LeaderAssignment],
+    offsets_s: &[f64],
+    now_s: f64,
+) -> Vec<LeaderAssignment> {
+    assignments
+        .iter()
+        .zip(offsets_s)
+        .filter(|(a, offset_s)| leader.flying_at(a.cluster_id, now_s + **offset_s).is_none())
+        .map(|(a, _)| a.clone())
+        .collect()
+}
+
 /// An assignment published after it was planned (in its cluster's slot):
 /// stamped when it goes out, with the targets heard since it was planned.
 fn going_out_late(leader: &mut Leader, mut a: LeaderAssignment) -> LeaderAssignment {
@@ -382,7 +400,8 @@ pub async fn run_until(
                     send(&mut leader, a, &mut counted_out, &mut held_back);
                 }
                 let started = tokio::time::Instant::now();
-                let planned = leader.next_round(now_s());
+                let planned_s = now_s();
+                let planned = leader.next_round(planned_s);
                 for refusal in leader.take_refusals() {
                     ros.log(LogLevel::Warn, &refusal);
                 }
@@ -393,16 +412,20 @@ pub async fn run_until(
                             params.round_period_s,
                             params.cluster_stagger_fraction,
                         );
-                        for (a, offset_s) in assignments.iter().zip(offsets_s) {
+                        // What the markers show: the rounds the sends below release.
+                        let shown = viz
+                            .is_some()
+                            .then(|| shown_in_markers(&leader, &assignments, &offsets_s, planned_s));
+                        for (a, &offset_s) in assignments.iter().zip(&offsets_s) {
                             if offset_s > 0.0 {
                                 waiting.push_back((started + Duration::from_secs_f64(offset_s), a.clone()));
                             } else {
                                 send(&mut leader, a.clone(), &mut counted_out, &mut held_back);
                             }
                         }
-                        if let Some((config, markers, poses, _)) = &viz {
+                        if let (Some((config, markers, poses, _)), Some(shown)) = (&viz, &shown) {
                             let stamp = assignments.first().map(|a| a.header.stamp).unwrap_or_default();
-                            let snapshot = board.snapshot(&leader, &assignments, "formation", stamp);
+                            let snapshot = board.snapshot(&leader, shown, "formation", stamp);
                             let out = build_markers(&snapshot, config);
                             for reason in &out.skipped {
                                 ros.log(LogLevel::Debug, &format!("marker: {reason}"));
