@@ -866,7 +866,7 @@ fn median(values: &mut [f64]) -> f64 {
 /// Options of `formation demo`.
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
-    /// Rounds at most.
+    /// Rounds each cluster flies at most (held rounds not counted).
     pub rounds: u32,
     /// Seconds between rounds.
     pub round_period_s: f64,
@@ -1082,6 +1082,10 @@ pub fn run_demo(
         let wait = std::time::Duration::from_secs_f64(o.round_period_s * 4.0 + 5.0);
         let first_wait = wait + crate::ros::node::start_timeout();
         let mut reported = false;
+        // Rounds each cluster flew: a round held back while a cluster still
+        // flies takes a round number but is no round of that cluster's.
+        let mut flown: BTreeMap<u16, u32> =
+            formation.clusters.iter().map(|c| (c.cluster_id, 0)).collect();
         while let Ok(Some(r)) = tokio::time::timeout(
             if reported { wait } else { first_wait },
             report_rx.recv(),
@@ -1113,7 +1117,10 @@ pub fn run_demo(
                 converged = true;
                 break;
             }
-            if r.round >= o.rounds {
+            if let Some(n) = flown.get_mut(&r.cluster_id) {
+                *n += 1;
+            }
+            if flown.values().all(|&n| n >= o.rounds) {
                 break;
             }
         }

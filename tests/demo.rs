@@ -97,3 +97,40 @@ fn a_bad_demo_parameter_is_refused_before_anything_starts() {
         String::from_utf8_lossy(&out.stdout)
     );
 }
+
+/// Test idea: with rounds every 0.3 s and flights of 0.8 s, the leader holds
+/// the cluster back while it flies, so round numbers go by that the cluster
+/// never flies. `--rounds 4` still runs 4 rounds of the cluster: 4 round
+/// lines, the last numbered past 4 (before, the demo stopped at round number
+/// 4, after 2 rounds flown). Under noise the formation does not reach the
+/// 1e-6 m tolerance, so the run is not converged and exits non-zero.
+#[test]
+fn the_demo_counts_the_rounds_a_cluster_flies_not_the_round_numbers() {
+    if !netns::enter("the_demo_counts_the_rounds_a_cluster_flies_not_the_round_numbers") {
+        return;
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args([
+            "demo",
+            "--no-netns",
+            "--rounds",
+            "4",
+            "--round-period-s",
+            "0.3",
+            "--noise-deg",
+            "0.1",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    let numbers: Vec<u32> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("round"))
+        .filter_map(|l| l.split_whitespace().next()?.parse().ok())
+        .collect();
+    assert_eq!(numbers.len(), 4, "{stdout}");
+    assert!(numbers[3] > 4, "no round was held: {stdout}");
+    assert!(stdout.contains("summary: NOT converged"), "{stdout}");
+    assert!(!out.status.success(), "{stdout}");
+}

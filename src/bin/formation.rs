@@ -45,7 +45,8 @@ enum Command {
         /// ROS 2 parameter YAML file describing the formation (see config/).
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
-        /// Rounds at most.
+        /// Rounds each cluster flies at most (a round held back while the
+        /// cluster still flies is not one of them).
         #[arg(long, value_name = "N", default_value_t = 10)]
         rounds: u32,
         /// Seconds between rounds.

@@ -33,6 +33,8 @@ use std::collections::BTreeMap;
 pub struct RoundErrors {
     /// The round whose bearings were just published.
     pub round: u32,
+    /// Its cluster.
+    pub cluster_id: u16,
     /// Its transmitters.
     pub transmitters: Vec<UavId>,
     /// Errors of the true positions when the round started.
@@ -130,7 +132,7 @@ pub async fn run_until(
                     let t = fake.truth(a.round, now_s());
                     if let Some(tx) = &report {
                         let true_positions_m = t.uav_ids.iter().zip(&t.true_positions).map(|(&id, p)| (id, [p.x, p.y])).collect();
-                        let _ = tx.send(RoundErrors { round: a.round, transmitters: a.transmitter_ids.clone(), errors, true_positions_m });
+                        let _ = tx.send(RoundErrors { round: a.round, cluster_id: a.cluster_id, transmitters: a.transmitter_ids.clone(), errors, true_positions_m });
                     }
                     match truth.publish(t) {
                         Ok(()) => counted_out.add("/formation/truth"),
