@@ -523,19 +523,6 @@ fn a_cluster_still_flying_is_sent_no_round_until_its_members_arrive() {
     // Round 2 at 1002 s: held back, FY03 lands at 1005.1 s.
     let second = leader.next_round(1002.0).unwrap().remove(0);
     assert_eq!(second.member_targets.len(), 2);
-    // The markers show no round for the cluster held at its publication (at
-    // once, or in a stagger slot before FY03 lands), and show it in a slot
-    // after.
-    let shown = |offset_s: f64| {
-        formation_keeping::nodes::leader_node::shown_in_markers(
-            &leader,
-            std::slice::from_ref(&second),
-            &[offset_s],
-            1002.0,
-        )
-        .len()
-    };
-    assert_eq!((shown(0.0), shown(3.0), shown(3.2)), (0, 0, 1));
     let held = leader.release(second, 1002.0).unwrap_err();
     assert_eq!((held.cluster_id, held.round, held.uav_id), (0, 2, 3));
     assert!((held.wait_s - 3.1).abs() < 1e-6, "{held:?}");

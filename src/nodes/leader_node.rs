@@ -24,6 +24,7 @@ use crate::nodes::viz::{
     build_fix_poses, build_markers, ClusterView, FixView, VizConfig, VizSnapshot,
 };
 use crate::params::{ParamMap, ParamValue};
+use crate::ros::aligned::Publisher;
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
@@ -121,22 +122,36 @@ pub fn publish_offsets_s(clusters: usize, period_s: f64, fraction: f64) -> Vec<f
     (0..clusters).map(|k| k as f64 * spacing_s).collect()
 }
 
-/// The assignments of a round that the markers show: those that will go
-/// out. A cluster still flying at its assignment's publication (`offsets_s`
-/// after `now_s`, as [`publish_offsets_s`] spreads them) is held back then
-/// ([`Leader::release`]), and shows no round.
-pub fn shown_in_markers(
+/// A round's markers, kept until the last of its assignments has gone out
+/// or been held back ([`Leader::release`]): they show what went out, and a
+/// cluster held back (still flying) shows its slots but no round.
+struct MarkersDue {
+    stamp: Time,
+    sent: Vec<LeaderAssignment>,
+}
+
+/// Publishes a round's markers and fix poses, if the node draws them.
+fn publish_markers(
+    ros: &RosNode,
+    viz: Option<(&VizConfig, &Publisher<MarkerArray>, &Publisher<PoseArray>)>,
+    board: &FixBoard,
     leader: &Leader,
-    assignments: &[LeaderAssignment],
-    offsets_s: &[f64],
-    now_s: f64,
-) -> Vec<LeaderAssignment> {
-    assignments
-        .iter()
-        .zip(offsets_s)
-        .filter(|(a, offset_s)| leader.flying_at(a.cluster_id, now_s + **offset_s).is_none())
-        .map(|(a, _)| a.clone())
-        .collect()
+    due: Option<MarkersDue>,
+) {
+    let (Some((config, markers, poses)), Some(due)) = (viz, due) else {
+        return;
+    };
+    let snapshot = board.snapshot(leader, &due.sent, "formation", due.stamp);
+    let out = build_markers(&snapshot, config);
+    for reason in &out.skipped {
+        ros.log(LogLevel::Debug, &format!("marker: {reason}"));
+    }
+    if let Err(e) = markers.publish(out.markers) {
+        ros.log(LogLevel::Warn, &format!("markers not published: {e:?}"));
+    }
+    if let Err(e) = poses.publish(build_fix_poses(&snapshot)) {
+        ros.log(LogLevel::Warn, &format!("fix poses not published: {e:?}"));
+    }
 }
 
 /// An assignment published after it was planned (in its cluster's slot):
@@ -375,13 +390,23 @@ pub async fn run_until(
                 counted_out: &mut SampleCounts,
                 held_back: &mut u64| {
         match leader.release(a, now_s()) {
-            Ok(a) => publish(a, counted_out),
+            Ok(a) => {
+                let sent = a.clone();
+                publish(a, counted_out);
+                Some(sent)
+            }
             Err(held) => {
                 *held_back += 1;
                 ros.log(LogLevel::Warn, &format!("{held} ({held_back} so far)"));
+                None
             }
         }
     };
+    let drawing = viz
+        .as_ref()
+        .map(|(config, markers, poses, _)| (config, markers, poses));
+    // The markers of the round whose assignments are still going out.
+    let mut markers_due: Option<MarkersDue> = None;
     loop {
         let slot = waiting.front().map(|(at, _)| *at);
         tokio::select! {
@@ -389,7 +414,13 @@ pub async fn run_until(
             _ = tokio::time::sleep_until(slot.unwrap_or_else(tokio::time::Instant::now)), if slot.is_some() => {
                 if let Some((_, a)) = waiting.pop_front() {
                     let a = going_out_late(&mut leader, a);
-                    send(&mut leader, a, &mut counted_out, &mut held_back);
+                    let sent = send(&mut leader, a, &mut counted_out, &mut held_back);
+                    if let (Some(due), Some(a)) = (markers_due.as_mut(), sent) {
+                        due.sent.push(a);
+                    }
+                }
+                if waiting.is_empty() {
+                    publish_markers(&ros, drawing, &board, &leader, markers_due.take());
                 }
             },
             _ = tick.tick() => {
@@ -397,11 +428,14 @@ pub async fn run_until(
                 // followers need, and the next round supersedes it.
                 for (_, a) in waiting.drain(..) {
                     let a = going_out_late(&mut leader, a);
-                    send(&mut leader, a, &mut counted_out, &mut held_back);
+                    let sent = send(&mut leader, a, &mut counted_out, &mut held_back);
+                    if let (Some(due), Some(a)) = (markers_due.as_mut(), sent) {
+                        due.sent.push(a);
+                    }
                 }
+                publish_markers(&ros, drawing, &board, &leader, markers_due.take());
                 let started = tokio::time::Instant::now();
-                let planned_s = now_s();
-                let planned = leader.next_round(planned_s);
+                let planned = leader.next_round(now_s());
                 for refusal in leader.take_refusals() {
                     ros.log(LogLevel::Warn, &refusal);
                 }
@@ -412,30 +446,20 @@ pub async fn run_until(
                             params.round_period_s,
                             params.cluster_stagger_fraction,
                         );
-                        // What the markers show: the rounds the sends below release.
-                        let shown = viz
-                            .is_some()
-                            .then(|| shown_in_markers(&leader, &assignments, &offsets_s, planned_s));
-                        for (a, &offset_s) in assignments.iter().zip(&offsets_s) {
+                        let mut due = MarkersDue {
+                            stamp: assignments.first().map(|a| a.header.stamp).unwrap_or_default(),
+                            sent: Vec::new(),
+                        };
+                        for (a, offset_s) in assignments.iter().zip(offsets_s) {
                             if offset_s > 0.0 {
                                 waiting.push_back((started + Duration::from_secs_f64(offset_s), a.clone()));
-                            } else {
-                                send(&mut leader, a.clone(), &mut counted_out, &mut held_back);
+                            } else if let Some(a) = send(&mut leader, a.clone(), &mut counted_out, &mut held_back) {
+                                due.sent.push(a);
                             }
                         }
-                        if let (Some((config, markers, poses, _)), Some(shown)) = (&viz, &shown) {
-                            let stamp = assignments.first().map(|a| a.header.stamp).unwrap_or_default();
-                            let snapshot = board.snapshot(&leader, shown, "formation", stamp);
-                            let out = build_markers(&snapshot, config);
-                            for reason in &out.skipped {
-                                ros.log(LogLevel::Debug, &format!("marker: {reason}"));
-                            }
-                            if let Err(e) = markers.publish(out.markers) {
-                                ros.log(LogLevel::Warn, &format!("markers not published: {e:?}"));
-                            }
-                            if let Err(e) = poses.publish(build_fix_poses(&snapshot)) {
-                                ros.log(LogLevel::Warn, &format!("fix poses not published: {e:?}"));
-                            }
+                        markers_due = drawing.is_some().then_some(due);
+                        if waiting.is_empty() {
+                            publish_markers(&ros, drawing, &board, &leader, markers_due.take());
                         }
                     }
                     Err(e) => ros.log(LogLevel::Error, &format!("round {} not planned: {e}", leader.round() + 1)),
