@@ -1086,16 +1086,26 @@ pub fn run_demo(
         // flies takes a round number but is no round of that cluster's.
         let mut flown: BTreeMap<u16, u32> =
             formation.clusters.iter().map(|c| (c.cluster_id, 0)).collect();
+        // A cluster that goes silent while the others fly on (held at most
+        // one flight) stops the run as the whole formation's silence does.
+        let silent = wait + std::time::Duration::from_secs_f64(o.trajectory_duration_s);
+        let mut last_heard = BTreeMap::new();
         while let Ok(Some(r)) = tokio::time::timeout(
             if reported { wait } else { first_wait },
             report_rx.recv(),
         )
         .await
         {
+            let now = std::time::Instant::now();
+            if !reported {
+                last_heard = flown.keys().map(|&c| (c, now)).collect();
+            }
+            last_heard.insert(r.cluster_id, now);
             reported = true;
             let e = r.errors;
+            let flown_before = flown.get(&r.cluster_id).copied().unwrap_or(0);
             if let Some(plot) = plot.as_mut() {
-                demo_plot_round(plot, &r);
+                demo_plot_round(plot, &r, flown_before);
             }
             let tx: Vec<String> = r.transmitters.iter().map(|id| format!("FY{id:02}")).collect();
             if !o.quiet {
@@ -1121,6 +1131,14 @@ pub fn run_demo(
                 *n += 1;
             }
             if flown.values().all(|&n| n >= o.rounds) {
+                break;
+            }
+            if let Some((c, _)) = last_heard.iter().find(|(_, &t)| now - t > silent) {
+                writeln!(
+                    output,
+                    "cluster {c} flew no round for {:.1} s: stopping",
+                    silent.as_secs_f64()
+                )?;
                 break;
             }
         }
@@ -1152,8 +1170,13 @@ pub fn run_demo(
 }
 
 /// Adds a round the fake formation reported to the demo's picture: its errors
-/// and positions are those before the round, after `round - 1` rounds flown.
-fn demo_plot_round(plot: &mut PlotData, r: &crate::nodes::fake_formation_node::RoundErrors) {
+/// and positions are those before the round, after `rounds_flown` rounds of
+/// its cluster (held round numbers are none).
+fn demo_plot_round(
+    plot: &mut PlotData,
+    r: &crate::nodes::fake_formation_node::RoundErrors,
+    rounds_flown: u32,
+) {
     for track in &mut plot.tracks {
         if let Ok(i) = r
             .true_positions_m
@@ -1164,7 +1187,7 @@ fn demo_plot_round(plot: &mut PlotData, r: &crate::nodes::fake_formation_node::R
     }
     plot.transmitters.push(r.transmitters.clone());
     plot.errors.push(ErrorPoint {
-        rounds_flown: (r.round as usize).saturating_sub(1),
+        rounds_flown: rounds_flown as usize,
         rms_position_error_m: r.errors.rms_position_error_m,
         max_position_error_m: r.errors.max_position_error_m,
     });
