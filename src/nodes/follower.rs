@@ -37,9 +37,9 @@ use nalgebra::{Matrix2, Vector2};
 use std::collections::BTreeMap;
 use thiserror::Error;
 
-/// Rounds ahead of the current assignment whose targets are taken, and of
-/// rounds beyond the current one whose bearings are kept: at most this many
-/// plus one rounds of bearings are held (memory stays bounded).
+/// How far ahead of the current round a member's target is taken. A
+/// follower also keeps the bearings of at most this many plus one rounds
+/// (memory stays bounded; see [`ROUNDS_AHEAD_BELIEVED`]).
 pub const ROUNDS_AHEAD_KEPT: u32 = 4;
 
 /// The longest flight a follower plans (`trajectory_duration_s`'s upper bound), s.
