@@ -11,24 +11,18 @@ mod netns;
 mod procs;
 
 use dds_peer::DdsPeer;
+use formation_keeping::nodes::trajectory_node::now_s;
 use formation_keeping::ros::qos;
 use formation_keeping::wire::{EndpointTarget, Header, LeaderAssignment, MarkerArray, Point, Time};
 use futures::StreamExt;
 use procs::{Procs, STOP_GRACE};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 /// Whether a round's markers draw any transmitter.
 fn draws_transmitters(m: &MarkerArray) -> bool {
     m.markers
         .iter()
         .any(|k| k.ns == "transmitters" && k.action == 0)
-}
-
-fn now_s() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .unwrap()
-        .as_secs_f64()
 }
 
 #[test]

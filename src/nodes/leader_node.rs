@@ -130,6 +130,15 @@ struct MarkersDue {
     sent: Vec<LeaderAssignment>,
 }
 
+impl MarkersDue {
+    /// Notes an assignment of the round that went out (`None`: held back).
+    fn note(due: &mut Option<MarkersDue>, sent: Option<LeaderAssignment>) {
+        if let (Some(due), Some(a)) = (due.as_mut(), sent) {
+            due.sent.push(a);
+        }
+    }
+}
+
 /// Publishes a round's markers and fix poses, if the node draws them.
 fn publish_markers(
     ros: &RosNode,
@@ -415,9 +424,7 @@ pub async fn run_until(
                 if let Some((_, a)) = waiting.pop_front() {
                     let a = going_out_late(&mut leader, a);
                     let sent = send(&mut leader, a, &mut counted_out, &mut held_back);
-                    if let (Some(due), Some(a)) = (markers_due.as_mut(), sent) {
-                        due.sent.push(a);
-                    }
+                    MarkersDue::note(&mut markers_due, sent);
                 }
                 if waiting.is_empty() {
                     publish_markers(&ros, drawing, &board, &leader, markers_due.take());
@@ -429,9 +436,7 @@ pub async fn run_until(
                 for (_, a) in waiting.drain(..) {
                     let a = going_out_late(&mut leader, a);
                     let sent = send(&mut leader, a, &mut counted_out, &mut held_back);
-                    if let (Some(due), Some(a)) = (markers_due.as_mut(), sent) {
-                        due.sent.push(a);
-                    }
+                    MarkersDue::note(&mut markers_due, sent);
                 }
                 publish_markers(&ros, drawing, &board, &leader, markers_due.take());
                 let started = tokio::time::Instant::now();
