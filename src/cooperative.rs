@@ -1092,8 +1092,8 @@ impl PooledCluster {
     /// Applies the displacements of the rounds pooled so far (in (round, UAV)
     /// order), so that [`Self::estimator`] shows where the UAVs are now.
     /// Pooling the next round does this first.
-    pub fn settle(&mut self) -> Result<(), EstimatorError> {
-        self.apply_pending_before(self.pooled_round.saturating_add(1))
+    pub fn settle(&mut self) {
+        self.apply_pending_before(self.pooled_round.saturating_add(1));
     }
 
     /// Pools round `round`: the waiting displacements of earlier rounds, then
@@ -1110,7 +1110,7 @@ impl PooledCluster {
         round: u32,
         bearings: &[ReceiverBearings],
     ) -> Result<(), EstimatorError> {
-        self.apply_pending_before(round)?;
+        self.apply_pending_before(round);
         let mut refused = None;
         if !bearings.is_empty() {
             let added = match &self.shared {
@@ -1143,7 +1143,7 @@ impl PooledCluster {
         refused.map_or(Ok(()), Err)
     }
 
-    fn apply_pending_before(&mut self, round: u32) -> Result<(), EstimatorError> {
+    fn apply_pending_before(&mut self, round: u32) {
         while let Some((&(r, uav), &delta)) = self.pending.first_key_value() {
             if r >= round {
                 break;
@@ -1155,10 +1155,9 @@ impl PooledCluster {
             // move is dropped, not the round: the next round's bearings show
             // where the UAV is.
             if self.estimator.apply_motion(uav, delta).is_err() {
-                self.dropped_moves += 1;
+                self.dropped_moves = self.dropped_moves.saturating_add(1);
             }
         }
-        Ok(())
     }
 }
 
@@ -1394,7 +1393,7 @@ mod tests {
         let estimator = ClusterEstimator::new(&cluster, EstimatorConfig::default()).unwrap();
         let mut pool = PooledCluster::new(estimator);
         let at = |pool: &mut PooledCluster| {
-            pool.settle().unwrap();
+            pool.settle();
             pool.estimator().estimate(3).unwrap().0
         };
         pool.pool(1, &[]).unwrap();

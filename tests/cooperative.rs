@@ -131,7 +131,7 @@ fn moves_that_add_up_past_any_formation_are_refused() {
     assert!(matches!(err, EstimatorError::OutOfRange { .. }), "{err:?}");
     // Another UAV's moves are its own.
     pool.on_move(5, 2, far).unwrap();
-    pool.settle().unwrap();
+    pool.settle();
     for id in [3, 5] {
         let (p, c) = pool.estimator().estimate(id).unwrap();
         assert!(
@@ -394,11 +394,11 @@ fn a_refused_round_restarts_the_pool_from_the_slots_and_drops_its_moves() {
     assert_eq!(pool.refused_rounds(), 1);
     assert_eq!(pool.pooled_round(), 2, "the round is taken all the same");
     // Moves wait for the next round: settled, those kept would show.
-    pool.settle().unwrap();
+    pool.settle();
     assert_eq!(snapshot(pool.estimator()), slots, "afresh from the slots");
     pool.on_move(3, 2, Vector2::new(1.0, 0.0)).unwrap();
     pool.on_move(4, 1, Vector2::new(1.0, 0.0)).unwrap();
-    pool.settle().unwrap();
+    pool.settle();
     assert_eq!(
         snapshot(pool.estimator()),
         slots,
@@ -487,8 +487,8 @@ proptest::proptest! {
             for &(uav, d) in moves.iter().rev() {
                 b.on_move(uav, round, d).unwrap();
             }
-            a.settle().unwrap();
-            b.settle().unwrap();
+            a.settle();
+            b.settle();
             proptest::prop_assert!(
                 a.estimator().same_bits(b.estimator()),
                 "round {round}: the estimators differ"

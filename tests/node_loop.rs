@@ -439,6 +439,43 @@ fn a_move_the_leader_refuses_is_not_relayed() {
     assert!(a[0].member_targets.is_empty(), "{:?}", a[0].member_targets);
 }
 
+/// Moves that each pass the leader's bound with those waiting, but pass it on
+/// the way when applied in round order (rounds 1, 2, 3: +far, +far, -far,
+/// heard as 2, 3, 1): the one past it is dropped, the round planned, and the
+/// node is told once.
+#[test]
+fn a_move_the_leader_drops_on_the_way_is_reported_once() {
+    let mut leader = Leader::new(config(0.0, 0), 0.0, "formation").unwrap();
+    for round in 1..=3 {
+        assert_eq!(
+            leader.next_round(100.0 + f64::from(round)).unwrap()[0].round,
+            round
+        );
+    }
+    let far = 0.6 * formation_keeping::cooperative::MAX_POSITION_M;
+    let target = |round: u32, dx: f64| formation_keeping::wire::EndpointTarget {
+        uav_id: 5,
+        round,
+        samples: 1,
+        target: formation_keeping::wire::Point::new(dx, 0.0, 0.0),
+        ..Default::default()
+    };
+    for (round, dx) in [(2, far), (3, -far), (1, far)] {
+        leader.on_target(&target(round, dx), 103.5).unwrap();
+    }
+    assert!(leader.take_refusals().is_empty());
+    let a = leader.next_round(104.0).unwrap();
+    assert_eq!(a[0].round, 4, "the round is planned");
+    let told = leader.take_refusals();
+    assert_eq!(told.len(), 1, "{told:?}");
+    assert!(
+        told[0].contains("1 move(s) dropped") && told[0].contains("(1 so far)"),
+        "{told:?}"
+    );
+    leader.next_round(105.0).unwrap();
+    assert!(leader.take_refusals().is_empty(), "told once");
+}
+
 #[test]
 fn the_leader_relays_each_members_target_once_in_its_next_assignment() {
     let config = config(0.0, 0);

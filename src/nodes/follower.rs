@@ -302,6 +302,8 @@ pub struct Follower {
     shared_rounds: Option<SharedRounds>,
     /// Rounds taken from `shared_rounds` by estimators since dropped (restarts).
     rounds_shared_before: u32,
+    /// [`Follower::dropped_moves`] of the estimators dropped so far.
+    dropped_moves_before: u64,
 }
 
 /// One round's bearings, as they came in.
@@ -365,6 +367,7 @@ impl Follower {
             moved_at_s: None,
             shared_rounds: None,
             rounds_shared_before: 0,
+            dropped_moves_before: 0,
         })
     }
 
@@ -383,6 +386,14 @@ impl Follower {
     pub fn rounds_shared(&self) -> u32 {
         self.rounds_shared_before
             .saturating_add(self.pool.as_ref().map_or(0, |p| p.rounds_shared()))
+    }
+
+    /// Members' moves the pooled estimator took but dropped when it applied
+    /// them, since they took an estimate out of range on the way (see
+    /// [`PooledCluster::dropped_moves`]; crafted targets only).
+    pub fn dropped_moves(&self) -> u64 {
+        self.dropped_moves_before
+            .saturating_add(self.pool.as_ref().map_or(0, |p| p.dropped_moves()))
     }
 
     /// Times the pooled estimator started afresh because rounds were flown
@@ -794,6 +805,7 @@ impl Follower {
             return;
         }
         self.rounds_shared_before = self.rounds_shared();
+        self.dropped_moves_before = self.dropped_moves();
         self.pool = None;
         self.first_round = Some(round);
         self.believed_m = self.slot_m;

@@ -230,6 +230,7 @@ pub async fn run_composed(
     let mut refused = 0u64;
     let mut restarts_logged = 0u32;
     let mut refusals_logged = 0u32;
+    let mut dropped_logged = 0u64;
     let members = follower.cluster_ids();
     let mut counted_in = SampleCounts::new();
     let mut counted_out = SampleCounts::new();
@@ -270,6 +271,15 @@ pub async fn run_composed(
                 &format!(
                     "pooled estimator, {} ({refusals_logged} so far)",
                     follower.last_refusal()
+                ),
+            );
+        }
+        if follower.dropped_moves() > dropped_logged {
+            dropped_logged = follower.dropped_moves();
+            ros.log(
+                LogLevel::Warn,
+                &format!(
+                    "pooled estimator: a member's move dropped, it took an estimate out of range when applied in round order ({dropped_logged} so far)"
                 ),
             );
         }

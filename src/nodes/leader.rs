@@ -83,6 +83,9 @@ struct ClusterState {
     /// then the cluster is flying, and bearings measured meanwhile would not
     /// match the moves the estimator is told of.
     last_arrival: Option<(UavId, f64)>,
+    /// The estimator's dropped moves ([`PooledCluster::dropped_moves`])
+    /// already reported.
+    dropped_reported: u64,
 }
 
 /// An assignment held back because its cluster is still flying.
@@ -139,6 +142,7 @@ impl Leader {
                     bearings: Vec::new(),
                     relay: Vec::new(),
                     last_arrival: None,
+                    dropped_reported: 0,
                 })
             })
             .collect::<Result<Vec<_>, String>>()?;
@@ -153,8 +157,9 @@ impl Leader {
         })
     }
 
-    /// The rounds the clusters' estimators refused since the last call (see
-    /// [`PooledCluster::pool`]), one line each, for the node to log.
+    /// The rounds the clusters' estimators refused and the moves they dropped
+    /// since the last call (see [`PooledCluster::pool`] and
+    /// [`PooledCluster::dropped_moves`]), one line each, for the node to log.
     pub fn take_refusals(&mut self) -> Vec<String> {
         std::mem::take(&mut self.refusals)
     }
@@ -335,10 +340,18 @@ impl Leader {
             }
             // The round's moves, heard since its bearings: the plan is made
             // from where the members are now.
-            state.pool.settle().map_err(|e| LeaderError::Cluster {
-                cluster_id: state.cluster.cluster_id,
-                message: e.to_string(),
-            })?;
+            state.pool.settle();
+            let dropped = state.pool.dropped_moves();
+            if dropped > state.dropped_reported {
+                self.refusals.push(format!(
+                    "cluster {} round {}: {} move(s) dropped, each taking an estimate \
+                     out of range when applied in round order ({dropped} so far)",
+                    state.cluster.cluster_id,
+                    self.round,
+                    dropped - state.dropped_reported
+                ));
+                state.dropped_reported = dropped;
+            }
         }
         if self.round == 0 && self.resume_after > 0 {
             // One number is skipped: the previous leader may have published a
