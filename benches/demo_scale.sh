@@ -13,6 +13,7 @@ echo "participant, as a ROS 2 component container composes nodes."
 echo
 echo "| clusters | UAVs | nodes | outcome | CPU user + sys | max RSS |"
 echo "|---|---|---|---|---|---|"
+notes=""
 for c in 1 2 5 7 10; do
     sed "s/clusters: 1/clusters: $c/" config/cumcm_table_a1.yaml > "$cfg/c.yaml"
     out="$(/usr/bin/time -f 'TIME %U %S %M' timeout 150 "$exe" demo --config "$cfg/c.yaml" --rounds 10 2>&1)"
@@ -20,5 +21,19 @@ for c in 1 2 5 7 10; do
     summary="$(echo "$out" | sed -n 's/^summary: //p' | head -n 1 | cut -d';' -f1)"
     read -r _ user sys rss <<<"$(echo "$out" | grep '^TIME' | tail -n 1)"
     echo "| $c | $((10 * c)) | ${nodes:-?} | ${summary:-no summary} | ${user:-?} + ${sys:-?} s | $(( ${rss:-0} / 1024 )) MiB |"
+    case "$summary" in
+        converged*) ;;
+        *)
+            # Why, for the notes below the table: the run's last rounds, any
+            # stop or node failure, and the errors it ended with.
+            notes+=$'\n'"- $c clusters, the run's last lines:"$'\n\n'
+            notes+="$(echo "$out" | grep -v '^TIME' | grep -E '^(round|cluster|a node|summary)' | tail -n 6 | sed 's/^/      /')"$'\n'
+            ;;
+    esac
 done
+if [ -n "$notes" ]; then
+    echo
+    echo "Runs that did not converge:"
+    echo "$notes"
+fi
 rm -rf "$cfg"
