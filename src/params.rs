@@ -221,15 +221,36 @@ pub fn node_pattern_matches(pattern: &str, node_fqn: &str) -> bool {
     segments_match(&pat, &name)
 }
 
+/// Whether the pattern's segments (`*` one segment, `**` any number) match
+/// the name's, by dynamic programming over prefixes: time pattern × name
+/// segments, where trying each split of every `**` in turn grows with the
+/// binomial of their counts (a key of 20 `**` against a 20-deep name was
+/// 1e11 steps).
 fn segments_match(pat: &[&str], name: &[&str]) -> bool {
-    match pat.split_first() {
-        None => name.is_empty(),
-        Some((&"**", rest)) => (0..=name.len()).any(|k| segments_match(rest, &name[k..])),
-        Some((&p, rest)) => match name.split_first() {
-            Some((&n, name_rest)) => (p == "*" || p == n) && segments_match(rest, name_rest),
-            None => false,
-        },
+    // reach[j]: the pattern so far matches the name's first j segments.
+    let mut reach = vec![false; name.len() + 1];
+    if let Some(r) = reach.first_mut() {
+        *r = true;
     }
+    let mut next = vec![false; name.len() + 1];
+    for &p in pat {
+        if p == "**" {
+            let mut any = false;
+            for (n, &r) in next.iter_mut().zip(&reach) {
+                any |= r;
+                *n = any;
+            }
+        } else {
+            if let Some(n) = next.first_mut() {
+                *n = false;
+            }
+            for ((n, &r), &segment) in next.iter_mut().skip(1).zip(&reach).zip(name) {
+                *n = r && (p == "*" || p == segment);
+            }
+        }
+        std::mem::swap(&mut reach, &mut next);
+    }
+    reach.last().copied().unwrap_or(false)
 }
 
 fn flatten(prefix: &str, v: &Value, into: &mut ParamMap) -> Result<(), ParamError> {
@@ -346,6 +367,42 @@ mod tests {
         assert!(node_pattern_matches(
             "/fy03/follower_node",
             "/fy03/follower_node"
+        ));
+    }
+
+    /// The matcher before the dynamic programme: each split of every `**`
+    /// in turn (exponential in their count, exact on small cases).
+    fn by_backtracking(pat: &[&str], name: &[&str]) -> bool {
+        match pat.split_first() {
+            None => name.is_empty(),
+            Some((&"**", rest)) => (0..=name.len()).any(|k| by_backtracking(rest, &name[k..])),
+            Some((&p, rest)) => match name.split_first() {
+                Some((&n, name_rest)) => (p == "*" || p == n) && by_backtracking(rest, name_rest),
+                None => false,
+            },
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_dynamic_programme_matches_as_backtracking_does(
+            pat in proptest::collection::vec(proptest::sample::select(vec!["**", "*", "a", "b"]), 0..7),
+            name in proptest::collection::vec(proptest::sample::select(vec!["a", "b"]), 0..7),
+        ) {
+            proptest::prop_assert_eq!(segments_match(&pat, &name), by_backtracking(&pat, &name));
+        }
+    }
+
+    #[test]
+    fn many_double_wildcards_are_matched_in_polynomial_time() {
+        // Backtracking tried about 1e11 splits here (hours); the programme
+        // takes 21 x 21 steps.
+        let name = format!("{}/x_node", "/a".repeat(20));
+        let key = format!("{}/y_node", "/**".repeat(20));
+        assert!(!node_pattern_matches(&key, &name));
+        assert!(node_pattern_matches(
+            &key.replace("y_node", "x_node"),
+            &name
         ));
     }
 
