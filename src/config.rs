@@ -270,7 +270,19 @@ impl<'a> ParamReader<'a> {
     /// package reads either (`shared` lists those names): a `/**` section in a
     /// parameter file feeds every node, so one node must not refuse another's
     /// parameters, but a typo is still caught.
-    pub fn finish_sharing(self, shared: &[&str]) -> Result<(), ConfigError> {
+    ///
+    /// `use_sim_time` (which a launch file may give every node) must be a
+    /// bool, and false: these nodes stamp, schedule and time out by the
+    /// system clock and do not read `/clock`, so simulated time would leave
+    /// their stamps and arrivals in another time base without a word.
+    pub fn finish_sharing(mut self, shared: &[&str]) -> Result<(), ConfigError> {
+        if self.boolean("use_sim_time", false)? {
+            return Err(ConfigError::OutOfRange {
+                name: "use_sim_time".into(),
+                value: "true".into(),
+                allowed: "false: these nodes run on the system clock and do not read /clock".into(),
+            });
+        }
         if let Some(name) = self
             .map
             .keys()

@@ -37,6 +37,22 @@ fn unknown_parameters_are_errors_not_ignored() {
 }
 
 #[test]
+fn use_sim_time_is_a_bool_and_false_since_the_nodes_run_on_the_system_clock() {
+    PlanConfig::from_yaml(&yaml("    use_sim_time: false\n"), "t.yaml").unwrap();
+    let e = PlanConfig::from_yaml(&yaml("    use_sim_time: true\n"), "t.yaml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::OutOfRange { name, .. } if name == "use_sim_time")
+            && e.to_string().contains("/clock"),
+        "{e}"
+    );
+    let e = PlanConfig::from_yaml(&yaml("    use_sim_time: banana\n"), "t.yaml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::WrongType { name, .. } if name == "use_sim_time"),
+        "{e}"
+    );
+}
+
+#[test]
 fn out_of_range_values_name_parameter_value_and_range() {
     let e = PlanConfig::from_yaml(&yaml("    target:\n      k1: 1.5\n"), "t.yaml").unwrap_err();
     let text = e.to_string();
