@@ -757,6 +757,11 @@ pub struct SweepSummary {
     pub median_efficiency_ratio: Option<f64>,
 }
 
+/// The most seeds `formation plan --seeds` runs: a whole simulation each,
+/// so more would be days of work (and, past memory, an abort on the
+/// summaries' allocation).
+pub const MAX_SWEEP_SEEDS: usize = 100_000;
+
 /// `formation plan --seeds N`: runs seeds `seed .. seed + N` and summarises them.
 ///
 /// `progress` gets a line a seed (its final errors).
@@ -767,6 +772,11 @@ pub fn run_seeds(
     progress: Option<&mut dyn Write>,
     mut output: impl Write,
 ) -> Result<SweepSummary, CliError> {
+    if !(1..=MAX_SWEEP_SEEDS).contains(&count) {
+        return Err(CliError::Input(format!(
+            "--seeds {count}: a sweep runs 1 to {MAX_SWEEP_SEEDS} seeds"
+        )));
+    }
     let mut progress = Progress::new(progress);
     let first = config.simulation.seed;
     let mut finals = Vec::with_capacity(count);
@@ -923,6 +933,21 @@ pub fn run_demo(
     use crate::params::{read_params_yaml, ParamMap, ParamValue};
     use crate::ros::node::NodeSetup;
     use crate::ros_args::{parse_args, Discovery, DiscoveryRange};
+    if !(o.tolerance_m.is_finite() && o.tolerance_m >= 0.0) {
+        return Err(CliError::Input(format!(
+            "--tolerance-m {}: a finite distance of at least 0 m",
+            o.tolerance_m
+        )));
+    }
+    // A ROS 2 integer parameter is an i64: a larger seed is refused, as
+    // `formation plan` refuses it, not clamped.
+    let seed = i64::try_from(o.seed).map_err(|_| {
+        CliError::Input(format!(
+            "--seed {}: at most {} (a ROS 2 integer parameter)",
+            o.seed,
+            i64::MAX
+        ))
+    })?;
     let (text, name) =
         config_text.unwrap_or((crate::config::TABLE_A1_YAML, "config/cumcm_table_a1.yaml"));
     let mut shared = ParamMap::new();
@@ -932,10 +957,7 @@ pub fn run_demo(
         ParamValue::Double(o.noise_deg),
     );
     shared.insert("bearing_noise_deg".into(), ParamValue::Double(o.noise_deg));
-    shared.insert(
-        "simulation.seed".into(),
-        ParamValue::Integer(o.seed.min(i64::MAX as u64) as i64),
-    );
+    shared.insert("simulation.seed".into(), ParamValue::Integer(seed));
     shared.insert(
         "round_period_s".into(),
         ParamValue::Double(o.round_period_s),
@@ -961,9 +983,9 @@ pub fn run_demo(
         range: DiscoveryRange::Localhost,
         static_peers: Vec::new(),
     };
-    let domain_id =
-        crate::ros_args::domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())
-            .map_err(|e| CliError::Input(e.to_string()))?;
+    let domain_id = crate::ros_args::env_text("ROS_DOMAIN_ID")
+        .and_then(|v| crate::ros_args::domain_id_from_env(v.as_deref()))
+        .map_err(|e| CliError::Input(e.to_string()))?;
     // One DDS participant for every node of the demo, as nodes composed in one
     // ROS 2 process share one: RTPS allows at most 120 per domain and host.
     let (context, _) = crate::ros::dds::create_context(domain_id, &discovery)

@@ -129,6 +129,22 @@ pub enum ArgsError {
         /// What is wrong.
         reason: String,
     },
+    /// A command-line argument that is not valid UTF-8.
+    #[error("argument {position} is not valid UTF-8: '{lossy}'")]
+    NotUtf8 {
+        /// Its position after the executable's name, from 1.
+        position: usize,
+        /// The argument with each invalid sequence shown as U+FFFD.
+        lossy: String,
+    },
+    /// An environment variable whose value is not valid UTF-8.
+    #[error("environment variable {name} is not valid UTF-8: '{lossy}'")]
+    EnvNotUtf8 {
+        /// The variable.
+        name: String,
+        /// Its value with each invalid sequence shown as U+FFFD.
+        lossy: String,
+    },
     /// A params file that cannot be read.
     #[error("cannot read --params-file '{}': {message}", .path.display())]
     ParamsFileUnreadable {
@@ -523,9 +539,11 @@ fn take_value<'a>(
 }
 
 fn read_params_file(path: &Path, node_fqn: &str, into: &mut ParamMap) -> Result<(), ArgsError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ArgsError::ParamsFileUnreadable {
-        path: path.to_owned(),
-        message: e.to_string(),
+    let text = read_text_file(path, PARAMS_FILE_MAX_BYTES).map_err(|message| {
+        ArgsError::ParamsFileUnreadable {
+            path: path.to_owned(),
+            message,
+        }
     })?;
     params::read_params_yaml(&text, &path.display().to_string(), node_fqn, into).map_err(|error| {
         ArgsError::ParamsFile {
@@ -533,6 +551,72 @@ fn read_params_file(path: &Path, node_fqn: &str, into: &mut ParamMap) -> Result<
             error,
         }
     })
+}
+
+/// The largest `--params-file` read: a formation's parameters are
+/// kilobytes; this leaves room for any real file and stops `/dev/zero`.
+pub const PARAMS_FILE_MAX_BYTES: u64 = 16 * 1024 * 1024;
+
+/// The text of a regular file of at most `max_bytes`, or why not: a FIFO, a
+/// device or a terminal would block or never end, so only a regular file is
+/// read, and through a limit, should it grow while it is read.
+pub fn read_text_file(path: &Path, max_bytes: u64) -> Result<String, String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let meta = file.metadata().map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err(if meta.is_dir() {
+            "it is a directory".into()
+        } else {
+            "not a regular file (a pipe, device or socket)".into()
+        });
+    }
+    if meta.len() > max_bytes {
+        return Err(format!(
+            "{} bytes, more than the {max_bytes} a file may have",
+            meta.len()
+        ));
+    }
+    let mut bytes = Vec::new();
+    file.take(max_bytes.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(format!("grew past the {max_bytes} bytes a file may have"));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("not UTF-8 text ({e})"))
+}
+
+/// An environment variable's value: `None` when unset, an error naming it
+/// when it is not valid UTF-8 (where `std::env::var(..).ok()` would take
+/// it for unset, and a node would quietly join domain 0).
+pub fn env_text(name: &str) -> Result<Option<String>, ArgsError> {
+    match std::env::var(name) {
+        Ok(v) => Ok(Some(v)),
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(v)) => Err(ArgsError::EnvNotUtf8 {
+            name: name.to_owned(),
+            lossy: v.to_string_lossy().into_owned(),
+        }),
+    }
+}
+
+/// The process's arguments after the executable's name, as text: an
+/// argument that is not valid UTF-8 is an error naming it (rcl takes bytes,
+/// but every ROS name and parameter is text), where `std::env::args` would
+/// panic.
+pub fn utf8_args(
+    args: impl IntoIterator<Item = std::ffi::OsString>,
+) -> Result<Vec<String>, ArgsError> {
+    args.into_iter()
+        .enumerate()
+        .map(|(i, a)| {
+            a.into_string().map_err(|a| ArgsError::NotUtf8 {
+                position: i + 1,
+                lossy: a.to_string_lossy().into_owned(),
+            })
+        })
+        .collect()
 }
 
 fn parse_log_level(flag: &str, value: &str, out: &mut NodeArgs) -> Result<(), ArgsError> {
@@ -785,6 +869,8 @@ fn parse_remap_rule(flag: &str, arg: &str) -> Result<Remap, ArgsError> {
                 )));
             }
             let to = r.advance().to_owned();
+            // rmw_validate_node_name then refuses a name past 255 bytes.
+            validate_node_name(&to).map_err(bad)?;
             Remap {
                 node,
                 kind: RemapKind::NodeName,
@@ -936,7 +1022,10 @@ fn validate_node_name(name: &str) -> Result<(), String> {
         return Err("a node name may not start with a digit".into());
     }
     if name.len() > 255 {
-        return Err("a node name is at most 255 characters".into());
+        return Err(format!(
+            "a node name is at most 255 characters (it has {})",
+            name.len()
+        ));
     }
     Ok(())
 }
@@ -952,8 +1041,18 @@ fn validate_namespace(ns: &str) -> Result<(), String> {
     if ns.ends_with('/') {
         return Err("a namespace may not end with '/'".into());
     }
+    if ns.len() > NAMESPACE_MAX_BYTES {
+        return Err(format!(
+            "a namespace is at most {NAMESPACE_MAX_BYTES} characters (it has {})",
+            ns.len()
+        ));
+    }
     validate_segments(ns)
 }
+
+/// `RMW_NAMESPACE_MAX_LENGTH`: a topic name's 255 less room for `/` and one
+/// character of a name.
+const NAMESPACE_MAX_BYTES: usize = 253;
 
 /// The segment rules shared by namespaces and fully qualified topic names.
 fn validate_segments(name: &str) -> Result<(), String> {

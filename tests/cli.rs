@@ -195,6 +195,40 @@ fn plan_flags_are_validated_as_the_parameters_they_set() {
     assert_eq!(out.status.code(), Some(2));
     let out = formation(&["plan", "--config", "/nonexistent.yaml"], "");
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.yaml"));
+    // Read through a limit, and only a regular file: /dev/zero never ends.
+    let out = formation(&["plan", "--config", "/dev/zero"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("not a regular file"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // A seed count is a count of whole simulations, not an allocation size.
+    for n in ["0", "100001", "18446744073709551615"] {
+        let out = formation(&["plan", "--seeds", n, "--quiet"], "");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "--seeds {n}: {err}");
+        assert!(err.contains("1 to 100000"), "--seeds {n}: {err}");
+    }
+}
+
+#[test]
+fn demo_flags_are_checked_before_any_node_starts() {
+    for (flag, value, says) in [
+        ("--tolerance-m", "NaN", "--tolerance-m"),
+        ("--tolerance-m", "-1", "--tolerance-m"),
+        (
+            "--seed",
+            "18446744073709551615",
+            "at most 9223372036854775807",
+        ),
+    ] {
+        let arg = format!("{flag}={value}");
+        let out = formation(&["demo", "--no-netns", "--quiet", &arg], "");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {err}");
+        assert!(err.contains(says), "{flag} {value}: {err}");
+    }
 }
 
 #[test]

@@ -856,3 +856,74 @@ fn static_peers_are_split_trimmed_and_empties_dropped() {
     let e = discovery_from_env(None, Some(&format!("a;{long}"))).expect_err("too long");
     assert!(matches!(e, ArgsError::StaticPeer { .. }), "{e:?}");
 }
+
+// --- what a shell can hand a node that is not a ROS argument at all --------
+
+#[test]
+fn an_argument_that_is_not_utf8_is_an_error_naming_it() {
+    use std::os::unix::ffi::OsStringExt;
+    let args = vec![
+        std::ffi::OsString::from("--ros-args"),
+        std::ffi::OsString::from("--params-file"),
+        std::ffi::OsString::from_vec(b"p\xffq.yaml".to_vec()),
+    ];
+    let e = utf8_args(args).unwrap_err();
+    assert!(
+        matches!(&e, ArgsError::NotUtf8 { position: 3, lossy } if lossy == "p\u{fffd}q.yaml"),
+        "{e:?}"
+    );
+    assert_eq!(
+        utf8_args(["-p".into(), "a:=1".into()]).unwrap(),
+        ["-p", "a:=1"]
+    );
+}
+
+#[test]
+fn a_params_file_that_is_no_regular_file_or_too_large_is_refused_unread() {
+    for (path, says) in [("/dev/zero", "not a regular file"), ("/tmp", "directory")] {
+        let e = err(&["--ros-args", "--params-file", path]);
+        assert!(
+            matches!(&e, ArgsError::ParamsFileUnreadable { message, .. } if message.contains(says)),
+            "{path}: {e}"
+        );
+    }
+    // A sparse file one byte past the limit: refused by its size, not read.
+    let big = TempFile::new("big", "");
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&big.0)
+        .unwrap()
+        .set_len(PARAMS_FILE_MAX_BYTES + 1)
+        .unwrap();
+    let e = err(&["--ros-args", "--params-file", big.0.to_str().unwrap()]);
+    assert!(
+        matches!(&e, ArgsError::ParamsFileUnreadable { message, .. } if message.contains("more than")),
+        "{e}"
+    );
+    let text = TempFile::new("text", "/**:\n  ros__parameters:\n    a: 1\n");
+    assert_eq!(
+        read_text_file(&text.0, PARAMS_FILE_MAX_BYTES).unwrap(),
+        "/**:\n  ros__parameters:\n    a: 1\n"
+    );
+    assert!(read_text_file(&text.0, 4)
+        .unwrap_err()
+        .contains("more than"));
+}
+
+#[test]
+fn renamed_nodes_and_namespaces_keep_rmw_length_limits() {
+    let long = "n".repeat(256);
+    let e = err(&["--ros-args", "-r", &format!("__node:={long}")]);
+    assert!(
+        matches!(&e, ArgsError::BadRemap { reason, .. } if reason.contains("at most 255")),
+        "{e}"
+    );
+    ok(&["--ros-args", "-r", &format!("__node:={}", "n".repeat(255))]);
+    let ns = format!("/{}", "s".repeat(253));
+    let e = err(&["--ros-args", "-r", &format!("__ns:={ns}")]);
+    assert!(
+        matches!(&e, ArgsError::BadRemap { reason, .. } if reason.contains("at most 253")),
+        "{e}"
+    );
+    ok(&["--ros-args", "-r", &format!("__ns:=/{}", "s".repeat(252))]);
+}

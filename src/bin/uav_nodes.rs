@@ -67,7 +67,13 @@ fn main() -> ExitCode {
         eprintln!("uav_nodes: {e}");
         return ExitCode::from(2);
     }
-    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let argv = match formation_keeping::ros_args::utf8_args(std::env::args_os().skip(1)) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("uav_nodes: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let mut uavs = match compose(&argv) {
         Ok(u) => u,
         Err(e) => {

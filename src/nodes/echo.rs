@@ -4,7 +4,7 @@
 
 use crate::ros::dds::create_context;
 use crate::ros::qos;
-use crate::ros_args::{discovery_from_env, domain_id_from_env, Discovery};
+use crate::ros_args::{discovery_from_env, domain_id_from_env, env_text, ArgsError, Discovery};
 use crate::wire::{
     BearingMeasurement, EndpointTarget, FormationTruth, LeaderAssignment, Path, PositionFix,
     TrajectorySetpoint, WireType,
@@ -73,15 +73,16 @@ pub fn ros_type_of_dds(dds: &str) -> String {
 }
 
 fn discovery() -> Result<(u16, Discovery), EchoError> {
-    let domain = domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())
-        .map_err(|e| EchoError::Setup(e.to_string()))?;
+    let setup = |e: ArgsError| EchoError::Setup(e.to_string());
+    let domain =
+        domain_id_from_env(env_text("ROS_DOMAIN_ID").map_err(setup)?.as_deref()).map_err(setup)?;
     let d = discovery_from_env(
-        std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
-            .ok()
+        env_text("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            .map_err(setup)?
             .as_deref(),
-        std::env::var("ROS_STATIC_PEERS").ok().as_deref(),
+        env_text("ROS_STATIC_PEERS").map_err(setup)?.as_deref(),
     )
-    .map_err(|e| EchoError::Setup(e.to_string()))?;
+    .map_err(setup)?;
     Ok((domain, d))
 }
 

@@ -10,7 +10,8 @@ use crate::ros::security::{
     plan_security, security_from_env, SecurityError, SecurityPlan, BUILT_WITH_SECURITY,
 };
 use crate::ros_args::{
-    discovery_from_env, domain_id_from_env, parse_args, ArgsError, Discovery, LogLevel, NodeArgs,
+    discovery_from_env, domain_id_from_env, env_text, parse_args, ArgsError, Discovery, LogLevel,
+    NodeArgs,
 };
 use ros2_client::rosout::RosoutRaw;
 use ros2_client::{
@@ -79,19 +80,16 @@ impl NodeSetup {
     /// Reads `argv` (without the program name) and the process environment.
     pub fn from_env(argv: &[String], default_node_name: &str) -> Result<Self, StartError> {
         let args = parse_args(argv, default_node_name)?;
-        let domain_id = domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())?;
+        let domain_id = domain_id_from_env(env_text("ROS_DOMAIN_ID")?.as_deref())?;
         let discovery = discovery_from_env(
-            std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
-                .ok()
-                .as_deref(),
-            std::env::var("ROS_STATIC_PEERS").ok().as_deref(),
+            env_text("ROS_AUTOMATIC_DISCOVERY_RANGE")?.as_deref(),
+            env_text("ROS_STATIC_PEERS")?.as_deref(),
         )?;
-        let var = |name: &str| std::env::var(name).ok();
         let security_env = security_from_env(
-            var("ROS_SECURITY_ENABLE").as_deref(),
-            var("ROS_SECURITY_STRATEGY").as_deref(),
-            var("ROS_SECURITY_KEYSTORE").as_deref(),
-            var("ROS_SECURITY_ENCLAVE_OVERRIDE").as_deref(),
+            env_text("ROS_SECURITY_ENABLE")?.as_deref(),
+            env_text("ROS_SECURITY_STRATEGY")?.as_deref(),
+            env_text("ROS_SECURITY_KEYSTORE")?.as_deref(),
+            env_text("ROS_SECURITY_ENCLAVE_OVERRIDE")?.as_deref(),
         );
         let security = plan_security(&security_env, args.enclave.as_deref(), BUILT_WITH_SECURITY)?;
         Ok(Self {
@@ -159,7 +157,13 @@ pub(crate) fn start_timeout() -> Duration {
 /// An environment variable read as seconds in (0, 1e6): `None` when unset,
 /// `Err` with its text when it is something else.
 fn env_seconds(var: &str) -> Option<Result<Duration, String>> {
-    let text = std::env::var(var).ok()?;
+    let text = match std::env::var(var) {
+        Ok(t) => t,
+        Err(std::env::VarError::NotPresent) => return None,
+        Err(std::env::VarError::NotUnicode(t)) => {
+            return Some(Err(t.to_string_lossy().into_owned()))
+        }
+    };
     Some(match text.trim().parse::<f64>() {
         Ok(s) if s.is_finite() && s > 0.0 && s < 1e6 => Ok(Duration::from_secs_f64(s)),
         _ => Err(text),
@@ -346,7 +350,13 @@ where
         eprintln!("{default_node_name}: {e}");
         return ExitCode::from(2);
     }
-    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let argv = match crate::ros_args::utf8_args(std::env::args_os().skip(1)) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{default_node_name}: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let setup = match NodeSetup::from_env(&argv, default_node_name) {
         Ok(s) => s,
         Err(e) => {
