@@ -331,6 +331,29 @@ impl NodeArgs {
         fqn(&self.namespace, &self.node_name)
     }
 
+    /// The node's logger name as rcl makes it (`rcl_node_get_logger_name`):
+    /// the namespace's segments and the name joined by dots,
+    /// `fy03.follower_node` for `/fy03/follower_node`.
+    pub fn logger_name(&self) -> String {
+        self.namespace
+            .split('/')
+            .filter(|s| !s.is_empty())
+            .chain(std::iter::once(self.node_name.as_str()))
+            .collect::<Vec<_>>()
+            .join(".")
+    }
+
+    /// The level the node logs at: `--log-level <its logger name>:=LEVEL`
+    /// if given, else `--log-level LEVEL`, else info (rcutils: a logger's
+    /// own level before the default).
+    pub fn effective_log_level(&self) -> LogLevel {
+        self.logger_levels
+            .get(&self.logger_name())
+            .copied()
+            .or(self.log_level)
+            .unwrap_or(LogLevel::Info)
+    }
+
     /// The name a topic of this node really has: `name` expanded against the
     /// node (`bearings` -> `/fy03/bearings`, `~/x` -> `/fy03/follower_node/x`,
     /// `{node}`, `{ns}`, `{namespace}` substituted) and then remapped by the

@@ -95,7 +95,8 @@ fn parameters_are_listed_by_the_parameter_service_and_logs_reach_rosout() {
         .find(|l| l.msg.contains("flying FY05"))
         .expect("the start-up log reached /rosout");
     assert_eq!(log.level, 20, "info level");
-    assert!(log.name.contains("trajectory_node"), "{}", log.name);
+    // rclcpp's logger name for /fy05/trajectory_node.
+    assert_eq!(log.name, "fy05.trajectory_node");
 }
 
 /// A trajectory node with `FORMATION_KEEPING_DDS_LOG=<level>`, stopped by

@@ -927,3 +927,31 @@ fn renamed_nodes_and_namespaces_keep_rmw_length_limits() {
     );
     ok(&["--ros-args", "-r", &format!("__ns:=/{}", "s".repeat(252))]);
 }
+
+#[test]
+fn a_level_for_the_nodes_own_logger_is_its_level() {
+    let a = ok(&[
+        "--ros-args",
+        "-r",
+        "__ns:=/fy03",
+        "--log-level",
+        "warn",
+        "--log-level",
+        "fy03.follower_node:=debug",
+        "--log-level",
+        "rcl:=error",
+    ]);
+    assert_eq!(a.logger_name(), "fy03.follower_node");
+    assert_eq!(a.effective_log_level(), LogLevel::Debug);
+    // Another node's logger leaves this one at the default level.
+    let b = ok(&[
+        "--ros-args",
+        "--log-level",
+        "warn",
+        "--log-level",
+        "fy03.follower_node:=debug",
+    ]);
+    assert_eq!(b.logger_name(), "follower_node");
+    assert_eq!(b.effective_log_level(), LogLevel::Warn);
+    assert_eq!(ok(&["--ros-args"]).effective_log_level(), LogLevel::Info);
+}

@@ -116,6 +116,8 @@ pub struct RosNode {
     _context: Context,
     args: NodeArgs,
     log_level: LogLevel,
+    /// The name its `/rosout` lines carry, as rclcpp's: `fy03.follower_node`.
+    logger_name: String,
     /// Secured participant: pad samples (see `crate::ros::aligned`).
     pad_samples: bool,
     /// Armed from [`RosNode::start`] until [`RosNode::spin`]: a node that
@@ -216,7 +218,8 @@ impl RosNode {
             node,
             _context: context,
             args: setup.args.clone(),
-            log_level: setup.args.log_level.unwrap_or(LogLevel::Info),
+            log_level: setup.args.effective_log_level(),
+            logger_name: setup.args.logger_name(),
             pad_samples: matches!(setup.security, SecurityPlan::Enclave { .. }),
             start_deadline: Some(start_deadline),
         };
@@ -253,7 +256,7 @@ impl RosNode {
         self.node.rosout_raw(
             ros2_client::builtin_interfaces::Time::now(),
             ros_level,
-            self.node.base_name(),
+            &self.logger_name,
             message,
             file!(),
             "formation_keeping",
