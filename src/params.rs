@@ -209,7 +209,13 @@ pub fn parse_override(argument: &str) -> Result<(String, ParamValue), ParamError
             argument: argument.to_owned(),
         });
     }
-    let v: Value = serde_yaml_ng::from_str(value).unwrap_or(Value::String(value.to_owned()));
+    // rcl reads the value as YAML and refuses the rule when it is not
+    // (`-p x:=[1,2`, `-p x:='a`): taking it for a string instead would hand
+    // the node a value the user did not write.
+    let v: Value = serde_yaml_ng::from_str(value).map_err(|e| ParamError::BadValue {
+        name: name.to_owned(),
+        message: format!("'{value}' is not a YAML value: {e}"),
+    })?;
     Ok((name.to_owned(), to_param(name, &v)?))
 }
 
@@ -443,5 +449,12 @@ mod tests {
             ParamValue::String("paper".into())
         );
         assert!(parse_override("k=3").is_err());
+        for bad in ["k:=[1,2", "k:='a", "k:=@x"] {
+            assert!(
+                matches!(parse_override(bad), Err(ParamError::BadValue { ref message, .. }) if message.contains("not a YAML value")),
+                "{bad}: {:?}",
+                parse_override(bad)
+            );
+        }
     }
 }
