@@ -27,7 +27,7 @@ for c in 1 2 5 7 10; do
             # Why, for the notes below the table: the run's last rounds, any
             # stop or node failure, and the errors it ended with.
             notes+=$'\n'"- $c clusters, the run's last lines:"$'\n\n'
-            notes+="$(echo "$out" | grep -v '^TIME' | grep -E '^(round|cluster|a node|summary)' | tail -n 6 | sed 's/^/      /')"$'\n'
+            notes+="$(echo "$out" | grep -v '^TIME' | grep -E '^(round|cluster|a node|summary|Command)' | tail -n 6 | sed 's/^/      /')"$'\n'
             ;;
     esac
 done

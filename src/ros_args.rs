@@ -343,15 +343,22 @@ impl NodeArgs {
             .join(".")
     }
 
-    /// The level the node logs at: `--log-level <its logger name>:=LEVEL`
-    /// if given, else `--log-level LEVEL`, else info (rcutils: a logger's
-    /// own level before the default).
+    /// The level the node logs at, as rcutils finds a logger's effective
+    /// level: `--log-level <its logger name>:=LEVEL`, else the level of the
+    /// nearest ancestor given (`fy03:=debug` for `fy03.follower_node`), else
+    /// `--log-level LEVEL`, else info.
     pub fn effective_log_level(&self) -> LogLevel {
-        self.logger_levels
-            .get(&self.logger_name())
-            .copied()
-            .or(self.log_level)
-            .unwrap_or(LogLevel::Info)
+        let name = self.logger_name();
+        let mut logger = name.as_str();
+        loop {
+            if let Some(&level) = self.logger_levels.get(logger) {
+                return level;
+            }
+            match logger.rsplit_once('.') {
+                Some((parent, _)) => logger = parent,
+                None => return self.log_level.unwrap_or(LogLevel::Info),
+            }
+        }
     }
 
     /// The name a topic of this node really has: `name` expanded against the
@@ -562,10 +569,10 @@ fn take_value<'a>(
 }
 
 fn read_params_file(path: &Path, node_fqn: &str, into: &mut ParamMap) -> Result<(), ArgsError> {
-    let text = read_text_file(path, PARAMS_FILE_MAX_BYTES).map_err(|message| {
+    let text = read_text_file(path, PARAMS_FILE_MAX_BYTES).map_err(|e| {
         ArgsError::ParamsFileUnreadable {
             path: path.to_owned(),
-            message,
+            message: e.to_string(),
         }
     })?;
     params::read_params_yaml(&text, &path.display().to_string(), node_fqn, into).map_err(|error| {
@@ -580,34 +587,77 @@ fn read_params_file(path: &Path, node_fqn: &str, into: &mut ParamMap) -> Result<
 /// kilobytes; this leaves room for any real file and stops `/dev/zero`.
 pub const PARAMS_FILE_MAX_BYTES: u64 = 16 * 1024 * 1024;
 
-/// The text of a regular file of at most `max_bytes`, or why not: a FIFO, a
-/// device or a terminal would block or never end, so only a regular file is
-/// read, and through a limit, should it grow while it is read.
-pub fn read_text_file(path: &Path, max_bytes: u64) -> Result<String, String> {
+/// Why [`read_text_file`] read no text.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum TextFileError {
+    /// The operating system's error (no such file, no permission, ...).
+    #[error("{0}")]
+    Io(String),
+    /// A directory.
+    #[error("it is a directory")]
+    Directory,
+    /// A device, socket or terminal: `/dev/zero` never ends.
+    #[error("not a regular file or a pipe (a device or socket)")]
+    NotRegular,
+    /// A regular file larger than the limit.
+    #[error("{len} bytes, more than the {max} a file may have")]
+    TooLarge {
+        /// Its size, bytes.
+        len: u64,
+        /// The limit, bytes.
+        max: u64,
+    },
+    /// A pipe, or a file that grew while read, past the limit.
+    #[error("more than the {max} bytes a file may have")]
+    GrewTooLarge {
+        /// The limit, bytes.
+        max: u64,
+    },
+    /// Bytes that are not UTF-8.
+    #[error("not UTF-8 text ({0})")]
+    NotUtf8(String),
+}
+
+/// The text of a file of at most `max_bytes`: a regular file, or a pipe
+/// (`--params-file <(envsubst < p.yaml)`, `/dev/stdin` piped), as rcl's
+/// `fopen` takes them. A device, socket or terminal is refused before it is
+/// opened (`/dev/zero` would never end), and everything is read through
+/// the limit, should a file grow or a pipe run on. Opening a pipe waits
+/// for its writer, as with rcl.
+pub fn read_text_file(path: &Path, max_bytes: u64) -> Result<String, TextFileError> {
     use std::io::Read;
-    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    let meta = file.metadata().map_err(|e| e.to_string())?;
-    if !meta.is_file() {
-        return Err(if meta.is_dir() {
-            "it is a directory".into()
+    use std::os::unix::fs::FileTypeExt;
+    let io = |e: std::io::Error| TextFileError::Io(e.to_string());
+    let kind = |meta: &std::fs::Metadata| -> Result<(), TextFileError> {
+        let t = meta.file_type();
+        if t.is_file() || t.is_fifo() {
+            Ok(())
+        } else if t.is_dir() {
+            Err(TextFileError::Directory)
         } else {
-            "not a regular file (a pipe, device or socket)".into()
+            Err(TextFileError::NotRegular)
+        }
+    };
+    // Looked at before it is opened (a device may do anything on open),
+    // then again on the file opened, should the path have changed.
+    kind(&std::fs::metadata(path).map_err(io)?)?;
+    let file = std::fs::File::open(path).map_err(io)?;
+    let meta = file.metadata().map_err(io)?;
+    kind(&meta)?;
+    if meta.is_file() && meta.len() > max_bytes {
+        return Err(TextFileError::TooLarge {
+            len: meta.len(),
+            max: max_bytes,
         });
-    }
-    if meta.len() > max_bytes {
-        return Err(format!(
-            "{} bytes, more than the {max_bytes} a file may have",
-            meta.len()
-        ));
     }
     let mut bytes = Vec::new();
     file.take(max_bytes.saturating_add(1))
         .read_to_end(&mut bytes)
-        .map_err(|e| e.to_string())?;
+        .map_err(io)?;
     if bytes.len() as u64 > max_bytes {
-        return Err(format!("grew past the {max_bytes} bytes a file may have"));
+        return Err(TextFileError::GrewTooLarge { max: max_bytes });
     }
-    String::from_utf8(bytes).map_err(|e| format!("not UTF-8 text ({e})"))
+    String::from_utf8(bytes).map_err(|e| TextFileError::NotUtf8(e.to_string()))
 }
 
 /// An environment variable's value: `None` when unset, an error naming it

@@ -725,3 +725,45 @@ fn a_move_of_a_round_before_the_estimators_first_is_history_also_later() {
         "round 41 was flown before round 42's bearings"
     );
 }
+
+/// Relayed moves that each pass the estimator's bound with those waiting,
+/// but pass it on the way when applied in round order (FY04 in rounds 1, 2,
+/// 3: +far, +far, -far, relayed as 2, 3, 1): the one past it is dropped,
+/// the round is answered, and the follower counts it, once.
+#[test]
+fn a_relayed_move_dropped_on_the_way_is_counted_and_the_round_answered() {
+    let far = 0.6 * formation_keeping::cooperative::MAX_POSITION_M;
+    let mut f = pooled(10.0);
+    let mut fy03 = table_a1_positions_m()[3];
+    let answer = |f: &mut Follower, a: LeaderAssignment, at: nalgebra::Vector2<f64>| {
+        let round = a.round;
+        let t = f64::from(round);
+        assert_eq!(f.on_assignment(a, t), Ok(None));
+        assert!(f.on_bearings(bearings_at(3, round, at), t).is_err());
+        let out = f
+            .on_bearings(bearings_of(4, round), t)
+            .unwrap()
+            .expect("answered once FY04 is in");
+        assert_eq!(
+            out.fix.status,
+            PositionFix::STATUS_OK,
+            "round {round}: {}",
+            out.fix.message
+        );
+        out
+    };
+    for round in 1..=3 {
+        let out = answer(&mut f, pooled_assignment(round), fy03);
+        let (t, p) = (out.target.unwrap().target, out.fix.position);
+        fy03 += nalgebra::Vector2::new(t.x - p.x, t.y - p.y);
+        assert_eq!(f.dropped_moves(), 0);
+    }
+    let mut a = pooled_assignment(4);
+    a.member_targets = vec![
+        member_target(4, 2, (far, 0.0)),
+        member_target(4, 3, (-far, 0.0)),
+        member_target(4, 1, (far, 0.0)),
+    ];
+    answer(&mut f, a, fy03);
+    assert_eq!(f.dropped_moves(), 1);
+}

@@ -879,7 +879,7 @@ fn an_argument_that_is_not_utf8_is_an_error_naming_it() {
 }
 
 #[test]
-fn a_params_file_that_is_no_regular_file_or_too_large_is_refused_unread() {
+fn a_params_file_is_a_regular_file_or_a_pipe_read_through_a_limit() {
     for (path, says) in [("/dev/zero", "not a regular file"), ("/tmp", "directory")] {
         let e = err(&["--ros-args", "--params-file", path]);
         assert!(
@@ -887,6 +887,35 @@ fn a_params_file_that_is_no_regular_file_or_too_large_is_refused_unread() {
             "{path}: {e}"
         );
     }
+    // A pipe is read as rcl reads it (`--params-file <(envsubst < p.yaml)`),
+    // through the limit.
+    let fifo = TempFile::new("fifo", "");
+    std::fs::remove_file(&fifo.0).unwrap();
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo.0)
+        .status()
+        .unwrap()
+        .success());
+    let writer = {
+        let path = fifo.0.clone();
+        std::thread::spawn(move || {
+            std::fs::write(&path, "/**:\n  ros__parameters:\n    seed: 7\n").unwrap()
+        })
+    };
+    let a = ok(&["--ros-args", "--params-file", fifo.0.to_str().unwrap()]);
+    writer.join().unwrap();
+    assert_eq!(a.params["seed"], ParamValue::Integer(7));
+    let writer = {
+        let path = fifo.0.clone();
+        // The reader stops at the limit and closes; the writer then sees
+        // a broken pipe, which is not this test's concern.
+        std::thread::spawn(move || drop(std::fs::write(&path, "#".repeat(64))))
+    };
+    assert_eq!(
+        read_text_file(&fifo.0, 16),
+        Err(TextFileError::GrewTooLarge { max: 16 })
+    );
+    writer.join().unwrap();
     // A sparse file one byte past the limit: refused by its size, not read.
     let big = TempFile::new("big", "");
     std::fs::OpenOptions::new()
@@ -905,9 +934,10 @@ fn a_params_file_that_is_no_regular_file_or_too_large_is_refused_unread() {
         read_text_file(&text.0, PARAMS_FILE_MAX_BYTES).unwrap(),
         "/**:\n  ros__parameters:\n    a: 1\n"
     );
-    assert!(read_text_file(&text.0, 4)
-        .unwrap_err()
-        .contains("more than"));
+    assert_eq!(
+        read_text_file(&text.0, 4),
+        Err(TextFileError::TooLarge { len: 33, max: 4 })
+    );
 }
 
 #[test]
@@ -954,4 +984,49 @@ fn a_level_for_the_nodes_own_logger_is_its_level() {
     assert_eq!(b.logger_name(), "follower_node");
     assert_eq!(b.effective_log_level(), LogLevel::Warn);
     assert_eq!(ok(&["--ros-args"]).effective_log_level(), LogLevel::Info);
+    // The nearest ancestor's level, as rcutils resolves it.
+    let c = ok(&[
+        "--ros-args",
+        "-r",
+        "__ns:=/swarm/fy03",
+        "--log-level",
+        "swarm:=error",
+        "--log-level",
+        "swarm.fy03:=debug",
+    ]);
+    assert_eq!(c.logger_name(), "swarm.fy03.follower_node");
+    assert_eq!(c.effective_log_level(), LogLevel::Debug);
+    let d = ok(&[
+        "--ros-args",
+        "-r",
+        "__ns:=/swarm/fy03",
+        "--log-level",
+        "swarm:=error",
+    ]);
+    assert_eq!(d.effective_log_level(), LogLevel::Error);
+    // A name that only begins like an ancestor is none.
+    let e = ok(&[
+        "--ros-args",
+        "-r",
+        "__ns:=/swarm/fy03",
+        "--log-level",
+        "swa:=error",
+    ]);
+    assert_eq!(e.effective_log_level(), LogLevel::Info);
+}
+
+#[test]
+fn a_ros_variable_that_is_not_utf8_stops_the_node_naming_it() {
+    use std::os::unix::ffi::OsStrExt;
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_trajectory_node"))
+        .args(["--ros-args", "-p", "uav_id:=5"])
+        .env("ROS_DOMAIN_ID", std::ffi::OsStr::from_bytes(b"\xff"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("environment variable ROS_DOMAIN_ID is not valid UTF-8"),
+        "{err}"
+    );
 }

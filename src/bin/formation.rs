@@ -332,16 +332,16 @@ fn demo_in_private_netns() -> Option<ExitCode> {
     ))
 }
 
-/// The largest `--config` read (a formation's file is kilobytes).
-const CONFIG_MAX_BYTES: u64 = 16 * 1024 * 1024;
-
 /// The text and name of a `--config` file, if one was given.
 fn read_config(config: Option<&PathBuf>) -> Result<Option<(String, String)>, CliError> {
     config
         .map(|path| {
-            formation_keeping::ros_args::read_text_file(path, CONFIG_MAX_BYTES)
-                .map(|text| (text, path.display().to_string()))
-                .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
+            formation_keeping::ros_args::read_text_file(
+                path,
+                formation_keeping::ros_args::PARAMS_FILE_MAX_BYTES,
+            )
+            .map(|text| (text, path.display().to_string()))
+            .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
         })
         .transpose()
 }

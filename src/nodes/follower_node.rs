@@ -275,11 +275,12 @@ pub async fn run_composed(
             );
         }
         if follower.dropped_moves() > dropped_logged {
+            let new = follower.dropped_moves() - dropped_logged;
             dropped_logged = follower.dropped_moves();
             ros.log(
                 LogLevel::Warn,
                 &format!(
-                    "pooled estimator: a member's move dropped, it took an estimate out of range when applied in round order ({dropped_logged} so far)"
+                    "pooled estimator: {new} member move(s) dropped, each taking an estimate out of range when applied in round order ({dropped_logged} so far)"
                 ),
             );
         }

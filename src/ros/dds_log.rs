@@ -84,7 +84,9 @@ static LOGGER: StderrLogger = StderrLogger;
 /// when it is unset or `off`. A second call, or a logger already set by the
 /// embedding program, leaves the first in place.
 pub fn install_from_env() -> Result<(), DdsLogLevelError> {
-    let level = parse_level(std::env::var(DDS_LOG_ENV).ok().as_deref())?;
+    // Not UTF-8: no level's name, so refused as any other value is.
+    let value = std::env::var_os(DDS_LOG_ENV).map(|v| v.to_string_lossy().into_owned());
+    let level = parse_level(value.as_deref())?;
     if level != log::LevelFilter::Off && log::set_logger(&LOGGER).is_ok() {
         log::set_max_level(level);
     }

@@ -135,7 +135,8 @@ pub enum SecurityError {
     NotBuilt,
 }
 
-/// Reads the four variables (pass `std::env::var(..).ok().as_deref()`).
+/// Reads the four variables (`None`: unset; the nodes read them with
+/// [`crate::ros_args::env_text`], which refuses a value that is not UTF-8).
 pub fn security_from_env(
     enable: Option<&str>,
     strategy: Option<&str>,
