@@ -146,12 +146,12 @@ pub enum ArgsError {
         lossy: String,
     },
     /// A params file that cannot be read.
-    #[error("cannot read --params-file '{}': {message}", .path.display())]
+    #[error("cannot read --params-file '{}': {error}", .path.display())]
     ParamsFileUnreadable {
         /// The path as given.
         path: PathBuf,
-        /// The operating system's message.
-        message: String,
+        /// Why not.
+        error: TextFileError,
     },
     /// A params file that is not a valid ROS 2 parameter file.
     #[error("{}", params_file_message(.path, .error))]
@@ -568,12 +568,31 @@ fn take_value<'a>(
     }
 }
 
+/// The `--params-file` texts this process has read, by path as given.
+static PARAMS_FILE_TEXTS: std::sync::Mutex<BTreeMap<PathBuf, Result<String, TextFileError>>> =
+    std::sync::Mutex::new(BTreeMap::new());
+
+/// A params file's text, read once per process and path: `uav_nodes` sets
+/// up two nodes, or two per UAV, from one command line, as rclcpp parses
+/// the global arguments once per context, and a pipe
+/// (`<(envsubst < p.yaml)`) can be read only once (a named FIFO's second
+/// open would wait for a writer that is gone).
+pub fn params_file_text(path: &Path) -> Result<String, TextFileError> {
+    // A poisoned lock only means a panic elsewhere mid-insert: the map is
+    // still a map.
+    let mut texts = PARAMS_FILE_TEXTS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    texts
+        .entry(path.to_owned())
+        .or_insert_with(|| read_text_file(path, PARAMS_FILE_MAX_BYTES))
+        .clone()
+}
+
 fn read_params_file(path: &Path, node_fqn: &str, into: &mut ParamMap) -> Result<(), ArgsError> {
-    let text = read_text_file(path, PARAMS_FILE_MAX_BYTES).map_err(|e| {
-        ArgsError::ParamsFileUnreadable {
-            path: path.to_owned(),
-            message: e.to_string(),
-        }
+    let text = params_file_text(path).map_err(|error| ArgsError::ParamsFileUnreadable {
+        path: path.to_owned(),
+        error,
     })?;
     params::read_params_yaml(&text, &path.display().to_string(), node_fqn, into).map_err(|error| {
         ArgsError::ParamsFile {
@@ -623,7 +642,8 @@ pub enum TextFileError {
 /// `fopen` takes them. A device, socket or terminal is refused before it is
 /// opened (`/dev/zero` would never end), and everything is read through
 /// the limit, should a file grow or a pipe run on. Opening a pipe waits
-/// for its writer, as with rcl.
+/// for its writer, as with rcl; a path swapped for a device between the
+/// look and the open is refused once opened.
 pub fn read_text_file(path: &Path, max_bytes: u64) -> Result<String, TextFileError> {
     use std::io::Read;
     use std::os::unix::fs::FileTypeExt;

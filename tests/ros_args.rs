@@ -883,7 +883,7 @@ fn a_params_file_is_a_regular_file_or_a_pipe_read_through_a_limit() {
     for (path, says) in [("/dev/zero", "not a regular file"), ("/tmp", "directory")] {
         let e = err(&["--ros-args", "--params-file", path]);
         assert!(
-            matches!(&e, ArgsError::ParamsFileUnreadable { message, .. } if message.contains(says)),
+            matches!(&e, ArgsError::ParamsFileUnreadable { error, .. } if error.to_string().contains(says)),
             "{path}: {e}"
         );
     }
@@ -902,20 +902,52 @@ fn a_params_file_is_a_regular_file_or_a_pipe_read_through_a_limit() {
             std::fs::write(&path, "/**:\n  ros__parameters:\n    seed: 7\n").unwrap()
         })
     };
-    let a = ok(&["--ros-args", "--params-file", fifo.0.to_str().unwrap()]);
+    let args = ["--ros-args", "--params-file", fifo.0.to_str().unwrap()];
+    let a = ok(&args);
     writer.join().unwrap();
     assert_eq!(a.params["seed"], ParamValue::Integer(7));
+    // Read once per process: the next node set up from the same command
+    // line (uav_nodes sets up two or more) takes the same text, where a
+    // second open would wait for a writer that is gone.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let again: Vec<String> = args.iter().map(|a| (*a).to_owned()).collect();
+    std::thread::spawn(move || drop(tx.send(parse_args(&again, "trajectory_node"))));
+    let b = rx
+        .recv_timeout(std::time::Duration::from_secs(10))
+        .expect("the second node's set-up does not reopen the pipe")
+        .unwrap();
+    assert_eq!(b.params["seed"], ParamValue::Integer(7));
+    // Through the limit: a writer that runs on is cut off after it, the
+    // rest left unread (without the limit, all 1 MiB would be read).
+    let pipe = TempFile::new("pipe", "");
+    std::fs::remove_file(&pipe.0).unwrap();
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&pipe.0)
+        .status()
+        .unwrap()
+        .success());
     let writer = {
-        let path = fifo.0.clone();
-        // The reader stops at the limit and closes; the writer then sees
-        // a broken pipe, which is not this test's concern.
-        std::thread::spawn(move || drop(std::fs::write(&path, "#".repeat(64))))
+        let path = pipe.0.clone();
+        std::thread::spawn(move || {
+            use std::io::Write;
+            let mut f = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+            let mut written = 0usize;
+            // Until the reader closes its end (EPIPE: Rust ignores SIGPIPE).
+            while written < 1 << 20 && f.write_all(&[b'#'; 4096]).is_ok() {
+                written += 4096;
+            }
+            written
+        })
     };
     assert_eq!(
-        read_text_file(&fifo.0, 16),
+        read_text_file(&pipe.0, 16),
         Err(TextFileError::GrewTooLarge { max: 16 })
     );
-    writer.join().unwrap();
+    let written = writer.join().unwrap();
+    assert!(
+        written < 1 << 20,
+        "the reader stopped at the limit: {written} bytes written"
+    );
     // A sparse file one byte past the limit: refused by its size, not read.
     let big = TempFile::new("big", "");
     std::fs::OpenOptions::new()
@@ -926,7 +958,13 @@ fn a_params_file_is_a_regular_file_or_a_pipe_read_through_a_limit() {
         .unwrap();
     let e = err(&["--ros-args", "--params-file", big.0.to_str().unwrap()]);
     assert!(
-        matches!(&e, ArgsError::ParamsFileUnreadable { message, .. } if message.contains("more than")),
+        matches!(
+            &e,
+            ArgsError::ParamsFileUnreadable {
+                error: TextFileError::TooLarge { .. },
+                ..
+            }
+        ),
         "{e}"
     );
     let text = TempFile::new("text", "/**:\n  ros__parameters:\n    a: 1\n");
