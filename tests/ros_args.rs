@@ -44,6 +44,18 @@ impl TempFile {
         Self(path)
     }
 
+    /// A named pipe (FIFO) in place of the file.
+    fn fifo(tag: &str) -> Self {
+        let f = Self::new(tag, "");
+        std::fs::remove_file(&f.0).expect("remove the temp file");
+        assert!(std::process::Command::new("mkfifo")
+            .arg(&f.0)
+            .status()
+            .expect("mkfifo runs")
+            .success());
+        f
+    }
+
     fn arg(&self) -> String {
         self.0.display().to_string()
     }
@@ -889,13 +901,7 @@ fn a_params_file_is_a_regular_file_or_a_pipe_read_through_a_limit() {
     }
     // A pipe is read as rcl reads it (`--params-file <(envsubst < p.yaml)`),
     // through the limit.
-    let fifo = TempFile::new("fifo", "");
-    std::fs::remove_file(&fifo.0).unwrap();
-    assert!(std::process::Command::new("mkfifo")
-        .arg(&fifo.0)
-        .status()
-        .unwrap()
-        .success());
+    let fifo = TempFile::fifo("fifo");
     let writer = {
         let path = fifo.0.clone();
         std::thread::spawn(move || {
@@ -919,13 +925,7 @@ fn a_params_file_is_a_regular_file_or_a_pipe_read_through_a_limit() {
     assert_eq!(b.params["seed"], ParamValue::Integer(7));
     // Through the limit: a writer that runs on is cut off after it, the
     // rest left unread (without the limit, all 1 MiB would be read).
-    let pipe = TempFile::new("pipe", "");
-    std::fs::remove_file(&pipe.0).unwrap();
-    assert!(std::process::Command::new("mkfifo")
-        .arg(&pipe.0)
-        .status()
-        .unwrap()
-        .success());
+    let pipe = TempFile::fifo("pipe");
     let writer = {
         let path = pipe.0.clone();
         std::thread::spawn(move || {
