@@ -12,7 +12,16 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-LINE = re.compile(r"\[INFO\] \[([^\]]+)\]: samples received: (.*) \| samples published: (.*)$")
+# rcutils' console format, "[INFO] [<time>] [fy03.follower_node]: ..." (before
+# session 24 the nodes printed "[INFO] [/fy03/follower_node]: ...").
+LINE = re.compile(
+    r"\[INFO\] (?:\[[0-9.]+\] )?\[([^\]]+)\]: samples received: (.*) \| samples published: (.*)$"
+)
+
+
+def fqn(logger):
+    """A node's fully qualified name from its logger name (fy03.follower_node)."""
+    return logger if logger.startswith("/") else "/" + logger.replace(".", "/")
 
 
 def counts(text):
@@ -32,7 +41,7 @@ def read_counts(work):
         for line in log.read_text(errors="replace").splitlines():
             m = LINE.search(line)
             if m:
-                nodes[m.group(1)] = (counts(m.group(2)), counts(m.group(3)))
+                nodes[fqn(m.group(1))] = (counts(m.group(2)), counts(m.group(3)))
     return nodes
 
 

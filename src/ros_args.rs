@@ -348,8 +348,15 @@ impl NodeArgs {
     /// nearest ancestor given (`fy03:=debug` for `fy03.follower_node`), else
     /// `--log-level LEVEL`, else info.
     pub fn effective_log_level(&self) -> LogLevel {
-        let name = self.logger_name();
-        let mut logger = name.as_str();
+        self.logger_level(&self.logger_name())
+    }
+
+    /// The effective level of any logger, as [`NodeArgs::effective_log_level`]
+    /// finds the node's: a child logger (`fy03.follower_node.timing`, as
+    /// rclcpp's `get_child`) takes its own level, else its nearest ancestor's
+    /// (the node's own, `fy03`), else the default.
+    pub fn logger_level(&self, name: &str) -> LogLevel {
+        let mut logger = name;
         loop {
             if let Some(&level) = self.logger_levels.get(logger) {
                 return level;

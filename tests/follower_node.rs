@@ -346,7 +346,22 @@ fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
     let log = procs.log(stalled);
     assert_eq!(status.and_then(|s| s.code()), Some(1), "{log}");
     assert!(
-        log.contains("[FATAL] [/fy03/follower_node]: did not finish starting within 1 s"),
+        log.lines().any(|l| {
+            // rcutils' console format: [SEVERITY] [seconds.nanoseconds] [logger]: message
+            let Some(rest) = l.strip_prefix("[FATAL] [") else {
+                return false;
+            };
+            let Some((time, rest)) = rest.split_once("] ") else {
+                return false;
+            };
+            let Some((s, ns)) = time.split_once('.') else {
+                return false;
+            };
+            s.parse::<u64>().is_ok()
+                && ns.len() == 9
+                && ns.bytes().all(|b| b.is_ascii_digit())
+                && rest.starts_with("[fy03.follower_node]: did not finish starting within 1 s")
+        }),
         "{log}"
     );
     // Well past its own 10 s: started, and still running.

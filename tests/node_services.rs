@@ -97,6 +97,14 @@ fn parameters_are_listed_by_the_parameter_service_and_logs_reach_rosout() {
     assert_eq!(log.level, 20, "info level");
     // rclcpp's logger name for /fy05/trajectory_node.
     assert_eq!(log.name, "fy05.trajectory_node");
+    // Where the line was logged, as rclcpp's macros record it (not the
+    // logging helper's own file).
+    assert!(
+        log.file.ends_with("src/nodes/trajectory_node.rs") && log.line > 0,
+        "{}:{}",
+        log.file,
+        log.line
+    );
 }
 
 /// A trajectory node with `FORMATION_KEEPING_DDS_LOG=<level>`, stopped by

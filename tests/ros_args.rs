@@ -1054,6 +1054,74 @@ fn a_level_for_the_nodes_own_logger_is_its_level() {
 }
 
 #[test]
+fn a_child_logger_takes_its_own_level_else_the_nodes() {
+    let args = |extra: &[&str]| {
+        let mut v = vec!["--ros-args", "-r", "__ns:=/fy03"];
+        v.extend_from_slice(extra);
+        ok(&v)
+    };
+    let timing = "fy03.follower_node.timing";
+    // Only the child at debug: the node stays at the default.
+    let a = args(&["--log-level", "fy03.follower_node.timing:=debug"]);
+    assert_eq!(a.logger_level(timing), LogLevel::Debug);
+    assert_eq!(a.effective_log_level(), LogLevel::Info);
+    // The default, or the node's own level, reaches the child.
+    assert_eq!(
+        args(&["--log-level", "debug"]).logger_level(timing),
+        LogLevel::Debug
+    );
+    let b = args(&[
+        "--log-level",
+        "debug",
+        "--log-level",
+        "fy03.follower_node:=warn",
+    ]);
+    assert_eq!(b.logger_level(timing), LogLevel::Warn);
+    // The child's own level wins over its node's, either way.
+    let c = args(&[
+        "--log-level",
+        "fy03.follower_node:=debug",
+        "--log-level",
+        "fy03.follower_node.timing:=error",
+    ]);
+    assert_eq!(c.logger_level(timing), LogLevel::Error);
+    assert_eq!(c.effective_log_level(), LogLevel::Debug);
+    assert_eq!(args(&[]).logger_level(timing), LogLevel::Info);
+}
+
+#[test]
+fn console_lines_follow_rcutils_format() {
+    use formation_keeping::ros::node::{console_line, ConsoleRecord, DEFAULT_CONSOLE_FORMAT};
+    let r = ConsoleRecord {
+        severity: LogLevel::Warn.as_str(),
+        name: "fy03.follower_node",
+        message: "round 4: no fix",
+        time_ns: 1_766_620_800_000_000_042,
+        file: "src/nodes/follower_node.rs",
+        line: 321,
+    };
+    assert_eq!(
+        console_line(DEFAULT_CONSOLE_FORMAT, &r),
+        "[WARN] [1766620800.000000042] [fy03.follower_node]: round 4: no fix"
+    );
+    assert_eq!(
+        console_line(
+            "{time_as_nanoseconds} {file_name}:{line_number} {function_name} {severity}: {message}",
+            &r
+        ),
+        "1766620800000000042 src/nodes/follower_node.rs:321 formation_keeping WARN: round 4: no fix"
+    );
+    // Unknown tokens, lone braces and an unterminated token are kept as written.
+    assert_eq!(
+        console_line("{nope} {{name}} {name", &r),
+        "{nope} {fy03.follower_node} {name"
+    );
+    // Before the epoch: whole seconds down, nanoseconds up from there.
+    let early = ConsoleRecord { time_ns: -1, ..r };
+    assert_eq!(console_line("{time}", &early), "-1.999999999");
+}
+
+#[test]
 fn a_ros_variable_that_is_not_utf8_stops_the_node_naming_it() {
     use std::os::unix::ffi::OsStrExt;
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_trajectory_node"))

@@ -526,7 +526,7 @@ fn under_noise_the_node_processes_fly_what_formation_plan_computes() {
     // The three UAVs of the one `uav_ids` process each flew in their own
     // namespace.
     for id in [5, 7, 9] {
-        let node = format!("[/fy{id:02}/trajectory_node]");
+        let node = format!("[fy{id:02}.trajectory_node]");
         let lines = taken
             .iter()
             .filter(|(name, line)| name.starts_with("fy05+fy07+fy09") && line.contains(&node))

@@ -362,7 +362,7 @@ fn composed_trajectory_nodes_check_each_others_plans_in_the_process() {
         let log = stop(&mut procs, both, STOP_GRACE);
         let fy02: String = log
             .lines()
-            .filter(|l| l.contains("[/fy02/trajectory_node]"))
+            .filter(|l| l.contains("[fy02.trajectory_node]"))
             .map(|l| format!("{l}\n"))
             .collect();
         assert_fy02_gave_way(&held, &moved, &fy02);

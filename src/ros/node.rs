@@ -17,6 +17,7 @@ use ros2_client::rosout::RosoutRaw;
 use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, QosProfile,
 };
+use std::fmt::Write as _;
 use std::time::Duration;
 use thiserror::Error;
 
@@ -177,13 +178,28 @@ impl RosNode {
     /// defaulted values) so that `ros2 param list/get` shows them.
     pub fn start(setup: &NodeSetup, parameters: &ParamMap) -> Result<Self, StartError> {
         let timeout = start_timeout();
-        let fqn = setup.args.fqn();
+        let logger = setup.args.logger_name();
         let start_deadline = ExitDeadline::arm(timeout, move || {
-            eprintln!(
-                "[FATAL] [{fqn}]: did not finish starting within {} s (its DDS \
-                 endpoints were still being created: RustDDS 0.15 can deadlock there \
-                 under a discovery burst); exiting with status 1, to be started again",
+            let message = format!(
+                "did not finish starting within {} s (its DDS endpoints were still \
+                 being created: RustDDS 0.15 can deadlock there under a discovery \
+                 burst); exiting with status 1, to be started again",
                 timeout.as_secs_f64()
+            );
+            let here = std::panic::Location::caller();
+            eprintln!(
+                "{}",
+                console_line(
+                    console_format(),
+                    &ConsoleRecord {
+                        severity: LogLevel::Fatal.as_str(),
+                        name: &logger,
+                        message: &message,
+                        time_ns: ros2_client::builtin_interfaces::Time::now().to_nanos(),
+                        file: here.file(),
+                        line: here.line(),
+                    },
+                )
             );
             std::process::exit(1);
         });
@@ -235,16 +251,66 @@ impl RosNode {
     }
 
     /// Logs to stderr and `/rosout`, if `level` is at or above the node's level.
+    /// The `/rosout` line names the caller's file and line, as rclcpp's macros do.
+    #[track_caller]
     pub fn log(&self, level: LogLevel, message: &str) {
-        if rank(level) < rank(self.log_level) {
+        self.emit(
+            &self.logger_name,
+            self.log_level,
+            level,
+            message,
+            std::panic::Location::caller(),
+        );
+    }
+
+    /// A logger below the node's, as rclcpp's `get_logger().get_child(suffix)`:
+    /// `fy03.follower_node.timing`. Its level is its own `--log-level
+    /// NAME:=LEVEL`, else the nearest ancestor's (the node's), else the default.
+    pub fn child_logger(&self, suffix: &str) -> ChildLogger {
+        let name = format!("{}.{suffix}", self.logger_name);
+        ChildLogger {
+            level: self.args.logger_level(&name),
+            name,
+        }
+    }
+
+    /// Logs on a [`RosNode::child_logger`], if `level` is at or above its level.
+    #[track_caller]
+    pub fn log_to(&self, logger: &ChildLogger, level: LogLevel, message: &str) {
+        self.emit(
+            &logger.name,
+            logger.level,
+            level,
+            message,
+            std::panic::Location::caller(),
+        );
+    }
+
+    fn emit(
+        &self,
+        logger: &str,
+        threshold: LogLevel,
+        level: LogLevel,
+        message: &str,
+        at: &std::panic::Location<'_>,
+    ) {
+        if rank(level) < rank(threshold) {
             return;
         }
+        let now = ros2_client::builtin_interfaces::Time::now();
         if self.args.stdout_logs {
-            eprintln!(
-                "[{}] [{}]: {message}",
-                level.as_str().to_uppercase(),
-                self.fqn()
+            let line = console_line(
+                console_format(),
+                &ConsoleRecord {
+                    severity: level.as_str(),
+                    name: logger,
+                    message,
+                    time_ns: now.to_nanos(),
+                    file: at.file(),
+                    line: at.line(),
+                },
             );
+            eprintln!("{line}");
         }
         let ros_level = match level {
             LogLevel::Debug => ros2_client::ros2::LogLevel::Debug,
@@ -254,13 +320,13 @@ impl RosNode {
             LogLevel::Fatal => ros2_client::ros2::LogLevel::Fatal,
         };
         self.node.rosout_raw(
-            ros2_client::builtin_interfaces::Time::now(),
+            now,
             ros_level,
-            &self.logger_name,
+            logger,
             message,
-            file!(),
+            at.file(),
             "formation_keeping",
-            line!(),
+            at.line(),
         );
     }
 
@@ -385,6 +451,123 @@ where
             ExitCode::from(2)
         }
     }
+}
+
+/// A logger below a node's: see [`RosNode::child_logger`].
+#[derive(Debug, Clone)]
+pub struct ChildLogger {
+    name: String,
+    level: LogLevel,
+}
+
+impl ChildLogger {
+    /// Its name, `fy03.follower_node.timing`.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Its effective level.
+    pub fn level(&self) -> LogLevel {
+        self.level
+    }
+}
+
+/// rcutils' console format when `RCUTILS_CONSOLE_OUTPUT_FORMAT` is unset.
+pub const DEFAULT_CONSOLE_FORMAT: &str = "[{severity}] [{time}] [{name}]: {message}";
+
+/// The console format: `RCUTILS_CONSOLE_OUTPUT_FORMAT` (read once a process),
+/// else rcutils' default. A value that is empty or not UTF-8 gives the
+/// default, as rcutils does with an empty one.
+fn console_format() -> &'static str {
+    static FORMAT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    FORMAT.get_or_init(|| match std::env::var("RCUTILS_CONSOLE_OUTPUT_FORMAT") {
+        Ok(f) if !f.is_empty() => f,
+        _ => DEFAULT_CONSOLE_FORMAT.to_owned(),
+    })
+}
+
+/// What one console line is made of.
+#[derive(Debug, Clone, Copy)]
+pub struct ConsoleRecord<'a> {
+    /// `DEBUG` .. `FATAL`.
+    pub severity: &'a str,
+    /// The logger's name, `fy03.follower_node`.
+    pub name: &'a str,
+    /// The message.
+    pub message: &'a str,
+    /// When, nanoseconds since the Unix epoch.
+    pub time_ns: i64,
+    /// The calling source file.
+    pub file: &'a str,
+    /// The calling source line.
+    pub line: u32,
+}
+
+/// A console line in rcutils' format language: `{severity}`, `{name}`,
+/// `{message}`, `{time}` (seconds with nine decimals), `{time_as_nanoseconds}`,
+/// `{file_name}`, `{line_number}` and `{function_name}` (the package: Rust
+/// gives no function name) are replaced; any other text, an unknown `{token}`
+/// included, is kept as written.
+pub fn console_line(format: &str, r: &ConsoleRecord<'_>) -> String {
+    let mut out = String::with_capacity(format.len() + r.message.len() + r.name.len() + 32);
+    let mut rest = format;
+    while let Some(open) = rest.find('{') {
+        out.push_str(&rest[..open]);
+        let after = &rest[open..];
+        let Some(close) = after.find('}') else {
+            rest = after;
+            break;
+        };
+        let token = &after[1..close];
+        let replaced = match token {
+            "severity" => {
+                out.push_str(r.severity);
+                true
+            }
+            "name" => {
+                out.push_str(r.name);
+                true
+            }
+            "message" => {
+                out.push_str(r.message);
+                true
+            }
+            "time" => {
+                let _ = write!(
+                    out,
+                    "{}.{:09}",
+                    r.time_ns.div_euclid(1_000_000_000),
+                    r.time_ns.rem_euclid(1_000_000_000)
+                );
+                true
+            }
+            "time_as_nanoseconds" => {
+                let _ = write!(out, "{}", r.time_ns);
+                true
+            }
+            "file_name" => {
+                out.push_str(r.file);
+                true
+            }
+            "line_number" => {
+                let _ = write!(out, "{}", r.line);
+                true
+            }
+            "function_name" => {
+                out.push_str("formation_keeping");
+                true
+            }
+            _ => false,
+        };
+        if replaced {
+            rest = &after[close + 1..];
+        } else {
+            out.push('{');
+            rest = &after[1..];
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 fn rank(level: LogLevel) -> u8 {
