@@ -183,6 +183,7 @@ pub async fn run_composed(
         .clusters
         .len();
     let mut ros = RosNode::start(&setup, &params.declared(&plan))?;
+    let timing = ros.child_logger("timing");
     // Its own cluster's assignments only. The depth is the formation-wide
     // topic's, so that a follower remapped to `/formation/leaders` (`-r
     // /formation/cluster_NN/leaders:=/formation/leaders` with its cluster's
@@ -295,23 +296,15 @@ pub async fn run_composed(
         }
         match outcome {
             Ok(Some(out)) => {
-                ros.log(
-                    LogLevel::Debug,
-                    &format!(
-                        "round {}: answered in {:.3} ms (pooled fix and {} Monte Carlo samples)",
-                        out.fix.round,
-                        (now_s() - received_s) * 1e3,
-                        out.target.as_ref().map_or(0, |t| t.samples)
-                    ),
-                );
-                if out.fix.status != PositionFix::STATUS_OK {
-                    ros.log(
-                        LogLevel::Warn,
-                        &format!("round {}: no fix: {}", out.fix.round, out.fix.message),
-                    );
-                }
+                let answered_ms = (now_s() - received_s) * 1e3;
+                let samples = out.target.as_ref().map_or(0, |t| t.samples);
+                let round = out.fix.round;
+                let no_fix = (out.fix.status != PositionFix::STATUS_OK)
+                    .then(|| format!("round {round}: no fix: {}", out.fix.message));
                 // The target first: the trajectory node waits for it (in
-                // this process, without DDS, when composed with it).
+                // this process, without DDS, when composed with it). Logging
+                // comes after, off the round's path: each line is also a
+                // `/rosout` sample through the participant's event loop.
                 if let Some(t) = out.target {
                     if let Some(link) = &link {
                         link.send(&t);
@@ -324,6 +317,19 @@ pub async fn run_composed(
                 match fixes.publish(out.fix) {
                     Ok(()) => counted_out.add("/formation/fixes"),
                     Err(e) => ros.log(LogLevel::Warn, &format!("fix not published: {e:?}")),
+                }
+                // On `<node>.timing`, as the trajectory node's: `--log-level
+                // fy03.follower_node.timing:=debug` shows a round's cost
+                // without the per-message debug lines.
+                ros.log_to(
+                    &timing,
+                    LogLevel::Debug,
+                    &format!(
+                        "round {round}: answered in {answered_ms:.3} ms (pooled fix and {samples} Monte Carlo samples)"
+                    ),
+                );
+                if let Some(line) = no_fix {
+                    ros.log(LogLevel::Warn, &line);
                 }
             }
             Ok(None) => {}

@@ -353,6 +353,8 @@ pub async fn run_composed(
         .map_err(|e| StartError::Config(e.to_string()))?;
     let peers = cluster_peers(&setup.args.params, params.uav_id)?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
+    // Its per-plan timing line, apart from the node's other debug lines.
+    let timing = ros.child_logger("timing");
     let targets = ros.subscribe::<EndpointTarget>("target", &qos::TARGET)?;
     let setpoints = ros.publisher::<TrajectorySetpoint>("setpoint", &qos::SETPOINT)?;
     let paths = PathOutput {
@@ -560,7 +562,8 @@ pub async fn run_composed(
                     }
                 }
                 tick.reset();
-                ros.log(
+                ros.log_to(
+                    &timing,
                     LogLevel::Debug,
                     &format!(
                         "round {}: planned to ({:.3}, {:.3}) in {:.3} ms, target {}",
