@@ -19,7 +19,7 @@
 //! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
 //! [--sweep 1,2,5,10,20] [--unpooled 1] [--composed 1] [--hop off] [--rounds N]
 //! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--out FILE]
-//! [--process-per node|uav|cluster (the `--clusters` runs)]`
+//! [--process-per node|uav|cluster (the `--clusters` runs)] [--node-log-level LEVEL]`
 //! prints the figures (with the same run unpooled, and one hop between two idle
 //! processes: the transport's floor) and
 //! writes them as Markdown (default `target/benchmarks_dds.md`).
@@ -183,10 +183,11 @@ fn watch_log(p: &mut Proc, uav: Option<u16>, watched: Vec<(&'static str, LogTime
                 .nth(1)
                 .and_then(|r| r.split(" ms").next())
                 .and_then(|v| v.parse().ok());
+            // The logger name, `[fy03.follower_node.timing]`.
             let uav = uav.or_else(|| {
-                line.split("[/fy")
+                line.split("[fy")
                     .nth(1)
-                    .and_then(|r| r.split('/').next())
+                    .and_then(|r| r.split('.').next())
                     .and_then(|d| d.parse().ok())
             });
             if let (Some(uav), Some(r), Some(ms)) = (uav, round, ms) {
@@ -252,6 +253,9 @@ struct Report {
     /// Per (UAV, round) with a setpoint: end-to-end and stage latencies, ms.
     total_ms: Vec<f64>,
     bearings_ms: Vec<f64>,
+    /// Target stamp to setpoint stamp: the follower's computation, the
+    /// target's transport and the planning, together (no log needed).
+    middle_ms: Vec<f64>,
     compute_ms: Vec<f64>,
     target_ms: Vec<f64>,
     /// The same hop to the probe: its receipt - target stamp - computation.
@@ -275,6 +279,32 @@ struct Report {
     restarts: u32,
     /// Per node kind: (CPU %, RSS MiB) of each process.
     usage: BTreeMap<Kind, Vec<(f64, f64)>>,
+    /// The nodes logged their per-round timing lines (`timing_log_args`).
+    timing: bool,
+}
+
+/// The log levels of a UAV's nodes: the default level (`--node-log-level`,
+/// info unless given, as the demo runs), and with `timing` the follower's and
+/// the trajectory node's `timing` loggers at debug, whose per-round lines give
+/// the compute and planning stages. Each line costs the round (it is written
+/// to stderr and published on `/rosout` in the cluster's burst), so the
+/// figures come from a run without them and the split from a second run with
+/// them. Before session 24 every node ran at debug in one run, its
+/// per-message debug lines measured with the round: `--node-log-level debug`
+/// runs that way.
+fn timing_log_args(uav: u16, timing: bool) -> Vec<String> {
+    let mut v = vec![
+        "--log-level".to_string(),
+        args_value("--node-log-level").unwrap_or_else(|| "info".into()),
+    ];
+    if !timing {
+        return v;
+    }
+    for node in ["follower_node", "trajectory_node"] {
+        v.push("--log-level".into());
+        v.push(format!("fy{uav:02}.{node}.timing:=debug"));
+    }
+    v
 }
 
 fn args_value(name: &str) -> Option<String> {
@@ -299,6 +329,7 @@ fn run(
     composition: ProcessPer,
     pooled: bool,
     intra_process: bool,
+    timing: bool,
 ) -> Report {
     let params = concat!(env!("CARGO_MANIFEST_DIR"), "/config/cumcm_table_a1.yaml");
     let common = |own: &[String]| -> Vec<String> {
@@ -411,10 +442,10 @@ fn run(
                 rate.clone(),
                 "-p".into(),
                 intra.clone(),
-                "--log-level".into(),
-                "debug".into(),
             ]
-            .into();
+            .into_iter()
+            .chain(ids.iter().flat_map(|&id| timing_log_args(id, timing)))
+            .collect();
             let mut u = spawn(Kind::ClusterComposed, common(&own));
             watch_log(
                 &mut u,
@@ -433,7 +464,7 @@ fn run(
                 format!("uav_id:={id}"),
             ];
             v.extend(extra.iter().map(|s| s.to_string()));
-            v.extend(["--log-level".to_string(), "debug".to_string()]);
+            v.extend(timing_log_args(id, timing));
             v
         };
         let follower_args = ["-p", "trajectory_duration_s:=0.8", "-p", &pooling];
@@ -635,6 +666,7 @@ fn run(
         processes: procs.len(),
         composition,
         rounds,
+        timing,
         ..Report::default()
     };
     let end_s = now_s();
@@ -685,6 +717,7 @@ fn run(
         let p = planning.get(&(uav, round)).copied().unwrap_or(f64::NAN);
         report.total_ms.push((s_at - b_stamp) * 1e3);
         report.bearings_ms.push((t_stamp - b_stamp) * 1e3);
+        report.middle_ms.push((s_stamp - t_stamp) * 1e3);
         report.compute_ms.push(c);
         report.target_ms.push((s_stamp - t_stamp) * 1e3 - c - p);
         report.target_probe_ms.push((t_at - t_stamp) * 1e3 - c);
@@ -746,7 +779,8 @@ fn line(name: &str, v: &[f64]) -> String {
     )
 }
 
-fn markdown(r: &Report) -> String {
+fn markdown(r: &Report, split: &Report) -> String {
+    let p50 = |v: &[f64]| percentile(&sorted(v.to_vec()), 0.5);
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -783,20 +817,10 @@ fn markdown(r: &Report) -> String {
         s,
         "{}",
         line(
-            "  follower: pooled estimate, fix and Monte Carlo target",
-            &r.compute_ms
+            "  follower, target transport and planning (target stamp -> setpoint stamp)",
+            &r.middle_ms
         )
     );
-    let _ = writeln!(s, "{}", line("  target transport", &r.target_ms));
-    let _ = writeln!(
-        s,
-        "{}",
-        line(
-            "    (the same target's hop to the probe)",
-            &r.target_probe_ms
-        )
-    );
-    let _ = writeln!(s, "{}", line("  trajectory planning", &r.planning_ms));
     let _ = writeln!(s, "{}", line("  setpoint transport", &r.setpoint_ms));
     let _ = writeln!(
         s,
@@ -823,6 +847,34 @@ fn markdown(r: &Report) -> String {
         r.answered,
         r.asked
     );
+    let _ = writeln!(
+        s,
+        "The middle stage split, from a second run of the same formation with the \
+         follower's and the trajectory node's `timing` loggers at debug (`--log-level \
+         fyNN.follower_node.timing:=debug`): their per-round lines give the computation \
+         and the planning, and cost the round what they add (its own end-to-end p50 \
+         {:.3} ms, against {:.3} ms above).\n",
+        p50(&split.total_ms),
+        p50(&r.total_ms)
+    );
+    let _ = writeln!(s, "| the split run, ms | p50 | p99 | max | samples |");
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for (name, v) in [
+        ("follower, target transport and planning", &split.middle_ms),
+        (
+            "  follower: pooled estimate, fix and Monte Carlo target",
+            &split.compute_ms,
+        ),
+        ("  target transport", &split.target_ms),
+        (
+            "    (the same target's hop to the probe)",
+            &split.target_probe_ms,
+        ),
+        ("  trajectory planning", &split.planning_ms),
+    ] {
+        let _ = writeln!(s, "{}", line(name, v));
+    }
+    s.push('\n');
     if r.restarts > 0 {
         let _ = writeln!(
             s,
@@ -922,11 +974,12 @@ fn unpooled_markdown(r: &Report) -> String {
         "### The same {} cluster(s) with `pooled: false`\n\n\
          Each follower fixes itself from its own bearings: it reads no other \
          member's bearings or target, so a round's burst carries a fraction of the \
-         samples and acknowledgements.\n\n\
+         samples and acknowledgements.{}\n\n\
          | latency, ms | p50 | p99 | samples |\n|---|---|---|---|\n\
          | bearings published -> first setpoint of the new plan received | {:.3} | {:.3} | {} |\n\
          | stages at p50: bearings / follower / target / planning / setpoint | {:.3} / {:.3} / {:.3} / {:.3} / {:.3} | | |\n\n",
         r.clusters,
+        timing_note(r),
         percentile(&total, 0.5),
         percentile(&total, 0.99),
         total.len(),
@@ -936,6 +989,15 @@ fn unpooled_markdown(r: &Report) -> String {
         p50(&r.planning_ms),
         p50(&r.setpoint_ms),
     )
+}
+
+/// Says when a run's nodes logged their timing lines, which its figures include.
+fn timing_note(r: &Report) -> &'static str {
+    if r.timing {
+        " With the timing lines logged, as the split runs above (compare it with their p50)."
+    } else {
+        ""
+    }
 }
 
 fn composed_markdown(on: &Report, off: &Report) -> String {
@@ -962,10 +1024,11 @@ fn composed_markdown(on: &Report, off: &Report) -> String {
          Pooled, the default parameters; one process per UAV, as on a UAV's own flight \
          computer. With intra-process communication (the default of `uav_nodes`) the \
          follower hands its target to the trajectory node in the process as well as \
-         publishing it on DDS.\n\n\
+         publishing it on DDS.{}\n\n\
          | target to the trajectory node | processes | p50, ms | p99, ms | stages at p50: bearings / follower / target / planning / setpoint | jitter p99, ms | samples |\n\
          |---|---|---|---|---|---|---|\n{}{}\n",
         on.clusters,
+        timing_note(on),
         row("intra-process (`use_intra_process_comms: true`)", on),
         row("over DDS only (`use_intra_process_comms: false`)", off),
     )
@@ -1146,12 +1209,19 @@ fn main() {
         comparisons.push_str(&hop_floor());
     }
     for clusters in list("--unpooled", &[1]) {
-        let unpooled = run(clusters, rounds, composition_for(clusters), false, true);
+        let unpooled = run(
+            clusters,
+            rounds,
+            composition_for(clusters),
+            false,
+            true,
+            true,
+        );
         comparisons.push_str(&unpooled_markdown(&unpooled));
     }
     for clusters in list("--composed", &[1]) {
-        let on = run(clusters, rounds, ProcessPer::Uav, true, true);
-        let off = run(clusters, rounds, ProcessPer::Uav, true, false);
+        let on = run(clusters, rounds, ProcessPer::Uav, true, true, true);
+        let off = run(clusters, rounds, ProcessPer::Uav, true, false, true);
         comparisons.push_str(&composed_markdown(&on, &off));
     }
     for clusters in list("--clusters", &[1, 10]) {
@@ -1169,8 +1239,10 @@ fn main() {
             Some(forced) => forced,
             None => composition_for(clusters),
         };
-        let r = run(clusters, rounds, composition, true, true);
-        let text = markdown(&r);
+        // The figures without the timing lines, then the split with them.
+        let r = run(clusters, rounds, composition, true, true, false);
+        let split = run(clusters, rounds, composition, true, true, true);
+        let text = markdown(&r, &split);
         print!("{text}");
         md.push_str(&text);
     }
@@ -1195,7 +1267,7 @@ fn main() {
              |---|---|---|---|---|---|---|---|---|---|"
         );
         for (clusters, composition) in sweep {
-            let r = run(clusters, rounds.min(5), composition, true, true);
+            let r = run(clusters, rounds.min(5), composition, true, true, false);
             let total = sorted(r.total_ms.clone());
             let jitter = sorted(r.jitter_ms.clone());
             let rates = sorted(r.rate_hz.clone());
