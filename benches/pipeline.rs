@@ -6,9 +6,13 @@
 //! - latency from a bearing measurement's publication (its stamp) to the first
 //!   setpoint of the plan it led to, split by stage: bearings transport and
 //!   waiting for the cluster's other receivers (target stamp - bearings stamp),
-//!   the follower's computation (pooled estimate, fix, Monte Carlo; its debug
-//!   log), target transport (the rest), planning (the trajectory node's debug
-//!   log) and setpoint transport (probe receipt - setpoint stamp);
+//!   target stamp to setpoint stamp (the follower's computation, the target's
+//!   transport and the planning) and setpoint transport (probe receipt -
+//!   setpoint stamp), at the demo's log level; then, from a second run with
+//!   the nodes' `timing` loggers at debug, the middle stage split into the
+//!   follower's computation (pooled estimate, fix, Monte Carlo; its timing
+//!   line), target transport (the rest) and planning (the trajectory node's
+//!   timing line);
 //! - the setpoint stream's jitter at 50 Hz (receipt intervals against 20 ms),
 //!   and the same between the setpoints' stamps (the trajectory node's own
 //!   timing, without the transport to the probe);
@@ -150,8 +154,9 @@ type Watch = (Option<u16>, Vec<(&'static str, LogTimes)>);
 type LogTimes = Arc<Mutex<BTreeMap<(u16, u32), f64>>>;
 
 /// Reads "round R: ... <marker> ... in X ms" lines of a node's stderr, for
-/// `uav`, or (`None`: a process of several UAVs) the UAV of the line's node,
-/// `[/fyNN/...]`.
+/// `uav`, or (`None`: a process of several UAVs) the UAV of the line's
+/// logger, `[fyNN.follower_node.timing]` (rcutils' default console format:
+/// the nodes are started without `RCUTILS_CONSOLE_OUTPUT_FORMAT`).
 fn watch_log(p: &mut Proc, uav: Option<u16>, watched: Vec<(&'static str, LogTimes)>) {
     p.watch = Some((uav, watched.clone()));
     let child = &mut p.child;
@@ -289,7 +294,7 @@ struct Report {
 /// the compute and planning stages. Each line costs the round (it is written
 /// to stderr and published on `/rosout` in the cluster's burst), so the
 /// figures come from a run without them and the split from a second run with
-/// them. Before session 24 every node ran at debug in one run, its
+/// them. Before session 24 every UAV node ran at debug in one run, its
 /// per-message debug lines measured with the round: `--node-log-level debug`
 /// runs that way.
 fn timing_log_args(uav: u16, timing: bool) -> Vec<String> {
@@ -377,6 +382,7 @@ fn run(
             .args(&args)
             .env("ROS_DOMAIN_ID", DOMAIN.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env_remove("RCUTILS_CONSOLE_OUTPUT_FORMAT")
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -873,6 +879,15 @@ fn markdown(r: &Report, split: &Report) -> String {
         ("  trajectory planning", &split.planning_ms),
     ] {
         let _ = writeln!(s, "{}", line(name, v));
+    }
+    if split.restarts > 0 || !split.unanswered.is_empty() {
+        let _ = writeln!(
+            s,
+            "In the split run, processes started again: {}; receivers that did not \
+             answer some measured rounds: {}.\n",
+            split.restarts,
+            split.unanswered.len()
+        );
     }
     s.push('\n');
     if r.restarts > 0 {

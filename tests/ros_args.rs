@@ -1116,9 +1116,24 @@ fn console_lines_follow_rcutils_format() {
         console_line("{nope} {{name}} {name", &r),
         "{nope} {fy03.follower_node} {name"
     );
-    // Before the epoch: whole seconds down, nanoseconds up from there.
+    // As rcutils prints them: the sign, then the magnitude, padded.
     let early = ConsoleRecord { time_ns: -1, ..r };
-    assert_eq!(console_line("{time}", &early), "-1.999999999");
+    assert_eq!(console_line("{time}", &early), "-0000000000.000000001");
+    assert_eq!(
+        console_line("{time_as_nanoseconds}", &early),
+        "-0000000000000000001"
+    );
+    let soon = ConsoleRecord {
+        time_ns: 1_500_000_000,
+        ..r
+    };
+    assert_eq!(console_line("{time}", &soon), "0000000001.500000000");
+    // The escapes of RCUTILS_CONSOLE_OUTPUT_FORMAT.
+    use formation_keeping::ros::node::expand_escapes;
+    assert_eq!(
+        expand_escapes(r"\x1b[31m{severity}\x1b[0m\t{message}\n\q\"),
+        "\u{1b}[31m{severity}\u{1b}[0m\t{message}\n\\q\\"
+    );
 }
 
 #[test]

@@ -481,9 +481,34 @@ pub const DEFAULT_CONSOLE_FORMAT: &str = "[{severity}] [{time}] [{name}]: {messa
 fn console_format() -> &'static str {
     static FORMAT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     FORMAT.get_or_init(|| match std::env::var("RCUTILS_CONSOLE_OUTPUT_FORMAT") {
-        Ok(f) if !f.is_empty() => f,
+        Ok(f) if !f.is_empty() => expand_escapes(&f),
         _ => DEFAULT_CONSOLE_FORMAT.to_owned(),
     })
+}
+
+/// The escapes rcutils expands in `RCUTILS_CONSOLE_OUTPUT_FORMAT`: `\a`,
+/// `\b`, `\n`, `\r`, `\t` and `\x1b` (escape, for colours); any other
+/// backslash is kept as written.
+pub fn expand_escapes(format: &str) -> String {
+    let mut out = String::with_capacity(format.len());
+    let mut rest = format;
+    while let Some(at) = rest.find('\\') {
+        out.push_str(&rest[..at]);
+        let after = &rest[at + 1..];
+        let (c, used) = match after.as_bytes().first() {
+            Some(b'a') => ('\u{7}', 1),
+            Some(b'b') => ('\u{8}', 1),
+            Some(b'n') => ('\n', 1),
+            Some(b'r') => ('\r', 1),
+            Some(b't') => ('\t', 1),
+            _ if after.starts_with("x1b") => ('\u{1b}', 3),
+            _ => ('\\', 0),
+        };
+        out.push(c);
+        rest = &after[used..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// What one console line is made of.
@@ -533,16 +558,21 @@ pub fn console_line(format: &str, r: &ConsoleRecord<'_>) -> String {
                 true
             }
             "time" => {
+                // rcutils: the sign, then whole seconds (at least ten
+                // digits) and nanoseconds (nine) of the magnitude.
+                let sign = if r.time_ns < 0 { "-" } else { "" };
+                let ns = r.time_ns.unsigned_abs();
                 let _ = write!(
                     out,
-                    "{}.{:09}",
-                    r.time_ns.div_euclid(1_000_000_000),
-                    r.time_ns.rem_euclid(1_000_000_000)
+                    "{sign}{:010}.{:09}",
+                    ns / 1_000_000_000,
+                    ns % 1_000_000_000
                 );
                 true
             }
             "time_as_nanoseconds" => {
-                let _ = write!(out, "{}", r.time_ns);
+                let sign = if r.time_ns < 0 { "-" } else { "" };
+                let _ = write!(out, "{sign}{:019}", r.time_ns.unsigned_abs());
                 true
             }
             "file_name" => {

@@ -178,6 +178,9 @@ impl Procs {
         let err = std::fs::File::create(&log).unwrap();
         let child = Command::new(exe)
             .args(args)
+            // The tests read the nodes' lines in rcutils' default console
+            // format, whatever the caller's shell exports.
+            .env_remove("RCUTILS_CONSOLE_OUTPUT_FORMAT")
             .envs(envs.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
