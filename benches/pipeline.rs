@@ -378,6 +378,13 @@ fn run(
             }
             None => Command::new(exe),
         };
+        // The nodes' log files (as rcl's) go under target/, unless asked.
+        if std::env::var_os("ROS_LOG_DIR").is_none() {
+            command.env(
+                "ROS_LOG_DIR",
+                concat!(env!("CARGO_MANIFEST_DIR"), "/target/bench_ros_log"),
+            );
+        }
         let child = command
             .args(&args)
             .env("ROS_DOMAIN_ID", DOMAIN.to_string())

@@ -165,3 +165,134 @@ fn rustdds_records_reach_stderr_at_the_level_asked_and_a_bad_level_is_refused() 
         "the node's own lines stay: {err}"
     );
 }
+
+/// The log files one trajectory node leaves in `dir`: (name, contents).
+fn log_files(dir: &std::path::Path) -> Vec<(String, String)> {
+    let mut files: Vec<(String, String)> = std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .map(|e| {
+                    (
+                        e.file_name().to_string_lossy().into_owned(),
+                        std::fs::read_to_string(e.path()).unwrap_or_default(),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    files
+}
+
+/// Starts FY04's trajectory node with `extra` arguments and `envs`, waits
+/// for its start line, stops it: its pid, exit code and stderr.
+fn trajectory_node_run(
+    procs: &mut Procs,
+    extra: &[&str],
+    envs: &[(&str, &str)],
+) -> (u32, Option<i32>, String) {
+    let mut args = uav_args(4, &[]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let mut all = vec![("ROS_DOMAIN_ID", "30")];
+    all.extend_from_slice(envs);
+    let k = procs.spawn(
+        "fy04 trajectory",
+        env!("CARGO_BIN_EXE_trajectory_node"),
+        &args,
+        &all,
+    );
+    let pid = procs.get_mut(k).child.id();
+    procs.wait_started(&[(k, vec!["flying FY04"])], Duration::from_secs(20));
+    let code = match procs.stop_one(k, STOP_GRACE) {
+        Ended::Exited(status) => status.code(),
+        Ended::Killed => None,
+    };
+    (pid, code, procs.log(k))
+}
+
+#[test]
+fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
+    if !netns::enter("a_node_writes_its_lines_to_a_log_file_where_rcl_would") {
+        return;
+    }
+    let root = std::env::temp_dir().join(format!("fk-log-files-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let mut procs = Procs::new("log_file");
+
+    // ROS_LOG_DIR, made if missing; the file is named after the executable.
+    let dir = root.join("a").join("deeper");
+    let (pid, code, err) =
+        trajectory_node_run(&mut procs, &[], &[("ROS_LOG_DIR", dir.to_str().unwrap())]);
+    assert_eq!(code, Some(0), "{err}");
+    let files = log_files(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let (name, text) = &files[0];
+    let prefix = format!("trajectory_node_{pid}_");
+    let ms = name
+        .strip_prefix(&prefix)
+        .and_then(|r| r.strip_suffix(".log"))
+        .unwrap_or_else(|| panic!("{name} is not {prefix}<ms>.log"));
+    assert!(
+        ms.len() >= 13 && ms.bytes().all(|b| b.is_ascii_digit()),
+        "{name}"
+    );
+    // The console's lines, the last one included (flushed as the node stops).
+    let start = text
+        .lines()
+        .find(|l| l.contains("flying FY04"))
+        .unwrap_or_else(|| panic!("the start line in {text}"));
+    assert!(start.starts_with("[INFO] ["), "{start}");
+    assert!(start.contains("] [fy04.trajectory_node]: "), "{start}");
+    assert!(err.contains(start), "the same line on stderr: {err}");
+    assert!(
+        text.lines()
+            .last()
+            .is_some_and(|l| l.ends_with("shutting down")),
+        "{text}"
+    );
+
+    // ROS_HOME/log, and --log-file-name.
+    let home = root.join("b");
+    let (pid, code, err) = trajectory_node_run(
+        &mut procs,
+        &["--log-file-name", "fy04_flight"],
+        &[("ROS_LOG_DIR", ""), ("ROS_HOME", home.to_str().unwrap())],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let files = log_files(&home.join("log"));
+    assert_eq!(files.len(), 1, "{files:?}");
+    assert!(
+        files[0].0.starts_with(&format!("fy04_flight_{pid}_")),
+        "{files:?}"
+    );
+
+    // --disable-external-lib-logs: no file.
+    let off = root.join("c");
+    let (_, code, err) = trajectory_node_run(
+        &mut procs,
+        &["--disable-external-lib-logs"],
+        &[("ROS_LOG_DIR", off.to_str().unwrap())],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(!off.exists(), "{:?}", log_files(&off));
+
+    // A directory that cannot be made (under a regular file): the node says
+    // so and runs on.
+    std::fs::create_dir_all(&root).unwrap();
+    let blocker = root.join("a-file");
+    std::fs::write(&blocker, "not a directory").unwrap();
+    let (_, code, err) = trajectory_node_run(
+        &mut procs,
+        &[],
+        &[("ROS_LOG_DIR", blocker.join("log").to_str().unwrap())],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("[WARN] [")
+                && l.contains("no log file: cannot create the log file")),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -1151,3 +1151,65 @@ fn a_ros_variable_that_is_not_utf8_stops_the_node_naming_it() {
         "{err}"
     );
 }
+
+#[test]
+fn log_files_go_where_rcl_puts_them() {
+    use formation_keeping::ros::log_file::{log_directory, log_file_name, LogFileError};
+    use std::ffi::OsString;
+    fn dir(pairs: &[(&str, &str)]) -> Result<PathBuf, LogFileError> {
+        log_directory(&|name: &str| {
+            pairs
+                .iter()
+                .find(|(k, _)| *k == name)
+                .map(|(_, v)| OsString::from(v))
+        })
+    }
+    let all = [
+        ("ROS_LOG_DIR", "/var/log/swarm"),
+        ("ROS_HOME", "/opt/ros_home"),
+        ("HOME", "/home/pilot"),
+    ];
+    assert_eq!(dir(&all).unwrap(), PathBuf::from("/var/log/swarm"));
+    assert_eq!(
+        dir(&[("ROS_HOME", "/opt/ros_home"), ("HOME", "/home/pilot")]).unwrap(),
+        PathBuf::from("/opt/ros_home/log")
+    );
+    assert_eq!(
+        dir(&[("HOME", "/home/pilot")]).unwrap(),
+        PathBuf::from("/home/pilot/.ros/log")
+    );
+    // Empty is unset; a leading ~ is HOME.
+    assert_eq!(
+        dir(&[
+            ("ROS_LOG_DIR", ""),
+            ("ROS_HOME", "~/rh"),
+            ("HOME", "/home/pilot")
+        ])
+        .unwrap(),
+        PathBuf::from("/home/pilot/rh/log")
+    );
+    assert_eq!(
+        dir(&[("ROS_LOG_DIR", "~/logs"), ("HOME", "/home/pilot")]).unwrap(),
+        PathBuf::from("/home/pilot/logs")
+    );
+    // A relative directory stays relative (to the node's working directory).
+    assert_eq!(
+        dir(&[("ROS_LOG_DIR", "logs")]).unwrap(),
+        PathBuf::from("logs")
+    );
+    assert!(matches!(dir(&[]), Err(LogFileError::NoDirectory)));
+    assert!(matches!(
+        dir(&[("ROS_LOG_DIR", "~/logs")]),
+        Err(LogFileError::NoDirectory)
+    ));
+    assert_eq!(
+        log_file_name("uav_nodes", 4242, 1_766_620_800_123).unwrap(),
+        "uav_nodes_4242_1766620800123.log"
+    );
+    for bad in ["", "a/b", ".", ".."] {
+        assert!(
+            matches!(log_file_name(bad, 1, 2), Err(LogFileError::BadName(_))),
+            "{bad:?}"
+        );
+    }
+}

@@ -198,7 +198,10 @@ fn main() -> ExitCode {
             eprintln!("uav_nodes: {e}");
             // The other nodes are still up: dropping the runtime tears their
             // participant down, which can hang joining RustDDS's threads.
-            let _deadline = ExitDeadline::arm(SHUTDOWN_GRACE, || std::process::exit(2));
+            let _deadline = ExitDeadline::arm(SHUTDOWN_GRACE, || {
+                formation_keeping::ros::log_file::flush_before_exit();
+                std::process::exit(2)
+            });
             drop(setpoint_runtime);
             drop(runtime);
             ExitCode::from(2)

@@ -5,6 +5,7 @@
 pub mod aligned;
 pub mod dds;
 pub mod dds_log;
+pub mod log_file;
 pub mod node;
 pub mod qos;
 pub mod security;

@@ -6,6 +6,7 @@
 use crate::params::{ParamMap, ParamValue};
 use crate::ros::aligned::{Aligned, Publisher};
 use crate::ros::dds::{create_secured_context, ContextNotes, DdsError};
+use crate::ros::log_file;
 use crate::ros::security::{
     plan_security, security_from_env, SecurityError, SecurityPlan, BUILT_WITH_SECURITY,
 };
@@ -187,20 +188,19 @@ impl RosNode {
                 timeout.as_secs_f64()
             );
             let here = std::panic::Location::caller();
-            eprintln!(
-                "{}",
-                console_line(
-                    console_format(),
-                    &ConsoleRecord {
-                        severity: LogLevel::Fatal.as_str(),
-                        name: &logger,
-                        message: &message,
-                        time_ns: ros2_client::builtin_interfaces::Time::now().to_nanos(),
-                        file: here.file(),
-                        line: here.line(),
-                    },
-                )
+            let line = console_line(
+                console_format(),
+                &ConsoleRecord {
+                    severity: LogLevel::Fatal.as_str(),
+                    name: &logger,
+                    message: &message,
+                    time_ns: ros2_client::builtin_interfaces::Time::now().to_nanos(),
+                    file: here.file(),
+                    line: here.line(),
+                },
             );
+            eprintln!("{line}");
+            log_file::write_line_before_exit(&line);
             std::process::exit(1);
         });
         // Test hook, never set in use: stall the start this long
@@ -241,6 +241,16 @@ impl RosNode {
         };
         for w in warnings {
             me.log(LogLevel::Warn, &w);
+        }
+        if setup.args.external_lib_logs {
+            let name = setup
+                .args
+                .log_file_name
+                .clone()
+                .unwrap_or_else(|| log_file::executable_name(&setup.args.node_name));
+            if let Err(e) = log_file::open(&name) {
+                me.log(LogLevel::Warn, &format!("no log file: {e}"));
+            }
         }
         Ok(me)
     }
@@ -298,7 +308,8 @@ impl RosNode {
             return;
         }
         let now = ros2_client::builtin_interfaces::Time::now();
-        if self.args.stdout_logs {
+        let to_file = self.args.external_lib_logs && log_file::is_open();
+        if self.args.stdout_logs || to_file {
             let line = console_line(
                 console_format(),
                 &ConsoleRecord {
@@ -310,7 +321,12 @@ impl RosNode {
                     line: at.line(),
                 },
             );
-            eprintln!("{line}");
+            if self.args.stdout_logs {
+                eprintln!("{line}");
+            }
+            if to_file {
+                log_file::write_line(&line, rank(level) >= rank(LogLevel::Error));
+            }
         }
         let ros_level = match level {
             LogLevel::Debug => ros2_client::ros2::LogLevel::Debug,
@@ -450,6 +466,13 @@ where
             eprintln!("{default_node_name}: {e}");
             ExitCode::from(2)
         }
+    }
+}
+
+impl Drop for RosNode {
+    /// The log file's buffered lines reach the file as the node stops.
+    fn drop(&mut self) {
+        log_file::flush();
     }
 }
 
@@ -707,6 +730,7 @@ fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
                                  exiting now",
                                 SHUTDOWN_GRACE.as_secs_f64()
                             );
+                            crate::ros::log_file::flush_before_exit();
                             std::process::exit(0);
                         })
                     });
