@@ -5,6 +5,8 @@
 set -uo pipefail
 exe="$1"
 cfg="$(mktemp -d)"
+# The demo's log files (as rcl writes them) stay under target/ unless asked.
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$(cd "$(dirname "$0")/.." && pwd)/target/demo_ros_log}"
 echo "### Scale: the demo, every node in one process on one participant"
 echo
 echo "\`formation demo --config <Table A1 with formation.clusters: N> --rounds 10\`"

@@ -37,6 +37,8 @@ ip route add 224.0.0.0/4 dev lo
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=41
 # soak_report.py reads the nodes' lines in rcutils' default console format.
 unset RCUTILS_CONSOLE_OUTPUT_FORMAT
+# The nodes' log files (as rcl writes them) stay under target/ unless asked.
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$here/target/soak_ros_log}"
 sed 's/clusters: 1/clusters: 2/' "$here/config/cumcm_table_a1.yaml" > "$work/soak.yaml"
 common=(--ros-args --params-file "$work/soak.yaml"
         -p simulation.bearing_noise_deg:=0.1 -p bearing_noise_deg:=0.1 -p simulation.seed:=5)

@@ -216,7 +216,12 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
     if !netns::enter("a_node_writes_its_lines_to_a_log_file_where_rcl_would") {
         return;
     }
-    let root = std::env::temp_dir().join(format!("fk-log-files-{}", std::process::id()));
+    // Unique on the host: in its pid namespace this test is always pid 1.
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos();
+    let root = std::env::temp_dir().join(format!("fk-log-files-{stamp}"));
     let _ = std::fs::remove_dir_all(&root);
     let mut procs = Procs::new("log_file");
 
@@ -252,11 +257,18 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
         "{text}"
     );
 
-    // ROS_HOME/log, and --log-file-name.
+    // ROS_HOME/log, and --log-file-name; without stdout logs the file is
+    // still written; --log-config-file is ignored, with a warning.
     let home = root.join("b");
     let (pid, code, err) = trajectory_node_run(
         &mut procs,
-        &["--log-file-name", "fy04_flight"],
+        &[
+            "--log-file-name",
+            "fy04_flight",
+            "--disable-stdout-logs",
+            "--log-config-file",
+            "/etc/nothing.conf",
+        ],
         &[("ROS_LOG_DIR", ""), ("ROS_HOME", home.to_str().unwrap())],
     );
     assert_eq!(code, Some(0), "{err}");
@@ -266,6 +278,49 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
         files[0].0.starts_with(&format!("fy04_flight_{pid}_")),
         "{files:?}"
     );
+    assert!(files[0].1.contains("flying FY04"), "{files:?}");
+    assert!(
+        files[0]
+            .1
+            .contains("--log-config-file /etc/nothing.conf ignored"),
+        "{files:?}"
+    );
+    assert!(!err.contains("flying FY04"), "no stdout logs: {err}");
+
+    // One file for all the nodes of a process.
+    let shared = root.join("d");
+    let k = procs.spawn(
+        "fy04+fy05",
+        env!("CARGO_BIN_EXE_uav_nodes"),
+        &["--ros-args", "-p", "uav_ids:=[4, 5]"].map(String::from),
+        &[
+            ("ROS_DOMAIN_ID", "30"),
+            ("ROS_LOG_DIR", shared.to_str().unwrap()),
+        ],
+    );
+    let pid = procs.get_mut(k).child.id();
+    procs.wait_started(
+        &[(k, vec!["flying FY04", "flying FY05"])],
+        Duration::from_secs(20),
+    );
+    assert!(matches!(procs.stop_one(k, STOP_GRACE), Ended::Exited(s) if s.success()));
+    let files = log_files(&shared);
+    assert_eq!(files.len(), 1, "{files:?}");
+    assert!(
+        files[0].0.starts_with(&format!("uav_nodes_{pid}_")),
+        "{files:?}"
+    );
+    for node in [
+        "fy04.follower_node",
+        "fy04.trajectory_node",
+        "fy05.follower_node",
+        "fy05.trajectory_node",
+    ] {
+        assert!(
+            files[0].1.contains(&format!("] [{node}]: ")),
+            "{node}: {files:?}"
+        );
+    }
 
     // --disable-external-lib-logs: no file.
     let off = root.join("c");

@@ -1206,6 +1206,12 @@ fn log_files_go_where_rcl_puts_them() {
         log_file_name("uav_nodes", 4242, 1_766_620_800_123).unwrap(),
         "uav_nodes_4242_1766620800123.log"
     );
+    use formation_keeping::ros::log_file::file_name_for;
+    assert_eq!(file_name_for(Some("fy04_flight"), "node"), "fy04_flight");
+    // Empty is not given, as in rcl: the executable's name.
+    let exe = file_name_for(None, "node");
+    assert!(!exe.is_empty() && !exe.contains('/'), "{exe}");
+    assert_eq!(file_name_for(Some(""), "node"), exe);
     for bad in ["", "a/b", ".", ".."] {
         assert!(
             matches!(log_file_name(bad, 1, 2), Err(LogFileError::BadName(_))),

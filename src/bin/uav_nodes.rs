@@ -85,10 +85,21 @@ fn main() -> ExitCode {
         eprintln!("uav_nodes: no UAV to run");
         return ExitCode::from(2);
     };
+    // The process's log file before the shared context, so that its
+    // warnings are in it (each node reports a file it could not make).
+    if first.follower.args.external_lib_logs {
+        let _ = formation_keeping::ros::log_file::open(
+            &formation_keeping::ros::log_file::file_name_for(
+                first.follower.args.log_file_name.as_deref(),
+                "uav_nodes",
+            ),
+        );
+    }
     let context = match first.follower.create_context() {
         Ok((c, notes)) => {
             for w in notes.warnings {
                 eprintln!("uav_nodes: {w}");
+                formation_keeping::ros::log_file::write_line(&format!("uav_nodes: {w}"), false);
             }
             c
         }
@@ -196,10 +207,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("uav_nodes: {e}");
+            formation_keeping::ros::log_file::write_line_and_flush(&format!("uav_nodes: {e}"));
             // The other nodes are still up: dropping the runtime tears their
             // participant down, which can hang joining RustDDS's threads.
             let _deadline = ExitDeadline::arm(SHUTDOWN_GRACE, || {
-                formation_keeping::ros::log_file::flush_before_exit();
+                formation_keeping::ros::log_file::flush();
                 std::process::exit(2)
             });
             drop(setpoint_runtime);

@@ -200,7 +200,7 @@ impl RosNode {
                 },
             );
             eprintln!("{line}");
-            log_file::write_line_before_exit(&line);
+            log_file::write_line_and_flush(&line);
             std::process::exit(1);
         });
         // Test hook, never set in use: stall the start this long
@@ -208,6 +208,17 @@ impl RosNode {
         if let Some(Ok(stall)) = env_seconds("FORMATION_KEEPING_TEST_STALL_START_S") {
             std::thread::sleep(stall);
         }
+        // The log file first, as rcl opens it before any node: the context's
+        // warnings below go into it too.
+        let file = if setup.args.external_lib_logs {
+            log_file::open(&log_file::file_name_for(
+                setup.args.log_file_name.as_deref(),
+                &setup.args.node_name,
+            ))
+            .map(|_| ())
+        } else {
+            Ok(())
+        };
         let (context, ContextNotes { warnings, .. }) = match &setup.context {
             Some(shared) => (shared.clone(), ContextNotes::default()),
             None => setup.create_context()?,
@@ -239,18 +250,21 @@ impl RosNode {
             pad_samples: matches!(setup.security, SecurityPlan::Enclave { .. }),
             start_deadline: Some(start_deadline),
         };
+        if let Err(e) = &file {
+            me.log(LogLevel::Warn, &format!("no log file: {e}"));
+        }
+        if let (true, Some(config)) = (setup.args.external_lib_logs, &setup.args.log_config_file) {
+            me.log(
+                LogLevel::Warn,
+                &format!(
+                    "--log-config-file {} ignored: these nodes' logging reads no configuration \
+                     file (rcl's default spdlog library refuses one, and rclcpp then does not start)",
+                    config.display()
+                ),
+            );
+        }
         for w in warnings {
             me.log(LogLevel::Warn, &w);
-        }
-        if setup.args.external_lib_logs {
-            let name = setup
-                .args
-                .log_file_name
-                .clone()
-                .unwrap_or_else(|| log_file::executable_name(&setup.args.node_name));
-            if let Err(e) = log_file::open(&name) {
-                me.log(LogLevel::Warn, &format!("no log file: {e}"));
-            }
         }
         Ok(me)
     }
@@ -464,6 +478,7 @@ where
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{default_node_name}: {e}");
+            log_file::write_line_and_flush(&format!("{default_node_name}: {e}"));
             ExitCode::from(2)
         }
     }
@@ -730,7 +745,7 @@ fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
                                  exiting now",
                                 SHUTDOWN_GRACE.as_secs_f64()
                             );
-                            crate::ros::log_file::flush_before_exit();
+                            crate::ros::log_file::flush();
                             std::process::exit(0);
                         })
                     });

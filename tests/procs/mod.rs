@@ -181,6 +181,9 @@ impl Procs {
             // The tests read the nodes' lines in rcutils' default console
             // format, whatever the caller's shell exports.
             .env_remove("RCUTILS_CONSOLE_OUTPUT_FORMAT")
+            // Their log files (as rcl's) beside their stderr, unless the
+            // test names a directory (`envs` come after).
+            .env("ROS_LOG_DIR", self.dir.join("ros_log"))
             .envs(envs.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
