@@ -186,11 +186,13 @@ fn log_files(dir: &std::path::Path) -> Vec<(String, String)> {
 }
 
 /// Starts FY04's trajectory node with `extra` arguments and `envs`, waits
-/// for its start line, stops it: its pid, exit code and stderr.
+/// for its start line (on stderr, or with `in_files` in a log file there),
+/// stops it: its pid, exit code and stderr.
 fn trajectory_node_run(
     procs: &mut Procs,
     extra: &[&str],
     envs: &[(&str, &str)],
+    in_files: Option<&std::path::Path>,
 ) -> (u32, Option<i32>, String) {
     let mut args = uav_args(4, &[]);
     args.extend(extra.iter().map(|s| s.to_string()));
@@ -203,7 +205,27 @@ fn trajectory_node_run(
         &all,
     );
     let pid = procs.get_mut(k).child.id();
-    procs.wait_started(&[(k, vec!["flying FY04"])], Duration::from_secs(20));
+    match in_files {
+        None => {
+            let missing = procs.wait_started(&[(k, vec!["flying FY04"])], Duration::from_secs(20));
+            assert!(missing.is_empty(), "{}", procs.log(k));
+        }
+        Some(dir) => {
+            let deadline = std::time::Instant::now() + Duration::from_secs(20);
+            while !log_files(dir)
+                .iter()
+                .any(|(_, t)| t.contains("flying FY04"))
+            {
+                assert!(
+                    std::time::Instant::now() < deadline,
+                    "no start line in {}: {}",
+                    dir.display(),
+                    procs.log(k)
+                );
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+    }
     let code = match procs.stop_one(k, STOP_GRACE) {
         Ended::Exited(status) => status.code(),
         Ended::Killed => None,
@@ -227,8 +249,12 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
 
     // ROS_LOG_DIR, made if missing; the file is named after the executable.
     let dir = root.join("a").join("deeper");
-    let (pid, code, err) =
-        trajectory_node_run(&mut procs, &[], &[("ROS_LOG_DIR", dir.to_str().unwrap())]);
+    let (pid, code, err) = trajectory_node_run(
+        &mut procs,
+        &[],
+        &[("ROS_LOG_DIR", dir.to_str().unwrap())],
+        None,
+    );
     assert_eq!(code, Some(0), "{err}");
     let files = log_files(&dir);
     assert_eq!(files.len(), 1, "{files:?}");
@@ -270,6 +296,7 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
             "/etc/nothing.conf",
         ],
         &[("ROS_LOG_DIR", ""), ("ROS_HOME", home.to_str().unwrap())],
+        Some(&home.join("log")),
     );
     assert_eq!(code, Some(0), "{err}");
     let files = log_files(&home.join("log"));
@@ -299,10 +326,11 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
         ],
     );
     let pid = procs.get_mut(k).child.id();
-    procs.wait_started(
+    let missing = procs.wait_started(
         &[(k, vec!["flying FY04", "flying FY05"])],
         Duration::from_secs(20),
     );
+    assert!(missing.is_empty(), "{}", procs.log(k));
     assert!(matches!(procs.stop_one(k, STOP_GRACE), Ended::Exited(s) if s.success()));
     let files = log_files(&shared);
     assert_eq!(files.len(), 1, "{files:?}");
@@ -328,6 +356,7 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
         &mut procs,
         &["--disable-external-lib-logs"],
         &[("ROS_LOG_DIR", off.to_str().unwrap())],
+        None,
     );
     assert_eq!(code, Some(0), "{err}");
     assert!(!off.exists(), "{:?}", log_files(&off));
@@ -341,6 +370,7 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
         &mut procs,
         &[],
         &[("ROS_LOG_DIR", blocker.join("log").to_str().unwrap())],
+        None,
     );
     assert_eq!(code, Some(0), "{err}");
     assert!(

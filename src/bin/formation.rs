@@ -260,6 +260,8 @@ fn main() -> ExitCode {
             ("plan", plan(config, overrides, mode, json, progress, svg))
         }
     };
+    // The nodes' log file (`demo`, `echo`, `topics`), if any, before exit.
+    formation_keeping::ros::log_file::flush();
     let result = match result {
         Err(CliError::Input(m)) if m == "__demo_not_converged" => return ExitCode::from(1),
         other => other,

@@ -105,6 +105,7 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("uav_nodes: {e}");
+            formation_keeping::ros::log_file::write_line_and_flush(&format!("uav_nodes: {e}"));
             return ExitCode::from(2);
         }
     };
@@ -204,7 +205,10 @@ fn main() -> ExitCode {
         Ok(())
     });
     match outcome {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => {
+            formation_keeping::ros::log_file::flush();
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("uav_nodes: {e}");
             formation_keeping::ros::log_file::write_line_and_flush(&format!("uav_nodes: {e}"));

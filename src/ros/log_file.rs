@@ -9,13 +9,15 @@
 //!   executable's name.
 //! - `--disable-external-lib-logs` writes no file.
 //!
-//! A node never waits on the disk: the file is made and written by a thread
-//! of its own, fed through a bounded queue. A line that finds the queue full
-//! (the disk stalled) is counted and dropped, and the count is written once
-//! the queue moves again; the line is on stderr and `/rosout` all the same.
-//! What is queued reaches the file at every error or fatal line, at least
-//! once a second (spdlog: every 5 s) and, waited for a bounded time, when a
-//! node stops or the process exits.
+//! A node does not wait on the disk: the file is made and written by a
+//! thread of its own, fed through a bounded queue (only the process's first
+//! node waits, at most [`OPEN_WAIT`], for the file to be made). A line that
+//! finds the queue full (the disk stalled) is counted and dropped from the
+//! file, and the count is written once the queue moves again; the line
+//! still goes to stderr and `/rosout` unless those are disabled. What is
+//! queued reaches the file at every error or fatal line, at least once a
+//! second (spdlog: every 5 s), when a node stops (asked, not waited for) and
+//! as the process exits (waited for at most [`FLUSH_WAIT`]).
 //!
 //! A file that cannot be made is reported (a warning, on stderr and
 //! `/rosout`) and the node runs on without it: rclcpp would refuse to start,
@@ -25,10 +27,10 @@ use std::ffi::OsString;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::OnceLock;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use thiserror::Error;
 
 /// Why no log file is written.
@@ -101,101 +103,129 @@ pub const QUEUE_LINES: usize = 4096;
 /// How often queued lines reach the file at the latest.
 pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 
-/// How long opening the file may take before the first node goes on
-/// without knowing (its lines are queued meanwhile).
+/// How long the first node of a process waits for the file to be made
+/// before it goes on (its lines are queued for the file meanwhile).
 pub const OPEN_WAIT: Duration = Duration::from_secs(1);
 
-/// How long a stopping node or an exiting process waits for the file.
+/// How long an exiting process waits for its lines to reach the file.
 pub const FLUSH_WAIT: Duration = Duration::from_millis(200);
 
-/// How the file's opening went, as the first node saw it.
-enum Opened {
-    /// Open, at this path.
-    Yes(PathBuf),
-    /// Not yet after [`OPEN_WAIT`]: lines are queued for it.
-    Pending,
-    /// It cannot be made; the writer thread has ended.
-    Failed(String),
-}
-
-struct Writer {
-    jobs: SyncSender<Job>,
-    opened: Opened,
-}
-
-static WRITER: OnceLock<Option<Writer>> = OnceLock::new();
+static JOBS: OnceLock<Option<SyncSender<Job>>> = OnceLock::new();
+/// Set by the writer thread once the file is made, or could not be.
+static OPENED: OnceLock<Result<PathBuf, String>> = OnceLock::new();
 static DROPPED: AtomicU64 = AtomicU64::new(0);
+static REPORTED: AtomicBool = AtomicBool::new(false);
 
 /// Starts the process's log file the first time a node asks (later nodes
 /// of the process share it, whatever their own `--log-file-name`, as rcl
-/// initialises its logging once): its path, or why there is none (also
-/// when it is still being made after [`OPEN_WAIT`]).
+/// initialises its logging once), waiting at most [`OPEN_WAIT`] for it:
+/// its path, or why there is none yet or at all.
 pub fn open(name: &str) -> Result<PathBuf, String> {
-    let writer = WRITER.get_or_init(|| start(name));
-    match writer {
-        Some(Writer {
-            opened: Opened::Yes(path),
-            ..
-        }) => Ok(path.clone()),
-        Some(Writer {
-            opened: Opened::Pending,
-            ..
-        }) => Err(format!(
+    let jobs = JOBS.get_or_init(|| start(name));
+    if jobs.is_none() {
+        return Err("the log file's thread could not be started".to_owned());
+    }
+    match OPENED.get() {
+        Some(result) => result.clone(),
+        None => Err(format!(
             "still being made after {} s (a slow log disk?); lines are queued for it",
             OPEN_WAIT.as_secs_f64()
         )),
-        Some(Writer {
-            opened: Opened::Failed(e),
-            ..
-        }) => Err(e.clone()),
-        None => Err("the log file's thread could not be started".to_owned()),
     }
 }
 
-fn start(name: &str) -> Option<Writer> {
-    let (jobs, queue) = sync_channel::<Job>(QUEUE_LINES);
-    let (told, opened) = sync_channel::<Result<PathBuf, String>>(1);
-    let name = name.to_owned();
-    std::thread::Builder::new()
-        .name("log-file".into())
-        .spawn(move || match create(&name) {
-            Ok((path, file)) => {
-                let _ = told.send(Ok(path));
-                write_jobs(queue, BufWriter::new(file));
-            }
-            Err(e) => {
-                let _ = told.send(Err(e.to_string()));
-            }
-        })
-        .ok()?;
-    let opened = match opened.recv_timeout(OPEN_WAIT) {
-        Ok(Ok(path)) => Opened::Yes(path),
-        Ok(Err(e)) => Opened::Failed(e),
-        Err(_) => Opened::Pending,
-    };
-    Some(Writer { jobs, opened })
+/// As [`open`], but an error only the first time it is asked in the
+/// process, so that the nodes of one process warn once between them.
+pub fn open_reporting_once(name: &str) -> Result<(), String> {
+    match open(name) {
+        Ok(_) => Ok(()),
+        Err(e) if !REPORTED.swap(true, Ordering::Relaxed) => Err(e),
+        Err(_) => Ok(()),
+    }
 }
 
-fn write_jobs(queue: Receiver<Job>, mut out: BufWriter<File>) {
-    loop {
-        match queue.recv_timeout(FLUSH_PERIOD) {
-            Ok(Job::Line(line, flush)) => {
-                let _ = writeln!(out, "{line}");
-                if flush {
-                    let _ = out.flush();
+fn start(name: &str) -> Option<SyncSender<Job>> {
+    let (jobs, queue) = sync_channel::<Job>(QUEUE_LINES);
+    let (told, opened) = sync_channel::<()>(1);
+    let name = name.to_owned();
+    let spawned = std::thread::Builder::new()
+        .name("log-file".into())
+        .spawn(move || {
+            let made = create(&name);
+            let out = match made {
+                Ok((path, file)) => {
+                    let _ = OPENED.set(Ok(path));
+                    Some(BufWriter::new(file))
+                }
+                Err(e) => {
+                    let _ = OPENED.set(Err(e.to_string()));
+                    None
+                }
+            };
+            let _ = told.try_send(());
+            match out {
+                Some(out) => write_jobs(queue, out),
+                // Too late for the first node to say (it gave up waiting):
+                // said here.
+                None => {
+                    if REPORTED.load(Ordering::Relaxed) {
+                        if let Some(Err(e)) = OPENED.get() {
+                            eprintln!("no log file: {e}");
+                        }
+                    }
                 }
             }
+        });
+    if let Err(e) = spawned {
+        let _ = OPENED.set(Err(format!(
+            "the log file's thread could not be started: {e}"
+        )));
+        return None;
+    }
+    let _ = opened.recv_timeout(OPEN_WAIT);
+    Some(jobs)
+}
+
+/// The writer thread: each line as it comes, flushed at error lines, when
+/// asked, and whenever [`FLUSH_PERIOD`] has passed since the last flush
+/// (lines coming steadily included). A write that fails is said once on
+/// stderr.
+fn write_jobs(queue: Receiver<Job>, mut out: BufWriter<File>) {
+    let mut flushed_at = Instant::now();
+    let mut failed = false;
+    loop {
+        let wait = FLUSH_PERIOD.saturating_sub(flushed_at.elapsed());
+        let mut flush_now = wait.is_zero();
+        match queue.recv_timeout(wait) {
+            Ok(Job::Line(line, flush)) => {
+                check(writeln!(out, "{line}"), &mut failed);
+                flush_now |= flush;
+            }
             Ok(Job::Flush(done)) => {
-                let _ = out.flush();
+                check(out.flush(), &mut failed);
+                flushed_at = Instant::now();
                 let _ = done.try_send(());
+                continue;
             }
-            Err(RecvTimeoutError::Timeout) => {
-                let _ = out.flush();
-            }
+            Err(RecvTimeoutError::Timeout) => flush_now = true,
             Err(RecvTimeoutError::Disconnected) => {
-                let _ = out.flush();
+                check(out.flush(), &mut failed);
                 return;
             }
+        }
+        if flush_now || flushed_at.elapsed() >= FLUSH_PERIOD {
+            check(out.flush(), &mut failed);
+            flushed_at = Instant::now();
+        }
+    }
+}
+
+/// Says a failed write on stderr, the first time.
+fn check(r: std::io::Result<()>, failed: &mut bool) {
+    if let Err(e) = r {
+        if !*failed {
+            *failed = true;
+            eprintln!("log file: a write failed ({e}); lines may be missing from it");
         }
     }
 }
@@ -235,48 +265,75 @@ pub fn file_name_for(asked: Option<&str>, fallback: &str) -> String {
         .unwrap_or_else(|| fallback.to_owned())
 }
 
-/// Whether lines are taken for a log file (it is open or being opened).
+/// Whether lines are taken for a log file (it is open or being made).
 pub fn is_open() -> bool {
-    matches!(WRITER.get(), Some(Some(w)) if !matches!(w.opened, Opened::Failed(_)))
+    matches!(JOBS.get(), Some(Some(_))) && !matches!(OPENED.get(), Some(Err(_)))
+}
+
+/// Queues, ahead of what comes next, how many lines found the queue full
+/// since the last such note (kept for the next if it does not fit either).
+fn note_dropped(jobs: &SyncSender<Job>) {
+    let dropped = DROPPED.swap(0, Ordering::Relaxed);
+    if dropped > 0 {
+        let note = format!(
+            "[WARN] [log-file]: {dropped} line(s) missing here: the log file's queue was full (a slow disk?)"
+        );
+        if jobs.try_send(Job::Line(note, false)).is_err() {
+            DROPPED.fetch_add(dropped, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Queues `job` without waiting; a line that finds the queue full is
+/// counted.
+fn queue(jobs: &SyncSender<Job>, job: Job) {
+    note_dropped(jobs);
+    if let Err(TrySendError::Full(Job::Line(..))) = jobs.try_send(job) {
+        DROPPED.fetch_add(1, Ordering::Relaxed);
+    }
 }
 
 /// Queues one line for the file, if there is one; an error or fatal line
-/// (`flush`) is flushed as soon as the writer takes it. Never waits: with
-/// the queue full, the line is counted and dropped.
+/// (`flush`) is flushed as soon as the writer takes it. Never waits.
 pub fn write_line(line: &str, flush: bool) {
-    let Some(Some(w)) = WRITER.get() else {
-        return;
-    };
-    let dropped = DROPPED.load(Ordering::Relaxed);
-    if dropped > 0 {
-        let note = format!(
-            "[WARN] [log-file]: {dropped} line(s) not written here: the log file's queue was full (a slow disk?); they went to stderr and /rosout"
-        );
-        if w.jobs.try_send(Job::Line(note, false)).is_ok() {
-            DROPPED.fetch_sub(dropped, Ordering::Relaxed);
-        }
-    }
-    match w.jobs.try_send(Job::Line(line.to_owned(), flush)) {
-        Ok(()) | Err(TrySendError::Disconnected(_)) => {}
-        Err(TrySendError::Full(_)) => {
-            DROPPED.fetch_add(1, Ordering::Relaxed);
-        }
+    if let Some(Some(jobs)) = JOBS.get() {
+        queue(jobs, Job::Line(line.to_owned(), flush));
     }
 }
 
-/// Sends what is queued to the file, waiting at most [`FLUSH_WAIT`]: for a
-/// stopping node and on the way to `process::exit`.
+/// Asks for what is queued to reach the file, without waiting (a node
+/// that stops: others of the process may go on).
+pub fn request_flush() {
+    if let Some(Some(jobs)) = JOBS.get() {
+        let (done, _) = sync_channel(1);
+        queue(jobs, Job::Flush(done));
+    }
+}
+
+/// Sends what is queued to the file, waiting at most [`FLUSH_WAIT`]
+/// (also for room in a full queue): on the way out of the process.
 pub fn flush() {
-    let Some(Some(w)) = WRITER.get() else {
+    let Some(Some(jobs)) = JOBS.get() else {
         return;
     };
+    let deadline = Instant::now() + FLUSH_WAIT;
     let (done, flushed) = sync_channel(1);
-    if w.jobs.try_send(Job::Flush(done)).is_ok() {
-        let _ = flushed.recv_timeout(FLUSH_WAIT);
+    let mut job = Job::Flush(done);
+    loop {
+        note_dropped(jobs);
+        match jobs.try_send(job) {
+            Ok(()) => break,
+            Err(TrySendError::Full(back)) if Instant::now() < deadline => {
+                job = back;
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Err(_) => return,
+        }
     }
+    let _ = flushed.recv_timeout(deadline.saturating_duration_since(Instant::now()));
 }
 
-/// As [`write_line`] then [`flush`]: a last line before `process::exit`.
+/// As [`write_line`] then [`flush`]: a last line before the process exits.
 pub fn write_line_and_flush(line: &str) {
     write_line(line, true);
     flush();

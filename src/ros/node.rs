@@ -211,11 +211,10 @@ impl RosNode {
         // The log file first, as rcl opens it before any node: the context's
         // warnings below go into it too.
         let file = if setup.args.external_lib_logs {
-            log_file::open(&log_file::file_name_for(
+            log_file::open_reporting_once(&log_file::file_name_for(
                 setup.args.log_file_name.as_deref(),
                 &setup.args.node_name,
             ))
-            .map(|_| ())
         } else {
             Ok(())
         };
@@ -474,8 +473,12 @@ where
             return ExitCode::from(1);
         }
     };
-    match runtime.block_on(run(setup)) {
-        Ok(()) => ExitCode::SUCCESS,
+    let outcome = runtime.block_on(run(setup));
+    match outcome {
+        Ok(()) => {
+            log_file::flush();
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("{default_node_name}: {e}");
             log_file::write_line_and_flush(&format!("{default_node_name}: {e}"));
@@ -485,9 +488,11 @@ where
 }
 
 impl Drop for RosNode {
-    /// The log file's buffered lines reach the file as the node stops.
+    /// The log file's queued lines are sent to the file as the node stops
+    /// (not waited for: the process's other nodes may go on; the process
+    /// waits, briefly, as it exits).
     fn drop(&mut self) {
-        log_file::flush();
+        log_file::request_flush();
     }
 }
 
