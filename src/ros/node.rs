@@ -187,17 +187,12 @@ impl RosNode {
                  burst); exiting with status 1, to be started again",
                 timeout.as_secs_f64()
             );
-            let here = std::panic::Location::caller();
-            let line = console_line(
-                console_format(),
-                &ConsoleRecord {
-                    severity: LogLevel::Fatal.as_str(),
-                    name: &logger,
-                    message: &message,
-                    time_ns: ros2_client::builtin_interfaces::Time::now().to_nanos(),
-                    file: here.file(),
-                    line: here.line(),
-                },
+            let line = line_in_console_format(
+                LogLevel::Fatal,
+                &logger,
+                &message,
+                ros2_client::builtin_interfaces::Time::now().to_nanos(),
+                std::panic::Location::caller(),
             );
             eprintln!("{line}");
             log_file::write_line_and_flush(&line);
@@ -323,17 +318,7 @@ impl RosNode {
         let now = ros2_client::builtin_interfaces::Time::now();
         let to_file = self.args.external_lib_logs && log_file::is_open();
         if self.args.stdout_logs || to_file {
-            let line = console_line(
-                console_format(),
-                &ConsoleRecord {
-                    severity: level.as_str(),
-                    name: logger,
-                    message,
-                    time_ns: now.to_nanos(),
-                    file: at.file(),
-                    line: at.line(),
-                },
-            );
+            let line = line_in_console_format(level, logger, message, now.to_nanos(), at);
             if self.args.stdout_logs {
                 eprintln!("{line}");
             }
@@ -503,18 +488,6 @@ pub struct ChildLogger {
     level: LogLevel,
 }
 
-impl ChildLogger {
-    /// Its name, `fy03.follower_node.timing`.
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    /// Its effective level.
-    pub fn level(&self) -> LogLevel {
-        self.level
-    }
-}
-
 /// rcutils' console format when `RCUTILS_CONSOLE_OUTPUT_FORMAT` is unset.
 pub const DEFAULT_CONSOLE_FORMAT: &str = "[{severity}] [{time}] [{name}]: {message}";
 
@@ -552,6 +525,27 @@ pub fn expand_escapes(format: &str) -> String {
     }
     out.push_str(rest);
     out
+}
+
+/// A node's line in the process's console format (stderr and the log file).
+fn line_in_console_format(
+    level: LogLevel,
+    name: &str,
+    message: &str,
+    time_ns: i64,
+    at: &std::panic::Location<'_>,
+) -> String {
+    console_line(
+        console_format(),
+        &ConsoleRecord {
+            severity: level.as_str(),
+            name,
+            message,
+            time_ns,
+            file: at.file(),
+            line: at.line(),
+        },
+    )
 }
 
 /// What one console line is made of.
