@@ -14,15 +14,21 @@
 //!   line), target transport (the rest) and planning (the trajectory node's
 //!   timing line);
 //! - the setpoint stream's jitter at 50 Hz (receipt intervals against 20 ms),
-//!   and the same between the setpoints' stamps (the trajectory node's own
-//!   timing, without the transport to the probe);
+//!   the same between the setpoints' stamps (the trajectory node's own
+//!   timing, without the transport to the probe) and between their receptions
+//!   by the probe's DDS reader (without the probe's own task scheduling), read
+//!   on a thread of the probe's own as a flight controller's bridge reads its
+//!   stream;
+//! - the host's floor for any 50 Hz thread: a bare thread sleeping to each
+//!   deadline, idle before the runs (`--idle-floor-s`, 20 s by default) and
+//!   in the probe during each run;
 //! - each node's CPU and resident memory (from /proc);
 //! - a sweep over formation sizes, to see where 50 Hz cannot be sustained.
 //!
 //! Runs inside a private network namespace (loopback only, its own pids), like
 //! the DDS tests. `cargo bench --bench pipeline -- [--clusters 1,10]
 //! [--sweep 1,2,5,10,20] [--unpooled 1] [--composed 1] [--hop off] [--rounds N]
-//! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--out FILE]
+//! [--sweep-per-cluster 1,2,5,10] [--warmup-s S] [--idle-floor-s S] [--out FILE]
 //! [--process-per node|uav|cluster (the `--clusters` runs)] [--node-log-level LEVEL]`
 //! prints the figures (with the same run unpooled, and one hop between two idle
 //! processes: the transport's floor) and
@@ -272,6 +278,13 @@ struct Report {
     /// The same between their stamps: the trajectory node's own timing,
     /// without the transport to the probe.
     stamp_jitter_ms: Vec<f64>,
+    /// The same between the times the probe's DDS reader took them in (the
+    /// sample's reception time, stamped by its participant's event loop):
+    /// the transport without the probe's own task scheduling.
+    reader_jitter_ms: Vec<f64>,
+    /// The same for a bare thread of the probe process that only sleeps to
+    /// each 50 Hz deadline, over the same window: the host's own floor.
+    floor_jitter_ms: Vec<f64>,
     /// Setpoints received per UAV per second while streaming.
     rate_hz: Vec<f64>,
     /// Receivers that answered / receivers asked, over the measured rounds.
@@ -522,7 +535,7 @@ fn run(
         .unwrap_or(0.25 * (2 + 2 * flying.len()) as f64)
         .max(0.0);
     // (uav, round) -> bearings stamp; target stamp; first setpoint (stamp, receipt).
-    let (bearings, targets, firsts, intervals, counts, answered_rounds) = runtime.block_on(async {
+    let (bearings, targets, setpoints, floor, answered_rounds) = runtime.block_on(async {
         let discovery = discovery_from_env(Some("LOCALHOST"), None).expect("discovery");
         let (ctx, _) = dds::create_context(DOMAIN, &discovery).expect("a DDS context");
         let mut node = ctx
@@ -587,10 +600,26 @@ fn run(
             p.cpu_at_window_s = cpu_and_rss(p.child.id()).map_or(0.0, |(cpu_s, _)| cpu_s);
         }
         procs.push(spawn(Kind::Leader, leader_args));
+        // The setpoints are read on a thread of their own, as a flight
+        // controller's bridge reads its stream, not in the task that also
+        // takes the rounds' bearings and targets.
+        let setpoint_reader = std::thread::Builder::new()
+            .name("probe_setpoints".into())
+            .spawn(move || {
+                let rt = tokio::runtime::Builder::new_current_thread()
+                    .enable_time()
+                    .build()
+                    .expect("a runtime");
+                rt.block_on(read_setpoints(&setpoint_subs, duration_s))
+            })
+            .expect("a thread");
+        let floor = std::thread::Builder::new()
+            .name("probe_floor".into())
+            .spawn(move || host_timer_jitter_ms(duration_s))
+            .expect("a thread");
         enum In {
             B(BearingMeasurement),
             T(EndpointTarget),
-            S(TrajectorySetpoint),
         }
         let mut streams: Vec<BoxStream<'_, In>> = Vec::new();
         for s in &bearing_subs {
@@ -607,26 +636,12 @@ fn run(
                     .boxed(),
             );
         }
-        for s in &setpoint_subs {
-            streams.push(
-                s.async_stream()
-                    .filter_map(|r| async move { r.ok().map(|(m, _)| In::S(m)) })
-                    .boxed(),
-            );
-        }
         let mut inputs = select_all(streams);
         let mut bearings: BTreeMap<(u16, u32), f64> = BTreeMap::new();
         let mut targets: BTreeMap<(u16, u32), (f64, f64)> = BTreeMap::new();
-        let mut firsts: BTreeMap<(u16, u32), (f64, f64)> = BTreeMap::new();
-        let mut last: BTreeMap<u16, (u32, f64, f64)> = BTreeMap::new();
-        // |interval - 20 ms| between receipts and between stamps.
-        let mut intervals: Vec<(f64, f64)> = Vec::new();
-        let mut counts: BTreeMap<u16, (usize, f64, f64)> = BTreeMap::new();
         let mut answered_rounds: BTreeMap<u32, (usize, usize)> = BTreeMap::new();
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(duration_s);
         let mut check = tokio::time::interval(Duration::from_secs(1));
-        // Once: `setpoint_rate_hz` reads the command line.
-        let period_ms = 1e3 / setpoint_rate_hz();
         loop {
             let next = tokio::select! {
                 _ = check.tick() => {
@@ -646,32 +661,11 @@ fn run(
                     targets.insert((t.uav_id, t.round), (t.header.stamp.as_secs_f64(), at));
                     answered_rounds.entry(t.round).or_default().1 += 1;
                 }
-                In::S(s) => {
-                    let c = counts.entry(s.uav_id).or_insert((0, at, at));
-                    c.0 += 1;
-                    c.2 = at;
-                    firsts
-                        .entry((s.uav_id, s.round))
-                        .or_insert((s.header.stamp.as_secs_f64(), at));
-                    let stamp = s.header.stamp.as_secs_f64();
-                    if let Some(&(round, prev, prev_stamp)) = last.get(&s.uav_id) {
-                        if round == s.round {
-                            let off = |dt_s: f64| (dt_s * 1e3 - period_ms).abs();
-                            intervals.push((off(at - prev), off(stamp - prev_stamp)));
-                        }
-                    }
-                    last.insert(s.uav_id, (s.round, at, stamp));
-                }
             }
         }
-        (
-            bearings,
-            targets,
-            firsts,
-            intervals,
-            counts,
-            answered_rounds,
-        )
+        let setpoints = setpoint_reader.join().expect("the setpoint reader");
+        let floor = floor.join().expect("the floor thread");
+        (bearings, targets, setpoints, floor, answered_rounds)
     });
     let mut report = Report {
         clusters,
@@ -721,9 +715,10 @@ fn run(
         if round < 2 {
             continue;
         }
-        let (Some(&(t_stamp, t_at)), Some(&(s_stamp, s_at))) =
-            (targets.get(&(uav, round)), firsts.get(&(uav, round)))
-        else {
+        let (Some(&(t_stamp, t_at)), Some(&(s_stamp, s_at))) = (
+            targets.get(&(uav, round)),
+            setpoints.firsts.get(&(uav, round)),
+        ) else {
             continue;
         };
         let c = compute.get(&(uav, round)).copied().unwrap_or(f64::NAN);
@@ -748,9 +743,12 @@ fn run(
             report.answered += answered;
         }
     }
-    report.jitter_ms = intervals.iter().map(|i| i.0).collect();
-    report.stamp_jitter_ms = intervals.iter().map(|i| i.1).collect();
-    report.rate_hz = counts
+    report.jitter_ms = setpoints.intervals.iter().map(|i| i.0).collect();
+    report.stamp_jitter_ms = setpoints.intervals.iter().map(|i| i.1).collect();
+    report.reader_jitter_ms = setpoints.intervals.iter().filter_map(|i| i.2).collect();
+    report.floor_jitter_ms = floor;
+    report.rate_hz = setpoints
+        .counts
         .values()
         .filter(|(n, a, b)| *n > 1 && b > a)
         .map(|(n, a, b)| (*n as f64 - 1.0) / (b - a))
@@ -759,6 +757,86 @@ fn run(
 }
 
 /// Starts again every process that exited by itself (at most 3 times each).
+/// |interval - period| in ms between the wakes of this thread, sleeping to
+/// each deadline of the setpoint rate for `duration_s`, with the time slice
+/// the nodes' setpoint threads ask for: what the host's scheduler (and, on a
+/// VM, its hypervisor) gives any 50 Hz thread, with nothing sent or received.
+fn host_timer_jitter_ms(duration_s: f64) -> Vec<f64> {
+    formation_keeping::nodes::setpoint_clock::ask_for_short_slices_or_say_so();
+    let period = Duration::from_secs_f64(1.0 / setpoint_rate_hz());
+    let start = std::time::Instant::now();
+    let ticks = (duration_s / period.as_secs_f64()) as u32;
+    let mut out = Vec::with_capacity(ticks as usize);
+    let mut prev: Option<std::time::Instant> = None;
+    for i in 1..=ticks {
+        let due = start + period * i;
+        std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+        let now = std::time::Instant::now();
+        if let Some(p) = prev {
+            out.push((now.duration_since(p).as_secs_f64() - period.as_secs_f64()).abs() * 1e3);
+        }
+        prev = Some(now);
+    }
+    out
+}
+
+/// What the probe's setpoint thread saw.
+#[derive(Default)]
+struct SetpointLog {
+    /// (uav, round) -> the plan's first setpoint (stamp, receipt), s.
+    firsts: BTreeMap<(u16, u32), (f64, f64)>,
+    /// |interval - 20 ms| between consecutive setpoints of one plan: between
+    /// receipts, between stamps and between the DDS reader's receptions.
+    intervals: Vec<(f64, f64, Option<f64>)>,
+    /// uav -> (setpoints, first receipt, last receipt).
+    counts: BTreeMap<u16, (usize, f64, f64)>,
+}
+
+/// Reads every UAV's setpoint stream for `duration_s`.
+async fn read_setpoints(
+    subs: &[ros2_client::Subscription<TrajectorySetpoint>],
+    duration_s: f64,
+) -> SetpointLog {
+    let mut inputs = select_all(subs.iter().map(|s| {
+        s.async_stream()
+            .filter_map(|r| async move {
+                r.ok().map(|(m, info)| {
+                    let received_s = info
+                        .received_timestamp()
+                        .map(|t| t.to_nanos() as f64 * 1e-9);
+                    (m, received_s)
+                })
+            })
+            .boxed()
+    }));
+    let mut log = SetpointLog::default();
+    let mut last: BTreeMap<u16, (u32, f64, f64, Option<f64>)> = BTreeMap::new();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(duration_s);
+    // Once: `setpoint_rate_hz` reads the command line.
+    let period_ms = 1e3 / setpoint_rate_hz();
+    while let Ok(Some((s, received_s))) = tokio::time::timeout_at(deadline, inputs.next()).await {
+        let at = now_s();
+        let c = log.counts.entry(s.uav_id).or_insert((0, at, at));
+        c.0 += 1;
+        c.2 = at;
+        let stamp = s.header.stamp.as_secs_f64();
+        log.firsts.entry((s.uav_id, s.round)).or_insert((stamp, at));
+        if let Some(&(round, prev, prev_stamp, prev_received)) = last.get(&s.uav_id) {
+            if round == s.round {
+                let off = |dt_s: f64| (dt_s * 1e3 - period_ms).abs();
+                let received = match (received_s, prev_received) {
+                    (Some(now), Some(before)) => Some(off(now - before)),
+                    _ => None,
+                };
+                log.intervals
+                    .push((off(at - prev), off(stamp - prev_stamp), received));
+            }
+        }
+        last.insert(s.uav_id, (s.round, at, stamp, received_s));
+    }
+    log
+}
+
 fn respawn_exited(procs: &mut [Proc], spawn: &dyn Fn(Kind, Vec<String>) -> Proc) {
     for p in procs.iter_mut() {
         let Ok(Some(status)) = p.child.try_wait() else {
@@ -849,6 +927,22 @@ fn markdown(r: &Report, split: &Report) -> String {
         line(
             "  the same between the setpoints' stamps (the node's own timing)",
             &r.stamp_jitter_ms
+        )
+    );
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "  the same between their receptions by the probe's DDS reader",
+            &r.reader_jitter_ms
+        )
+    );
+    let _ = writeln!(
+        s,
+        "{}",
+        line(
+            "  a bare thread of the probe sleeping to each 50 Hz deadline (the host's floor)",
+            &r.floor_jitter_ms
         )
     );
     let rates = sorted(r.rate_hz.clone());
@@ -1177,6 +1271,25 @@ fn hop_floor() -> String {
     s
 }
 
+/// The host's timer floor with nothing else running: [`host_timer_jitter_ms`]
+/// for `duration_s` before any node starts.
+fn idle_floor_markdown(duration_s: f64) -> String {
+    let floor = host_timer_jitter_ms(duration_s);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### The host's own timer, idle\n\n\
+         A bare thread of the bench sleeps to each deadline of a {} Hz grid for {duration_s:.0} s \
+         before any node starts, with the time slice the nodes' setpoint threads ask for (since \
+         session 25). Its |interval - period| is the floor any setpoint stream on this machine \
+         starts from: on a VM it includes the hypervisor's wake of an idle vCPU.\n\n\
+         | the host's timer, idle, ms | p50 | p99 | max | samples |\n|---|---|---|---|---|\n{}\n",
+        setpoint_rate_hz(),
+        line("abs(interval - period) of a bare 50 Hz thread", &floor)
+    );
+    s
+}
+
 fn main() {
     if reexec_in_namespace() {
         return;
@@ -1227,6 +1340,14 @@ fn main() {
     // The floor and the unpooled comparison first, before the large runs load
     // the machine; their sections follow the pooled runs in the report.
     let mut comparisons = String::new();
+    let idle_floor_s = args_value("--idle-floor-s")
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(20.0);
+    if idle_floor_s > 0.0 {
+        let text = idle_floor_markdown(idle_floor_s);
+        print!("{text}");
+        md.push_str(&text);
+    }
     if args_value("--hop").as_deref() != Some("off") {
         comparisons.push_str(&hop_floor());
     }
@@ -1285,18 +1406,19 @@ fn main() {
             "### Scale: formations the 2-core machine sustains\n\n\
              Sustained means every UAV receives at least 95 % of 50 Hz, the jitter p99 is \
              at most 2 ms, and every receiver answers every round.\n\n\
-             | clusters | UAVs | processes | latency p50 / p99, ms | jitter p99, ms | lowest setpoint rate, Hz | answered | CPU % (all) | RSS MiB (all) | sustained |\n\
-             |---|---|---|---|---|---|---|---|---|---|"
+             | clusters | UAVs | processes | latency p50 / p99, ms | jitter p99, ms | the host's floor p99, ms | lowest setpoint rate, Hz | answered | CPU % (all) | RSS MiB (all) | sustained |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|"
         );
         for (clusters, composition) in sweep {
             let r = run(clusters, rounds.min(5), composition, true, true, false);
             let total = sorted(r.total_ms.clone());
             let jitter = sorted(r.jitter_ms.clone());
+            let floor = sorted(r.floor_jitter_ms.clone());
             let rates = sorted(r.rate_hz.clone());
             let cpu: f64 = r.usage.values().flatten().map(|x| x.0).sum();
             let rss: f64 = r.usage.values().flatten().map(|x| x.1).sum();
             let row = format!(
-                "| {} | {} | {} ({}) | {:.2} / {:.2} | {:.2} | {:.1} | {} / {} | {:.0} | {:.0} | {} |",
+                "| {} | {} | {} ({}) | {:.2} / {:.2} | {:.2} | {:.2} | {:.1} | {} / {} | {:.0} | {:.0} | {} |",
                 r.clusters,
                 r.uavs,
                 r.processes,
@@ -1308,6 +1430,7 @@ fn main() {
                 percentile(&total, 0.5),
                 percentile(&total, 0.99),
                 percentile(&jitter, 0.99),
+                percentile(&floor, 0.99),
                 rates.first().copied().unwrap_or(f64::NAN),
                 r.answered,
                 r.asked,
