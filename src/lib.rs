@@ -36,6 +36,7 @@ pub mod monte_carlo;
 pub mod nodes;
 pub mod params;
 pub mod plot;
+pub mod rcl_yaml;
 pub mod ros;
 pub mod ros_args;
 mod sample_stream;

@@ -17,14 +17,17 @@
 //! may nest (`fy03: {follower_node: {ros__parameters: ...}}`). Sections apply in
 //! file order, so a later match overrides an earlier one.
 //!
-//! Typing is that of YAML 1.2 with two leniencies, both documented where values
-//! are read: an integer is accepted where a double is wanted, and an empty array
-//! reads as an empty `double[]` (rcl cannot type it at all). This module only reads and
+//! Values are typed as rcl types them, not as YAML 1.2 would (`yes` is a bool,
+//! `010` is eight, `null` a string: [`crate::rcl_yaml`]), with two leniencies,
+//! both documented where values are read: an integer is accepted where a double
+//! is wanted, and an empty array reads as an empty `double[]` (rcl cannot type
+//! it at all). An array of integers and doubles reads as a `double[]`, where
+//! rcl refuses the mix. This module only reads and
 //! types values; what a parameter means, and its allowed range, is the job of
 //! the typed configuration that consumes it.
 
+use crate::rcl_yaml::{self, Node, Scalar, Typed};
 use serde::Serialize;
-use serde_yaml_ng::Value;
 use std::collections::BTreeMap;
 use std::fmt;
 use thiserror::Error;
@@ -128,28 +131,25 @@ pub fn read_params_yaml(
     node_fqn: &str,
     into: &mut ParamMap,
 ) -> Result<(), ParamError> {
-    let doc: Value = serde_yaml_ng::from_str(text).map_err(|e| ParamError::Yaml {
+    let doc = rcl_yaml::parse(text).map_err(|message| ParamError::Yaml {
         source_name: source_name.to_owned(),
-        message: e.to_string(),
+        message,
     })?;
     let structure = |message: String| ParamError::Structure {
         source_name: source_name.to_owned(),
         message,
     };
     let top = match doc {
-        Value::Mapping(m) => m,
-        Value::Null => return Ok(()),
-        _ => {
+        Some(Node::Map(m)) => m,
+        None => return Ok(()),
+        Some(_) => {
             return Err(structure(
                 "the top level must map node names to sections".into(),
             ))
         }
     };
-    for (key, section) in top {
-        let name = key
-            .as_str()
-            .ok_or_else(|| structure(format!("node name {key:?} is not a string")))?;
-        read_section(name, &section, node_fqn, into, &structure)?;
+    for (key, section) in &top {
+        read_section(&key.text, section, node_fqn, into, &structure)?;
     }
     Ok(())
 }
@@ -159,35 +159,32 @@ pub fn read_params_yaml(
 /// keys extend the node name, as rcl allows.
 fn read_section(
     pattern: &str,
-    section: &Value,
+    section: &Node,
     node_fqn: &str,
     into: &mut ParamMap,
     structure: &dyn Fn(String) -> ParamError,
 ) -> Result<(), ParamError> {
-    let Value::Mapping(m) = section else {
+    let Node::Map(m) = section else {
         return Err(structure(format!("section '{pattern}' is not a mapping")));
     };
-    if m.contains_key("ros__parameters") {
-        if m.len() != 1 {
+    let is_parameters = |k: &Scalar| k.text == "ros__parameters";
+    if m.iter().any(|(k, _)| is_parameters(k)) {
+        if let Some((other, _)) = m.iter().find(|(k, _)| !is_parameters(k)) {
             return Err(structure(format!(
-                "section '{pattern}' has keys besides 'ros__parameters'"
+                "section '{pattern}' has a key besides 'ros__parameters': '{}' (line {})",
+                other.text, other.line
             )));
         }
         if node_pattern_matches(pattern, node_fqn) {
-            if let Some(v) = m.get("ros__parameters") {
+            for (_, v) in m {
                 flatten("", v, into)?;
             }
         }
         return Ok(());
     }
     for (k, v) in m {
-        let Some(child) = k.as_str() else {
-            return Err(structure(format!(
-                "key {k:?} under '{pattern}' is not a name"
-            )));
-        };
         read_section(
-            &format!("{}/{child}", pattern.trim_end_matches('/')),
+            &format!("{}/{}", pattern.trim_end_matches('/'), k.text),
             v,
             node_fqn,
             into,
@@ -197,7 +194,8 @@ fn read_section(
     Ok(())
 }
 
-/// Parses a `-p name:=value` override (the value is read as YAML, as ROS 2 does).
+/// Parses a `-p name:=value` override (the value is read as YAML and typed as
+/// rcl types it).
 pub fn parse_override(argument: &str) -> Result<(String, ParamValue), ParamError> {
     let (name, value) = argument
         .split_once(":=")
@@ -212,11 +210,15 @@ pub fn parse_override(argument: &str) -> Result<(String, ParamValue), ParamError
     // rcl reads the value as YAML and refuses the rule when it is not
     // (`-p x:=[1,2`, `-p x:='a`): taking it for a string instead would hand
     // the node a value the user did not write.
-    let v: Value = serde_yaml_ng::from_str(value).map_err(|e| ParamError::BadValue {
+    let bad = |message: String| ParamError::BadValue {
         name: name.to_owned(),
-        message: format!("'{value}' is not a YAML value: {e}"),
-    })?;
-    Ok((name.to_owned(), to_param(name, &v)?))
+        message,
+    };
+    match rcl_yaml::parse(value) {
+        Err(e) => Err(bad(format!("'{value}' is not a YAML value: {e}"))),
+        Ok(None) => Err(bad("has no value".into())),
+        Ok(Some(v)) => Ok((name.to_owned(), to_param(name, &v)?)),
+    }
 }
 
 /// True when a node-name key of a parameter file applies to `node_fqn`.
@@ -259,25 +261,20 @@ fn segments_match(pat: &[&str], name: &[&str]) -> bool {
     reach.last().copied().unwrap_or(false)
 }
 
-fn flatten(prefix: &str, v: &Value, into: &mut ParamMap) -> Result<(), ParamError> {
+fn flatten(prefix: &str, v: &Node, into: &mut ParamMap) -> Result<(), ParamError> {
     match v {
-        Value::Mapping(m) => {
+        Node::Map(m) => {
             for (k, child) in m {
-                let key = match k {
-                    Value::String(s) => s.clone(),
-                    Value::Number(n) => n.to_string(),
-                    Value::Bool(b) => b.to_string(),
-                    other => {
-                        return Err(ParamError::BadValue {
-                            name: prefix.to_owned(),
-                            message: format!("key {other:?} is not a name"),
-                        })
-                    }
-                };
+                if k.text.is_empty() {
+                    return Err(ParamError::BadValue {
+                        name: prefix.to_owned(),
+                        message: format!("an empty key (line {}) is not a name", k.line),
+                    });
+                }
                 let name = if prefix.is_empty() {
-                    key
+                    k.text.clone()
                 } else {
-                    format!("{prefix}.{key}")
+                    format!("{prefix}.{}", k.text)
                 };
                 flatten(&name, child, into)?;
             }
@@ -290,60 +287,73 @@ fn flatten(prefix: &str, v: &Value, into: &mut ParamMap) -> Result<(), ParamErro
     }
 }
 
-fn to_param(name: &str, v: &Value) -> Result<ParamValue, ParamError> {
+fn to_param(name: &str, v: &Node) -> Result<ParamValue, ParamError> {
     let bad = |message: String| ParamError::BadValue {
         name: name.to_owned(),
         message,
     };
     Ok(match v {
-        Value::Bool(b) => ParamValue::Bool(*b),
-        Value::Number(n) => {
-            if let Some(i) = n.as_i64() {
-                ParamValue::Integer(i)
-            } else if let Some(f) = n.as_f64() {
-                ParamValue::Double(f)
-            } else {
-                return Err(bad(format!("number {n} does not fit int64 or double")));
-            }
-        }
-        Value::String(s) => ParamValue::String(s.clone()),
-        Value::Sequence(items) => sequence(items).map_err(bad)?,
-        Value::Null => return Err(bad("has no value (null)".into())),
-        Value::Mapping(_) => return Err(bad("is a mapping, not a value".into())),
-        Value::Tagged(t) => return Err(bad(format!("tagged value {} is not supported", t.tag))),
+        Node::Scalar(s) => match rcl_yaml::type_scalar(s) {
+            Typed::Bool(b) => ParamValue::Bool(b),
+            Typed::Integer(i) => ParamValue::Integer(i),
+            Typed::Double(d) => ParamValue::Double(d),
+            Typed::String(t) => ParamValue::String(t),
+            Typed::Empty => return Err(bad(format!("has no value (line {})", s.line))),
+        },
+        Node::Seq(items) => sequence(items).map_err(bad)?,
+        Node::Map(_) => return Err(bad("is a mapping, not a value".into())),
     })
 }
 
-fn sequence(items: &[Value]) -> Result<ParamValue, String> {
+fn sequence(items: &[Node]) -> Result<ParamValue, String> {
     if items.is_empty() {
         // ROS 2 cannot type an empty array either; an empty double array is the
         // useful reading for every array parameter this package has.
         return Ok(ParamValue::DoubleArray(Vec::new()));
     }
-    if items.iter().all(|v| matches!(v, Value::Bool(_))) {
-        return Ok(ParamValue::BoolArray(
-            items.iter().filter_map(Value::as_bool).collect(),
-        ));
+    let mut typed = Vec::with_capacity(items.len());
+    for item in items {
+        let Node::Scalar(s) = item else {
+            return Err("an array must hold values, not arrays or mappings".into());
+        };
+        match rcl_yaml::type_scalar(s) {
+            Typed::Empty => return Err(format!("an array item has no value (line {})", s.line)),
+            t => typed.push(t),
+        }
     }
-    if items.iter().all(|v| v.as_i64().is_some()) {
-        return Ok(ParamValue::IntegerArray(
-            items.iter().filter_map(Value::as_i64).collect(),
-        ));
+    if let Some(v) = all_of(&typed, |t| match t {
+        Typed::Bool(b) => Some(*b),
+        _ => None,
+    }) {
+        return Ok(ParamValue::BoolArray(v));
     }
-    if items.iter().all(|v| matches!(v, Value::Number(_))) {
-        return Ok(ParamValue::DoubleArray(
-            items.iter().filter_map(Value::as_f64).collect(),
-        ));
+    if let Some(v) = all_of(&typed, |t| match t {
+        Typed::Integer(i) => Some(*i),
+        _ => None,
+    }) {
+        return Ok(ParamValue::IntegerArray(v));
     }
-    if items.iter().all(|v| matches!(v, Value::String(_))) {
-        return Ok(ParamValue::StringArray(
-            items
-                .iter()
-                .filter_map(|v| v.as_str().map(str::to_owned))
-                .collect(),
-        ));
+    if let Some(v) = all_of(&typed, |t| match t {
+        // An integer among doubles reads as a double (a leniency: rcl
+        // refuses the mix).
+        Typed::Integer(i) => Some(*i as f64),
+        Typed::Double(d) => Some(*d),
+        _ => None,
+    }) {
+        return Ok(ParamValue::DoubleArray(v));
+    }
+    if let Some(v) = all_of(&typed, |t| match t {
+        Typed::String(s) => Some(s.clone()),
+        _ => None,
+    }) {
+        return Ok(ParamValue::StringArray(v));
     }
     Err("an array must hold values of one type (bool, integer, double or string)".into())
+}
+
+/// Every item read by `one`, or None when one of them is not of its type.
+fn all_of<T>(typed: &[Typed], one: impl Fn(&Typed) -> Option<T>) -> Option<Vec<T>> {
+    typed.iter().map(one).collect()
 }
 
 #[cfg(test)]
@@ -456,5 +466,64 @@ mod tests {
                 parse_override(bad)
             );
         }
+    }
+
+    #[test]
+    fn overrides_and_files_are_typed_as_rcl_types_them() {
+        use ParamValue::*;
+        let o = |a: &str| parse_override(a).map(|(_, v)| v);
+        assert_eq!(o("k:=yes"), Ok(Bool(true)));
+        assert_eq!(o("k:=Off"), Ok(Bool(false)));
+        assert_eq!(o("k:=\"yes\""), Ok(String("yes".into())));
+        assert_eq!(o("k:='on'"), Ok(String("on".into())));
+        assert_eq!(o("k:=010"), Ok(Integer(8)));
+        assert_eq!(o("k:=0x10"), Ok(Integer(16)));
+        assert_eq!(o("k:=null"), Ok(String("null".into())));
+        assert_eq!(o("k:=[y, n, on]"), Ok(BoolArray(vec![true, false, true])));
+        assert_eq!(o("k:=[1, 2.5]"), Ok(DoubleArray(vec![1.0, 2.5])));
+        assert_eq!(
+            o("k:=['1', '2']"),
+            Ok(StringArray(vec!["1".into(), "2".into()]))
+        );
+        assert!(
+            matches!(o("k:="), Err(ParamError::BadValue { ref message, .. }) if message == "has no value")
+        );
+        assert!(
+            matches!(o("k:=[1, yes]"), Err(ParamError::BadValue { ref message, .. }) if message.contains("one type"))
+        );
+        assert!(
+            matches!(o("k:=[[1]]"), Err(ParamError::BadValue { ref message, .. }) if message.contains("not arrays"))
+        );
+        assert!(
+            matches!(o("k:=!!str 5"), Err(ParamError::BadValue { ref message, .. }) if message.contains("tag !!str"))
+        );
+
+        let text = "/**:\n  ros__parameters:\n    a: yes\n    b: \"yes\"\n    c: 010\n    d: ~\n    1.50: x\n    e:\n/**:\n  ros__parameters:\n    f: on\n    f: off\n";
+        let mut map = ParamMap::new();
+        let err = read_params_yaml(text, "p.yaml", "/n", &mut map).unwrap_err();
+        assert_eq!(err.to_string(), "parameter 'e': has no value (line 8)");
+        let mut map = ParamMap::new();
+        read_params_yaml(&text.replace("    e:\n", ""), "p.yaml", "/n", &mut map).unwrap();
+        assert_eq!(map["a"], Bool(true));
+        assert_eq!(map["b"], String("yes".into()));
+        assert_eq!(map["c"], Integer(8));
+        assert_eq!(map["d"], String("~".into()));
+        // A key is its text as written.
+        assert_eq!(map["1.50"], String("x".into()));
+        // Sections and repeated keys apply in order.
+        assert_eq!(map["f"], Bool(false));
+        let alias = read_params_yaml(
+            "/**:\n  ros__parameters:\n    a: &x 1\n    b: *x\n",
+            "p.yaml",
+            "/n",
+            &mut map,
+        )
+        .unwrap_err();
+        assert!(
+            alias
+                .to_string()
+                .starts_with("p.yaml: not valid YAML: line 4: an alias"),
+            "{alias}"
+        );
     }
 }
