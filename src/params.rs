@@ -120,6 +120,9 @@ pub enum ParamError {
     },
 }
 
+/// The longest parameter name read from a file, in bytes.
+pub const MAX_NAME_BYTES: usize = 4096;
+
 /// Parameters by fully flattened name (`formation.radius_m`), sorted.
 pub type ParamMap = BTreeMap<String, ParamValue>;
 
@@ -276,6 +279,17 @@ fn flatten(prefix: &str, v: &Node, into: &mut ParamMap) -> Result<(), ParamError
                 } else {
                     format!("{prefix}.{}", k.text)
                 };
+                // Every leaf holds its whole name: a long key above many
+                // leaves would multiply the text's size.
+                if name.len() > MAX_NAME_BYTES {
+                    return Err(ParamError::BadValue {
+                        name: format!("{}...", name.chars().take(64).collect::<String>()),
+                        message: format!(
+                            "a name longer than {MAX_NAME_BYTES} bytes (line {})",
+                            k.line
+                        ),
+                    });
+                }
                 flatten(&name, child, into)?;
             }
             Ok(())
@@ -498,7 +512,7 @@ mod tests {
             matches!(o("k:=!!str 5"), Err(ParamError::BadValue { ref message, .. }) if message.contains("tag !!str"))
         );
 
-        let text = "/**:\n  ros__parameters:\n    a: yes\n    b: \"yes\"\n    c: 010\n    d: ~\n    1.50: x\n    e:\n/**:\n  ros__parameters:\n    f: on\n    f: off\n";
+        let text = "/**:\n  ros__parameters:\n    a: yes\n    b: \"yes\"\n    c: 010\n    d: ~\n    1.50: x\n    e:\n/*:\n  ros__parameters:\n    f: on\n/n:\n  ros__parameters:\n    f: off\n";
         let mut map = ParamMap::new();
         let err = read_params_yaml(text, "p.yaml", "/n", &mut map).unwrap_err();
         assert_eq!(err.to_string(), "parameter 'e': has no value (line 8)");
@@ -510,8 +524,54 @@ mod tests {
         assert_eq!(map["d"], String("~".into()));
         // A key is its text as written.
         assert_eq!(map["1.50"], String("x".into()));
-        // Sections and repeated keys apply in order.
+        // Sections apply in order.
         assert_eq!(map["f"], Bool(false));
+        // A repeated key is refused with both lines, two `ros__parameters`
+        // under one node included.
+        let twice = read_params_yaml(
+            "n:\n  ros__parameters:\n    a: 1\n    a: 2\n",
+            "p.yaml",
+            "/n",
+            &mut map,
+        )
+        .unwrap_err();
+        assert!(
+            twice
+                .to_string()
+                .ends_with("line 4: key 'a' repeated (first at line 3)"),
+            "{twice}"
+        );
+        let twice = read_params_yaml(
+            "n:\n  ros__parameters:\n    a: 1\n  ros__parameters:\n    b: 2\n",
+            "p.yaml",
+            "/n",
+            &mut map,
+        )
+        .unwrap_err();
+        assert!(
+            twice.to_string().contains("key 'ros__parameters' repeated"),
+            "{twice}"
+        );
+        // A document of only `---` is empty.
+        let mut none = ParamMap::new();
+        read_params_yaml("---\n", "p.yaml", "/n", &mut none).unwrap();
+        assert!(none.is_empty());
+        // A name past the limit, however it is built (a key's own text is
+        // at most 1024 characters in YAML).
+        let mut long = "n:\n  ros__parameters:\n".to_string();
+        for level in 0..5 {
+            long.push_str(&format!(
+                "{}{}:\n",
+                "  ".repeat(level + 2),
+                "k".repeat(1000)
+            ));
+        }
+        long.push_str(&format!("{}x: 1\n", "  ".repeat(7)));
+        let e = read_params_yaml(&long, "p.yaml", "/n", &mut none).unwrap_err();
+        assert!(
+            e.to_string().contains("longer than 4096 bytes (line 7)"),
+            "{e}"
+        );
         let alias = read_params_yaml(
             "/**:\n  ros__parameters:\n    a: &x 1\n    b: *x\n",
             "p.yaml",

@@ -75,6 +75,14 @@ enum Open {
 /// Parses one YAML document; `Ok(None)` for a text with none (empty, or only
 /// comments). The error says what and where.
 pub fn parse(text: &str) -> Result<Option<Node>, String> {
+    // saphyr's scanner holds every token of a flow collection until it
+    // closes: `[[[[...` would be held whole before the first event could
+    // show the depth.
+    if let Some(line) = flow_too_deep(text, MAX_DEPTH) {
+        return Err(format!(
+            "line {line}: nested deeper than {MAX_DEPTH} sequences and mappings"
+        ));
+    }
     let mut stack: Vec<Open> = Vec::new();
     let mut root: Option<Node> = None;
     let mut documents = 0usize;
@@ -144,7 +152,18 @@ pub fn parse(text: &str) -> Result<Option<Node>, String> {
             Some(Open::Map(entries, key)) => match key.take() {
                 Some(k) => entries.push((k, node)),
                 None => match node {
-                    Node::Scalar(s) => *key = Some(s),
+                    Node::Scalar(s) => {
+                        // A repeated key is refused, as YAML requires (and as
+                        // before this reader): rcl would take the later value
+                        // silently, which in a flight's file is a mistake.
+                        if let Some((first, _)) = entries.iter().find(|(k, _)| k.text == s.text) {
+                            return Err(format!(
+                                "line {}: key '{}' repeated (first at line {})",
+                                s.line, s.text, first.line
+                            ));
+                        }
+                        *key = Some(s)
+                    }
                     Node::Seq(_) | Node::Map(_) => {
                         return Err(format!(
                             "line {line}: a key must be a name, not a sequence or mapping"
@@ -154,7 +173,68 @@ pub fn parse(text: &str) -> Result<Option<Node>, String> {
             },
         }
     }
-    Ok(root)
+    // A document of nothing but `---` holds one empty plain scalar.
+    Ok(root.filter(|n| !matches!(n, Node::Scalar(s) if !s.quoted && s.text.is_empty())))
+}
+
+/// The line where `[` and `{` first nest deeper than `max`, by a look at
+/// the text alone: outside quotes and comments, an opener counts inside a
+/// flow collection, and outside one where a value or key starts (after a
+/// line's indentation, `:`, `-` or `?`). A guard for memory, not the rule
+/// (the parser's own depth check still applies): it errs toward counting (a
+/// literal block's lines that start with `[` count).
+fn flow_too_deep(text: &str, max: usize) -> Option<usize> {
+    let mut depth = 0usize;
+    let mut line = 1usize;
+    // The last character, and the last one that is not a blank.
+    let mut prev = '\n';
+    let mut prev_mark = '\n';
+    let mut chars = text.chars().peekable();
+    while let Some(c) = chars.next() {
+        let token_start = matches!(prev_mark, '\n' | ':' | '-' | '?' | ',' | '[' | '{')
+            && (depth > 0 || matches!(prev, ' ' | '\t' | '\n'));
+        match c {
+            '\n' => line += 1,
+            '#' if matches!(prev, ' ' | '\t' | '\n') => {
+                while chars.next_if(|&n| n != '\n').is_some() {}
+                continue;
+            }
+            '\'' if token_start => {
+                // To the closing quote; '' is a quote inside.
+                while let Some(q) = chars.next() {
+                    if q == '\n' {
+                        line += 1;
+                    } else if q == '\'' && chars.next_if_eq(&'\'').is_none() {
+                        break;
+                    }
+                }
+            }
+            '"' if token_start => {
+                while let Some(q) = chars.next() {
+                    match q {
+                        '\n' => line += 1,
+                        // An escape: the next character is taken as it is.
+                        '\\' if chars.next() == Some('\n') => line += 1,
+                        '"' => break,
+                        _ => {}
+                    }
+                }
+            }
+            '[' | '{' if depth > 0 || token_start => {
+                depth += 1;
+                if depth > max {
+                    return Some(line);
+                }
+            }
+            ']' | '}' if depth > 0 => depth -= 1,
+            _ => {}
+        }
+        prev = c;
+        if !matches!(c, ' ' | '\t') {
+            prev_mark = c;
+        }
+    }
+    None
 }
 
 fn open(stack: &mut Vec<Open>, collection: Open, line: usize) -> Result<(), String> {
@@ -294,12 +374,40 @@ pub fn strtod_whole(t: &str) -> Option<f64> {
             return None;
         }
     }
-    let v: f64 = lower.parse().ok()?;
-    if v.is_infinite() {
+    // The digits without leading zeros as 0.DDD x 10^e, with e worked out
+    // here (Rust's parser saturates a long written exponent, which a long
+    // run of zeros could otherwise have brought back into range).
+    let (whole, fraction) = mantissa.split_once('.').unwrap_or((mantissa, ""));
+    let digits: String = whole.chars().chain(fraction.chars()).collect();
+    let Some(first) = digits.find(|c: char| c != '0') else {
+        // Zero, whatever the exponent: no underflow.
+        return Some(signed(0.0));
+    };
+    let written: i64 = match exponent.strip_prefix('e') {
+        None => 0,
+        Some(e) => {
+            let magnitude: i64 = e
+                .trim_start_matches(['+', '-'])
+                .parse()
+                .unwrap_or(i64::MAX)
+                .min(1 << 40);
+            if e.starts_with('-') {
+                -magnitude
+            } else {
+                magnitude
+            }
+        }
+    };
+    let point = i64::try_from(whole.len()).ok()? - i64::try_from(first).ok()?;
+    let e = point + written;
+    // Past these the value overflows or underflows to zero: ERANGE.
+    if !(-330..=310).contains(&e) {
         return None;
     }
-    let nonzero_digit = mantissa.bytes().any(|c| (b'1'..=b'9').contains(&c));
-    if (v == 0.0 && nonzero_digit) || (v != 0.0 && v.abs() < f64::MIN_POSITIVE) {
+    let v: f64 = format!("0.{}e{e}", &digits[first..]).parse().ok()?;
+    // Overflow, or an underflow to zero or below the normal range (inexact,
+    // as a decimal subnormal all but always is).
+    if v.is_infinite() || v == 0.0 || v.abs() < f64::MIN_POSITIVE {
         return None;
     }
     Some(signed(v))
@@ -319,8 +427,9 @@ fn hex_float(t: &str) -> Option<f64> {
             if digits.is_empty() || !digits.bytes().all(|c| c.is_ascii_digit()) {
                 return None;
             }
-            // Beyond any double's range either way; saturate.
-            let magnitude: i64 = digits.parse().unwrap_or(100_000).min(100_000);
+            // Saturated where no mantissa of a text this reader takes (16
+            // MiB, 2^26 hex digits) can bring the value back into range.
+            let magnitude: i64 = digits.parse().unwrap_or(i64::MAX).min(1 << 40);
             if e.starts_with('-') {
                 -magnitude
             } else {
@@ -373,14 +482,33 @@ fn hex_float(t: &str) -> Option<f64> {
     let width = i64::from(128 - bits.leading_zeros());
     // The value is in [2^top, 2^(top+1)).
     let top = width - 1 + scale + binary_exponent;
-    if !(-1022..=1023).contains(&top) {
+    if top > 1023 {
         return None;
     }
-    // `as f64` rounds a u128 to nearest, ties to even; the scalings by powers
-    // of two are exact while in the normal range.
+    // `as f64` rounds a u128 to nearest, ties to even: `unit` is the value's
+    // 53-bit mantissa in [1, 2]; the scalings by powers of two are exact while
+    // in the normal range.
     let unit = bits as f64 * pow2(-(width - 1))?;
-    let v = unit * pow2(top)?;
-    v.is_finite().then_some(v)
+    if top >= -1022 {
+        let v = unit * pow2(top)?;
+        return v.is_finite().then_some(v);
+    }
+    // Below the normal range. Rounded to 53 bits, a value just under DBL_MIN
+    // becomes DBL_MIN, which glibc (tininess after rounding) returns without
+    // ERANGE.
+    if top == -1023 && unit == 2.0 {
+        return Some(f64::MIN_POSITIVE);
+    }
+    // An exact subnormal is no ERANGE either: every bit at or above 2^-1074,
+    // none dropped. Its mantissa then has at most 52 bits.
+    let zeros = bits.trailing_zeros();
+    let lowest = scale + binary_exponent + i64::from(zeros);
+    if sticky || lowest < -1074 {
+        return None;
+    }
+    let m = u64::try_from(bits >> zeros).ok()?;
+    // m * 2^lowest in two exact steps: to a normal value, then down by 2^-1022.
+    Some(m as f64 * pow2(lowest + 1022)? * pow2(-1022)?)
 }
 
 /// 2^k for k in the normal range.
@@ -535,19 +663,76 @@ mod tests {
         assert!(e.contains("nested deeper than 128"), "{e}");
         let fits = format!("{}{}", "[".repeat(MAX_DEPTH), "]".repeat(MAX_DEPTH));
         assert!(parse(&fits).is_ok());
-        // Far deeper than any stack would take recursively.
-        let huge = "[".repeat(1_000_000);
-        assert!(parse(&huge).is_err());
+        // Caught by the look ahead of the parser, closed or not: the scanner
+        // would hold every token first.
+        for huge in [
+            "[".repeat(1_000_000),
+            format!("a:\n  - {}", "{x: [".repeat(100_000)),
+        ] {
+            assert_eq!(
+                flow_too_deep(&huge, MAX_DEPTH),
+                Some(if huge.starts_with('a') { 2 } else { 1 })
+            );
+        }
+        // Brackets in quotes, comments and plain text do not count.
+        let text = format!(
+            "a: '{0}'\nb: \"{0}\\\"\"\nc: x{0}\n# {0}\nd: [1, [2]]\n",
+            "[".repeat(200)
+        );
+        assert_eq!(flow_too_deep(&text, MAX_DEPTH), None);
+        assert!(parse(&text).is_ok(), "{:?}", parse(&text));
     }
 
     #[test]
-    fn mappings_keep_order_and_repeated_keys() {
-        let Some(Node::Map(m)) = parse("b: 1\na: 2\nb: 3\n").unwrap() else {
+    fn mappings_keep_order_and_refuse_a_repeated_key() {
+        let Some(Node::Map(m)) = parse("b: 1\na: 2\nc: 3\n").unwrap() else {
             panic!("a mapping");
         };
         let keys: Vec<&str> = m.iter().map(|(k, _)| k.text.as_str()).collect();
-        assert_eq!(keys, ["b", "a", "b"]);
+        assert_eq!(keys, ["b", "a", "c"]);
         assert_eq!(m[2].0.line, 3);
+        assert_eq!(
+            parse("b: 1\na: 2\nb: 3\n").unwrap_err(),
+            "line 3: key 'b' repeated (first at line 1)"
+        );
+        assert_eq!(parse("---\n").unwrap(), None);
+    }
+
+    #[test]
+    fn the_edges_of_strtol_and_strtod() {
+        use Typed::*;
+        // Leading C white space is skipped (a block scalar can hold it).
+        assert_eq!(plain(" 5"), Integer(5));
+        assert_eq!(plain("\t-0x10"), Integer(-16));
+        assert_eq!(plain(" 1.5"), Double(1.5));
+        assert_eq!(plain("5 "), String("5 ".into()));
+        // A written exponent past any range, brought back by the digits.
+        let hex_small = format!("0x0.{}1p100004", "0".repeat(25_000));
+        assert_eq!(plain(&hex_small), Double(1.0));
+        let hex_large = format!("0x1{}p-100004", "0".repeat(25_001));
+        assert_eq!(plain(&hex_large), Double(1.0));
+        let dec_small = format!("0.{}1e1000000", "0".repeat(999_999));
+        assert_eq!(plain(&dec_small), Double(1.0));
+        let dec_large = format!("1{}e-1000000", "0".repeat(1_000_000));
+        assert_eq!(plain(&dec_large), Double(1.0));
+        // Just under DBL_MIN, rounded to 53 bits: DBL_MIN, no ERANGE.
+        assert_eq!(plain("0x1.fffffffffffff8p-1023"), Double(f64::MIN_POSITIVE));
+        assert_eq!(
+            plain("0x1.fffffffffffff7p-1023"),
+            String("0x1.fffffffffffff7p-1023".into())
+        );
+        // An exact subnormal is no ERANGE; an inexact one is.
+        assert_eq!(plain("0x1p-1074"), Double(f64::from_bits(1)));
+        assert_eq!(plain("0x1.8p-1073"), Double(f64::from_bits(3)));
+        assert_eq!(plain("0x1.8p-1074"), String("0x1.8p-1074".into()));
+        assert_eq!(plain("0x1p-1075"), String("0x1p-1075".into()));
+        // The largest double and one past it.
+        assert_eq!(plain("0x1.fffffffffffffp1023"), Double(f64::MAX));
+        assert_eq!(plain("1.7976931348623157e308"), Double(f64::MAX));
+        assert_eq!(
+            plain("1.7976931348623159e308"),
+            String("1.7976931348623159e308".into())
+        );
     }
 
     /// `bits` as a C99 hexadecimal float, `0x1.<52 bits>p<exponent>`.
@@ -585,17 +770,24 @@ mod tests {
         }
 
         #[test]
-        fn long_hex_mantissas_round_to_nearest(top in (1u64 << 52)..(1 << 53), rest in proptest::prelude::any::<u64>()) {
-            // 53 bits, then 64 more: ties and the sticky digits decide.
-            let text = format!("0x{top:x}{rest:016x}p-64");
-            let exact = (top as f64) + (rest as f64) / 18_446_744_073_709_551_616.0;
-            let half = 1u64 << 63;
-            let want = match rest.cmp(&half) {
-                std::cmp::Ordering::Less => top as f64,
-                std::cmp::Ordering::Greater => (top + 1) as f64,
-                std::cmp::Ordering::Equal => (top + (top & 1)) as f64,
+        fn long_hex_mantissas_round_to_nearest(
+            top in (1u64 << 52)..(1 << 53),
+            rest in proptest::prelude::any::<u128>(),
+            tie in proptest::prelude::any::<bool>(),
+            zeros in 0usize..40,
+        ) {
+            // 53 bits (14 hex digits), a point, then 32 hex digits and some
+            // zeros: 46 or more digits, past the 31 kept, so the dropped
+            // digits and the sticky bit decide, ties included.
+            let rest = if tie { 1u128 << 127 } else { rest };
+            let text = format!("0x{top:x}.{rest:032x}{}p3", "0".repeat(zeros));
+            let half = 1u128 << 127;
+            let rounded = match rest.cmp(&half) {
+                std::cmp::Ordering::Less => top,
+                std::cmp::Ordering::Greater => top + 1,
+                std::cmp::Ordering::Equal => top + (top & 1),
             };
-            proptest::prop_assert_eq!(strtod_whole(&text), Some(want), "{} ~ {}", text, exact);
+            proptest::prop_assert_eq!(strtod_whole(&text), Some(rounded as f64 * 8.0), "{}", text);
         }
 
         #[test]
