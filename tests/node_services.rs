@@ -283,23 +283,24 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
         "{text}"
     );
 
-    // ROS_HOME/log, and --log-file-name; without stdout logs the file is
-    // still written; --log-config-file is ignored, with a warning.
+    // ROS_HOME/log, and --log-file-name (with a subdirectory, made as spdlog
+    // makes it); without stdout logs the file is still written;
+    // --log-config-file is ignored, with a warning.
     let home = root.join("b");
     let (pid, code, err) = trajectory_node_run(
         &mut procs,
         &[
             "--log-file-name",
-            "fy04_flight",
+            "flights/fy04_flight",
             "--disable-stdout-logs",
             "--log-config-file",
             "/etc/nothing.conf",
         ],
         &[("ROS_LOG_DIR", ""), ("ROS_HOME", home.to_str().unwrap())],
-        Some(&home.join("log")),
+        Some(&home.join("log").join("flights")),
     );
     assert_eq!(code, Some(0), "{err}");
-    let files = log_files(&home.join("log"));
+    let files = log_files(&home.join("log").join("flights"));
     assert_eq!(files.len(), 1, "{files:?}");
     assert!(
         files[0].0.starts_with(&format!("fy04_flight_{pid}_")),

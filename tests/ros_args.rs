@@ -1128,6 +1128,23 @@ fn console_lines_follow_rcutils_format() {
         ..r
     };
     assert_eq!(console_line("{time}", &soon), "0000000001.500000000");
+    // Local time to the millisecond, as `date` (same TZ) prints the second.
+    let at = ConsoleRecord {
+        time_ns: 1_766_620_800_123_456_789,
+        ..r
+    };
+    let date = std::process::Command::new("date")
+        .args(["-d", "@1766620800", "+%Y-%m-%d %H:%M:%S"])
+        .output()
+        .unwrap();
+    assert!(date.status.success());
+    assert_eq!(
+        console_line("{date_time_with_ms} {message}", &at),
+        format!(
+            "{}.123 round 4: no fix",
+            String::from_utf8_lossy(&date.stdout).trim()
+        )
+    );
     // The escapes of RCUTILS_CONSOLE_OUTPUT_FORMAT.
     use formation_keeping::ros::node::expand_escapes;
     assert_eq!(
@@ -1212,10 +1229,13 @@ fn log_files_go_where_rcl_puts_them() {
     let exe = file_name_for(None, "node");
     assert!(!exe.is_empty() && !exe.contains('/'), "{exe}");
     assert_eq!(file_name_for(Some(""), "node"), exe);
-    for bad in ["", "a/b", ".", ".."] {
-        assert!(
-            matches!(log_file_name(bad, 1, 2), Err(LogFileError::BadName(_))),
-            "{bad:?}"
-        );
-    }
+    assert!(matches!(
+        log_file_name("", 1, 2),
+        Err(LogFileError::BadName(_))
+    ));
+    // A subdirectory of the log directory, as rcl_logging_spdlog takes it.
+    assert_eq!(
+        log_file_name("flights/fy04", 1, 2).unwrap(),
+        "flights/fy04_1_2.log"
+    );
 }

@@ -26,7 +26,7 @@
 use std::ffi::OsString;
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::OnceLock;
@@ -39,7 +39,7 @@ pub enum LogFileError {
     /// No directory can be named: no `ROS_LOG_DIR`, `ROS_HOME` or `HOME`.
     #[error("no log directory: ROS_LOG_DIR and ROS_HOME are unset or empty, and so is HOME (or one of them begins with ~ and HOME is unset)")]
     NoDirectory,
-    /// A log file name that holds a path separator or is `.` or `..`.
+    /// An empty log file name.
     #[error("--log-file-name {0:?} is not a file name")]
     BadName(String),
     /// The directory or the file could not be made.
@@ -80,10 +80,10 @@ pub fn log_directory(var: &dyn Fn(&str) -> Option<OsString>) -> Result<PathBuf, 
 }
 
 /// The file's name: `<name>_<pid>_<milliseconds>.log`, as rcl_logging_spdlog
-/// names it. `name` must be a plain file name (rcl would also take
-/// `flights/fy04` and make the subdirectory; here that is refused).
+/// names it. A `name` with a `/` (`flights/fy04`) puts the file in that
+/// subdirectory of the log directory, made if need be, as spdlog makes it.
 pub fn log_file_name(name: &str, pid: u32, unix_ms: u128) -> Result<String, LogFileError> {
-    if name.is_empty() || name.contains('/') || name == "." || name == ".." {
+    if name.is_empty() {
         return Err(LogFileError::BadName(name.to_owned()));
     }
     Ok(format!("{name}_{pid}_{unix_ms}.log"))
@@ -235,9 +235,16 @@ fn create(name: &str) -> Result<(PathBuf, File), LogFileError> {
     let unix_ms = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_millis());
-    let path = dir.join(log_file_name(name, std::process::id(), unix_ms)?);
-    std::fs::create_dir_all(&dir).map_err(|error| LogFileError::Create {
-        path: dir.clone(),
+    // `<directory>/<name>_<pid>_<ms>.log` as rcl writes it, by text: a name
+    // that starts with `/` stays under the directory (where `join` would
+    // replace it).
+    let mut text = dir.into_os_string();
+    text.push("/");
+    text.push(log_file_name(name, std::process::id(), unix_ms)?);
+    let path = PathBuf::from(text);
+    let parent = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    std::fs::create_dir_all(&parent).map_err(|error| LogFileError::Create {
+        path: parent.clone(),
         error,
     })?;
     let file = std::fs::OpenOptions::new()

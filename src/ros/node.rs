@@ -567,6 +567,7 @@ pub struct ConsoleRecord<'a> {
 
 /// A console line in rcutils' format language: `{severity}`, `{name}`,
 /// `{message}`, `{time}` (seconds with nine decimals), `{time_as_nanoseconds}`,
+/// `{date_time_with_ms}` (local time, `2024-06-11 09:29:19.304`),
 /// `{file_name}`, `{line_number}` and `{function_name}` (the package: Rust
 /// gives no function name) are replaced; any other text, an unknown `{token}`
 /// included, is kept as written.
@@ -612,6 +613,13 @@ pub fn console_line(format: &str, r: &ConsoleRecord<'_>) -> String {
                 let _ = write!(out, "{sign}{:019}", r.time_ns.unsigned_abs());
                 true
             }
+            "date_time_with_ms" => match date_time_with_ms(r.time_ns) {
+                Some(text) => {
+                    out.push_str(&text);
+                    true
+                }
+                None => false,
+            },
             "file_name" => {
                 out.push_str(r.file);
                 true
@@ -635,6 +643,39 @@ pub fn console_line(format: &str, r: &ConsoleRecord<'_>) -> String {
     }
     out.push_str(rest);
     out
+}
+
+/// `time_ns` as rcutils' `{date_time_with_ms}` prints it: the local date and
+/// time (`localtime_r`, so `TZ` applies) to the millisecond,
+/// `%Y-%m-%d %H:%M:%S.mmm`. None where the C library cannot break it down.
+pub fn date_time_with_ms(time_ns: i64) -> Option<String> {
+    let seconds = time_ns.div_euclid(1_000_000_000);
+    let ms = time_ns.rem_euclid(1_000_000_000) / 1_000_000;
+    #[cfg(unix)]
+    {
+        let t = libc::time_t::try_from(seconds).ok()?;
+        // SAFETY: an all-zero `tm` is a valid value of a plain C struct.
+        let mut tm: libc::tm = unsafe { std::mem::zeroed() };
+        // SAFETY: `localtime_r` reads the `time_t` and writes only the `tm`
+        // it is given, both of which outlive the call; it is thread-safe.
+        if unsafe { libc::localtime_r(&t, &mut tm) }.is_null() {
+            return None;
+        }
+        Some(format!(
+            "{:04}-{:02}-{:02} {:02}:{:02}:{:02}.{ms:03}",
+            i64::from(tm.tm_year) + 1900,
+            tm.tm_mon + 1,
+            tm.tm_mday,
+            tm.tm_hour,
+            tm.tm_min,
+            tm.tm_sec
+        ))
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (seconds, ms);
+        None
+    }
 }
 
 fn rank(level: LogLevel) -> u8 {
