@@ -756,28 +756,47 @@ fn run(
     report
 }
 
-/// Starts again every process that exited by itself (at most 3 times each).
-/// |interval - period| in ms between the wakes of this thread, sleeping to
-/// each deadline of the setpoint rate for `duration_s`, with the time slice
-/// the nodes' setpoint threads ask for: what the host's scheduler (and, on a
-/// VM, its hypervisor) gives any 50 Hz thread, with nothing sent or received.
+/// |interval - period| in ms between the wakes of a thread of its own,
+/// sleeping to each deadline of the setpoint rate for `duration_s`, with the
+/// time slice the nodes' setpoint threads ask for: what the host's scheduler
+/// (and, on a VM, its hypervisor) gives any 50 Hz thread, with nothing sent
+/// or received. Missed deadlines are skipped, as the nodes' `SetpointClock`
+/// skips them (a stall is one long interval, not a burst of short ones). On a
+/// spawned thread: the slice it asks for is inherited by every thread and
+/// process started from the one that asks.
 fn host_timer_jitter_ms(duration_s: f64) -> Vec<f64> {
-    formation_keeping::nodes::setpoint_clock::ask_for_short_slices_or_say_so();
-    let period = Duration::from_secs_f64(1.0 / setpoint_rate_hz());
-    let start = std::time::Instant::now();
-    let ticks = (duration_s / period.as_secs_f64()) as u32;
-    let mut out = Vec::with_capacity(ticks as usize);
-    let mut prev: Option<std::time::Instant> = None;
-    for i in 1..=ticks {
-        let due = start + period * i;
-        std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
-        let now = std::time::Instant::now();
-        if let Some(p) = prev {
-            out.push((now.duration_since(p).as_secs_f64() - period.as_secs_f64()).abs() * 1e3);
-        }
-        prev = Some(now);
-    }
-    out
+    let ticks = std::thread::Builder::new()
+        .name("floor".into())
+        .spawn(move || {
+            formation_keeping::nodes::setpoint_clock::ask_for_short_slices_or_say_so();
+            let period = Duration::from_secs_f64(1.0 / setpoint_rate_hz());
+            let period_ns = period.as_nanos();
+            let start = std::time::Instant::now();
+            let since = |t: std::time::Instant| t.saturating_duration_since(start).as_nanos();
+            let mut out = Vec::new();
+            let mut due_ns = period_ns;
+            let mut prev: Option<std::time::Instant> = None;
+            while due_ns as f64 * 1e-9 <= duration_s {
+                let due = start + Duration::from_nanos(u64::try_from(due_ns).unwrap_or(u64::MAX));
+                std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+                let now = std::time::Instant::now();
+                if let Some(p) = prev {
+                    out.push(
+                        (now.duration_since(p).as_secs_f64() - period.as_secs_f64()).abs() * 1e3,
+                    );
+                }
+                prev = Some(now);
+                due_ns = formation_keeping::nodes::setpoint_clock::next_deadline_ns(
+                    due_ns,
+                    since(now),
+                    period_ns,
+                    0,
+                );
+            }
+            out
+        })
+        .expect("a thread");
+    ticks.join().expect("the floor thread")
 }
 
 /// What the probe's setpoint thread saw.
@@ -837,6 +856,7 @@ async fn read_setpoints(
     log
 }
 
+/// Starts again every process that exited by itself (at most 3 times each).
 fn respawn_exited(procs: &mut [Proc], spawn: &dyn Fn(Kind, Vec<String>) -> Proc) {
     for p in procs.iter_mut() {
         let Ok(Some(status)) = p.child.try_wait() else {
