@@ -184,19 +184,38 @@ pub fn parse(text: &str) -> Result<Option<Node>, String> {
 /// (the parser's own depth check still applies): it errs toward counting (a
 /// literal block's lines that start with `[` count).
 fn flow_too_deep(text: &str, max: usize) -> Option<usize> {
+    // Blanks, the byte-order mark among them.
+    let blank = |c: char| matches!(c, ' ' | '\t' | '\u{feff}');
     let mut depth = 0usize;
     let mut line = 1usize;
     // The last character, and the last one that is not a blank.
     let mut prev = '\n';
     let mut prev_mark = '\n';
+    // Outside any flow collection: a plain scalar's text seen on this line
+    // since it began or since a `:` (then a `-` is text, not an entry), and
+    // whether the last `-` was an entry.
+    let mut plain_on_line = false;
+    let mut dash_entry = false;
     let mut chars = text.chars().peekable();
     while let Some(c) = chars.next() {
-        let token_start = matches!(prev_mark, '\n' | ':' | '-' | '?' | ',' | '[' | '{')
-            && (depth > 0 || matches!(prev, ' ' | '\t' | '\n'));
+        let after_mark = match prev_mark {
+            '\n' | ':' | '?' | ',' | '[' | '{' => true,
+            '-' => dash_entry,
+            _ => false,
+        };
+        let token_start = after_mark && (depth > 0 || prev == '\n' || blank(prev));
         match c {
-            '\n' => line += 1,
-            '#' if matches!(prev, ' ' | '\t' | '\n') => {
+            '\n' => {
+                line += 1;
+                plain_on_line = false;
+            }
+            '#' if prev == '\n' || blank(prev) => {
                 while chars.next_if(|&n| n != '\n').is_some() {}
+                continue;
+            }
+            // An anchor or a tag before a value: the value may still open.
+            '&' | '!' if token_start => {
+                while chars.next_if(|&n| n != '\n' && !blank(n)).is_some() {}
                 continue;
             }
             '\'' if token_start => {
@@ -227,10 +246,15 @@ fn flow_too_deep(text: &str, max: usize) -> Option<usize> {
                 }
             }
             ']' | '}' if depth > 0 => depth -= 1,
+            '-' if depth == 0 => dash_entry = !plain_on_line,
+            ':' if depth == 0 => plain_on_line = false,
+            _ if depth == 0 && !blank(c) && !matches!(c, '?' | '|' | '>') => {
+                plain_on_line = true;
+            }
             _ => {}
         }
         prev = c;
-        if !matches!(c, ' ' | '\t') {
+        if !blank(c) {
             prev_mark = c;
         }
     }
@@ -681,6 +705,20 @@ mod tests {
         );
         assert_eq!(flow_too_deep(&text, MAX_DEPTH), None);
         assert!(parse(&text).is_ok(), "{:?}", parse(&text));
+        // After an anchor, a tag or a byte-order mark, a value still opens.
+        let deep = "[".repeat(MAX_DEPTH + 1);
+        for text in [
+            format!("x: &a {deep}"),
+            format!("x: !t {deep}"),
+            format!("\u{feff}{deep}"),
+            format!("- - {deep}"),
+        ] {
+            assert_eq!(flow_too_deep(&text, MAX_DEPTH), Some(1), "{text:.12}");
+        }
+        // A dash inside plain text starts no entry, so a quote after it is
+        // text too: the brackets after it count.
+        let text = format!("msg: a - 'x\ny: {deep}\n");
+        assert_eq!(flow_too_deep(&text, MAX_DEPTH), Some(2));
     }
 
     #[test]
