@@ -315,6 +315,22 @@ fn a_node_writes_its_lines_to_a_log_file_where_rcl_would() {
     );
     assert!(!err.contains("flying FY04"), "no stdout logs: {err}");
 
+    // A name that starts with `/` stays under the log directory, as rcl
+    // builds the path by text.
+    let rooted = root.join("e");
+    let (pid, code, err) = trajectory_node_run(
+        &mut procs,
+        &["--log-file-name", "/sub/fy04"],
+        &[("ROS_LOG_DIR", rooted.to_str().unwrap())],
+        Some(&rooted.join("sub")),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let files = log_files(&rooted.join("sub"));
+    assert!(
+        files.len() == 1 && files[0].0.starts_with(&format!("fy04_{pid}_")),
+        "{files:?}"
+    );
+
     // One file for all the nodes of a process.
     let shared = root.join("d");
     let k = procs.spawn(

@@ -1145,6 +1145,44 @@ fn console_lines_follow_rcutils_format() {
             String::from_utf8_lossy(&date.stdout).trim()
         )
     );
+    // In a node, under a TZ of its own (a POSIX rule, no tzdata needed):
+    // the local time that `date` gives for the line's own {time}.
+    let tz = "XYZ-5:45";
+    let logs = std::env::temp_dir().join(format!("date_time_with_ms-{}", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_trajectory_node"))
+        .args(["--ros-args", "-p", "uav_id:=4"])
+        .env(
+            "RCUTILS_CONSOLE_OUTPUT_FORMAT",
+            "{date_time_with_ms}|{time}|{severity}",
+        )
+        .env("TZ", tz)
+        .env("ROS_LOG_DIR", &logs)
+        .env("FORMATION_KEEPING_START_TIMEOUT_S", "1")
+        .env("FORMATION_KEEPING_TEST_STALL_START_S", "60")
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&logs);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.ends_with("|FATAL"))
+        .unwrap_or_else(|| panic!("a FATAL line: {err}"));
+    let mut parts = line.split('|');
+    let (local, time) = (parts.next().unwrap(), parts.next().unwrap());
+    let (seconds, fraction) = time.split_once('.').unwrap();
+    let date = |zone: &str| {
+        let o = std::process::Command::new("date")
+            .args([
+                format!("-d@{}", seconds.trim_start_matches('0')),
+                "+%Y-%m-%d %H:%M:%S".into(),
+            ])
+            .env("TZ", zone)
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&o.stdout).trim().to_owned()
+    };
+    assert_eq!(local, format!("{}.{}", date(tz), &fraction[..3]), "{line}");
+    assert_ne!(date(tz), date("UTC"), "the zone applies");
     // The escapes of RCUTILS_CONSOLE_OUTPUT_FORMAT.
     use formation_keeping::ros::node::expand_escapes;
     assert_eq!(

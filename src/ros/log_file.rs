@@ -39,8 +39,8 @@ pub enum LogFileError {
     /// No directory can be named: no `ROS_LOG_DIR`, `ROS_HOME` or `HOME`.
     #[error("no log directory: ROS_LOG_DIR and ROS_HOME are unset or empty, and so is HOME (or one of them begins with ~ and HOME is unset)")]
     NoDirectory,
-    /// An empty log file name.
-    #[error("--log-file-name {0:?} is not a file name")]
+    /// An empty log file name (`file_name_for` never makes one).
+    #[error("an empty log file name")]
     BadName(String),
     /// The directory or the file could not be made.
     #[error("cannot create the log file {}: {error}", path.display())]
@@ -237,7 +237,7 @@ fn create(name: &str) -> Result<(PathBuf, File), LogFileError> {
         .map_or(0, |d| d.as_millis());
     // `<directory>/<name>_<pid>_<ms>.log` as rcl writes it, by text: a name
     // that starts with `/` stays under the directory (where `join` would
-    // replace it).
+    // replace it); one with `..` may leave it, as with rcl.
     let mut text = dir.into_os_string();
     text.push("/");
     text.push(log_file_name(name, std::process::id(), unix_ms)?);

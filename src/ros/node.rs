@@ -657,7 +657,10 @@ pub fn date_time_with_ms(time_ns: i64) -> Option<String> {
         // SAFETY: an all-zero `tm` is a valid value of a plain C struct.
         let mut tm: libc::tm = unsafe { std::mem::zeroed() };
         // SAFETY: `localtime_r` reads the `time_t` and writes only the `tm`
-        // it is given, both of which outlive the call; it is thread-safe.
+        // it is given, both of which outlive the call; it is thread-safe,
+        // but reads `TZ` from the environment (glibc on its first call), so
+        // nothing may `set_var` while nodes log (no code of this crate
+        // outside tests sets the environment).
         if unsafe { libc::localtime_r(&t, &mut tm) }.is_null() {
             return None;
         }
