@@ -10,7 +10,9 @@ use dds_peer::DdsPeer;
 use futures::StreamExt;
 use procs::{uav_args, Ended, Procs, STOP_GRACE};
 use ros2_client::qos::History;
-use ros2_client::rcl_interfaces::{ListParametersRequest, ListParametersResponse};
+use ros2_client::rcl_interfaces::{
+    ListParametersRequest, ListParametersResponse, SetParametersRequest, SetParametersResponse,
+};
 use ros2_client::{Log, Name, QosProfile, ServiceMapping, ServiceTypeName};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -21,7 +23,7 @@ fn parameters_are_listed_by_the_parameter_service_and_logs_reach_rosout() {
         return;
     }
     let runtime = tokio::runtime::Runtime::new().unwrap();
-    let (names, logs) = runtime.block_on(async {
+    let (names, logs, set) = runtime.block_on(async {
         let mut peer = DdsPeer::new(28, "inspector");
         let rosout = peer
             .node
@@ -34,6 +36,16 @@ fn parameters_are_listed_by_the_parameter_service_and_logs_reach_rosout() {
                 ServiceMapping::Enhanced,
                 &Name::new("/fy05/trajectory_node", "list_parameters").unwrap(),
                 &ServiceTypeName::new("rcl_interfaces", "ListParameters"),
+                qos.clone(),
+                qos.clone(),
+            )
+            .unwrap();
+        let setter = peer
+            .node
+            .create_client::<SetParametersRequest, SetParametersResponse>(
+                ServiceMapping::Enhanced,
+                &Name::new("/fy05/trajectory_node", "set_parameters").unwrap(),
+                &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
                 qos.clone(),
                 qos,
             )
@@ -80,13 +92,47 @@ fn parameters_are_listed_by_the_parameter_service_and_logs_reach_rosout() {
                 .await
                 .expect("the parameter service answers")
                 .unwrap();
+        // What `ros2 param set` sends: refused, since the node would not
+        // apply it.
+        tokio::time::timeout(Duration::from_secs(10), setter.wait_for_service(&peer.node))
+            .await
+            .expect("the set service appears");
+        let id = setter
+            .async_send_request(SetParametersRequest {
+                parameter: vec![
+                    ros2_client::Parameter {
+                        name: "setpoint_rate_hz".into(),
+                        value: ros2_client::ParameterValue::Double(30.0),
+                    }
+                    .into(),
+                    ros2_client::Parameter {
+                        name: "uav_id".into(),
+                        value: ros2_client::ParameterValue::Integer(6),
+                    }
+                    .into(),
+                ],
+            })
+            .await
+            .unwrap();
+        let set = tokio::time::timeout(Duration::from_secs(10), setter.async_receive_response(id))
+            .await
+            .expect("the set service answers")
+            .unwrap();
         Command::new("kill")
             .args(["-TERM", &child.id().to_string()])
             .status()
             .unwrap();
         child.wait().unwrap();
-        (response.result.names, logs)
+        (response.result.names, logs, set.results)
     });
+    assert_eq!(set.len(), 2, "{set:?}");
+    for (r, name) in set.iter().zip(["setpoint_rate_hz", "uav_id"]) {
+        assert!(!r.successful, "{name}: {set:?}");
+        assert_eq!(
+            r.reason,
+            formation_keeping::ros::node::read_only_reason("/fy05/trajectory_node", name)
+        );
+    }
     for p in ["uav_id", "setpoint_rate_hz", "frame_id"] {
         assert!(names.iter().any(|n| n == p), "{p} in {names:?}");
     }

@@ -19,6 +19,8 @@ use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, QosProfile,
 };
 use std::fmt::Write as _;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 use thiserror::Error;
 
@@ -217,9 +219,26 @@ impl RosNode {
             Some(shared) => (shared.clone(), ContextNotes::default()),
             None => setup.create_context()?,
         };
+        // Every parameter is read once, at start, into the node's typed
+        // configuration: a later `ros2 param set` would change the stored
+        // value and nothing else, and report success. Refused instead, as
+        // rclcpp refuses a read-only parameter. (ros2-client checks
+        // `use_sim_time` itself and never asks this validator about it.)
+        // The declared values go through the validator while the node is
+        // made: it refuses only once the node exists.
+        let fqn = setup.args.fqn();
+        let made = Arc::new(AtomicBool::new(false));
+        let refusing = Arc::clone(&made);
         let mut options = NodeOptions::new()
             .enable_rosout(setup.args.rosout_logs)
-            .start_parameter_services(true);
+            .start_parameter_services(true)
+            .parameter_validator(Box::new(move |name, _value| {
+                if refusing.load(Ordering::Acquire) {
+                    Err(read_only_reason(&fqn, name))
+                } else {
+                    Ok(())
+                }
+            }));
         for (name, value) in parameters {
             options = options.declare_parameter(name, to_ros(value));
         }
@@ -235,6 +254,7 @@ impl RosNode {
                 what: format!("node {}", setup.args.fqn()),
                 message: format!("{e:?}"),
             })?;
+        made.store(true, Ordering::Release);
         let me = Self {
             node,
             _context: context,
@@ -643,6 +663,15 @@ pub fn console_line(format: &str, r: &ConsoleRecord<'_>) -> String {
     }
     out.push_str(rest);
     out
+}
+
+/// Why a node refuses `ros2 param set <node> <name> ...`: its parameters are
+/// read once, at start.
+pub fn read_only_reason(node_fqn: &str, name: &str) -> String {
+    format!(
+        "parameter '{name}' is read-only: {node_fqn} reads its parameters once, at start; \
+         restart it with -p {name}:=<value> or a --params-file"
+    )
 }
 
 /// `time_ns` as rcutils' `{date_time_with_ms}` prints it: the local date and
