@@ -24,6 +24,7 @@
 //! would ignore) and more than one document.
 
 use saphyr_parser::{Event, Parser, ScalarStyle};
+use std::collections::HashMap;
 
 /// How deep sequences and mappings may nest (as serde_yaml_ng's limit): a
 /// deeper text is refused instead of exhausting memory or the stack.
@@ -69,7 +70,10 @@ pub enum Typed {
 
 enum Open {
     Seq(Vec<Node>),
-    Map(Vec<(Scalar, Node)>, Option<Scalar>),
+    /// The entries, the key waiting for its value, and the keys so far with
+    /// their lines (a hash, so that a mapping of a million keys is not a
+    /// million squared comparisons).
+    Map(Vec<(Scalar, Node)>, Option<Scalar>, HashMap<String, usize>),
 }
 
 /// Parses one YAML document; `Ok(None)` for a text with none (empty, or only
@@ -134,7 +138,11 @@ pub fn parse(text: &str) -> Result<Option<Node>, String> {
             }
             Event::MappingStart(_anchor, tag) => {
                 no_tag(tag.as_deref())?;
-                open(&mut stack, Open::Map(Vec::new(), None), line)?;
+                open(
+                    &mut stack,
+                    Open::Map(Vec::new(), None, HashMap::new()),
+                    line,
+                )?;
                 continue;
             }
             Event::SequenceEnd => match stack.pop() {
@@ -142,24 +150,24 @@ pub fn parse(text: &str) -> Result<Option<Node>, String> {
                 _ => return Err(format!("line {line}: a sequence ends that did not start")),
             },
             Event::MappingEnd => match stack.pop() {
-                Some(Open::Map(entries, None)) => Node::Map(entries),
+                Some(Open::Map(entries, None, _)) => Node::Map(entries),
                 _ => return Err(format!("line {line}: a mapping ends that did not start")),
             },
         };
         match stack.last_mut() {
             None => root = Some(node),
             Some(Open::Seq(items)) => items.push(node),
-            Some(Open::Map(entries, key)) => match key.take() {
+            Some(Open::Map(entries, key, seen)) => match key.take() {
                 Some(k) => entries.push((k, node)),
                 None => match node {
                     Node::Scalar(s) => {
                         // A repeated key is refused, as YAML requires (and as
                         // before this reader): rcl would take the later value
                         // silently, which in a flight's file is a mistake.
-                        if let Some((first, _)) = entries.iter().find(|(k, _)| k.text == s.text) {
+                        if let Some(first) = seen.insert(s.text.clone(), s.line) {
                             return Err(format!(
-                                "line {}: key '{}' repeated (first at line {})",
-                                s.line, s.text, first.line
+                                "line {}: key '{}' repeated (first at line {first})",
+                                s.line, s.text
                             ));
                         }
                         *key = Some(s)
@@ -734,6 +742,13 @@ mod tests {
             "line 3: key 'b' repeated (first at line 1)"
         );
         assert_eq!(parse("---\n").unwrap(), None);
+        // Repeats are found by hash: a mapping of many keys is read in
+        // linear time (compared pairwise, these would be 5e9 comparisons).
+        let many: String = (0..100_000).map(|i| format!("k{i}: {i}\n")).collect();
+        let Some(Node::Map(m)) = parse(&many).unwrap() else {
+            panic!("a mapping");
+        };
+        assert_eq!(m.len(), 100_000);
     }
 
     #[test]
