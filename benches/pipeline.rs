@@ -613,10 +613,7 @@ fn run(
                 rt.block_on(read_setpoints(&setpoint_subs, duration_s))
             })
             .expect("a thread");
-        let floor = std::thread::Builder::new()
-            .name("probe_floor".into())
-            .spawn(move || host_timer_jitter_ms(duration_s))
-            .expect("a thread");
+        let floor = spawn_floor(duration_s);
         enum In {
             B(BearingMeasurement),
             T(EndpointTarget),
@@ -756,16 +753,16 @@ fn run(
     report
 }
 
-/// |interval - period| in ms between the wakes of a thread of its own,
-/// sleeping to each deadline of the setpoint rate for `duration_s`, with the
+/// A thread of its own whose result is |interval - period| in ms between
+/// its wakes, sleeping to each deadline of the setpoint rate for `duration_s`, with the
 /// time slice the nodes' setpoint threads ask for: what the host's scheduler
 /// (and, on a VM, its hypervisor) gives any 50 Hz thread, with nothing sent
 /// or received. Missed deadlines are skipped, as the nodes' `SetpointClock`
 /// skips them (a stall is one long interval, not a burst of short ones). On a
 /// spawned thread: the slice it asks for is inherited by every thread and
 /// process started from the one that asks.
-fn host_timer_jitter_ms(duration_s: f64) -> Vec<f64> {
-    let ticks = std::thread::Builder::new()
+fn spawn_floor(duration_s: f64) -> std::thread::JoinHandle<Vec<f64>> {
+    std::thread::Builder::new()
         .name("floor".into())
         .spawn(move || {
             formation_keeping::nodes::setpoint_clock::ask_for_short_slices_or_say_so();
@@ -795,8 +792,7 @@ fn host_timer_jitter_ms(duration_s: f64) -> Vec<f64> {
             }
             out
         })
-        .expect("a thread");
-    ticks.join().expect("the floor thread")
+        .expect("a thread")
 }
 
 /// What the probe's setpoint thread saw.
@@ -1291,10 +1287,10 @@ fn hop_floor() -> String {
     s
 }
 
-/// The host's timer floor with nothing else running: [`host_timer_jitter_ms`]
+/// The host's timer floor with nothing else running: [`spawn_floor`]
 /// for `duration_s` before any node starts.
 fn idle_floor_markdown(duration_s: f64) -> String {
-    let floor = host_timer_jitter_ms(duration_s);
+    let floor = spawn_floor(duration_s).join().expect("the floor thread");
     let mut s = String::new();
     let _ = writeln!(
         s,

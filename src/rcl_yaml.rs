@@ -398,14 +398,11 @@ pub fn strtod_whole(t: &str) -> Option<f64> {
         return None;
     }
     let exponent = &lower[mantissa_end..];
-    if !exponent.is_empty() {
-        let digits = exponent
-            .strip_prefix('e')
-            .map(|e| e.strip_prefix(['+', '-']).unwrap_or(e))?;
-        if digits.is_empty() || !digits.bytes().all(|c| c.is_ascii_digit()) {
-            return None;
-        }
-    }
+    let written = match exponent.strip_prefix('e') {
+        None if exponent.is_empty() => 0,
+        None => return None,
+        Some(e) => exponent_value(e)?,
+    };
     // The digits without leading zeros as 0.DDD x 10^e, with e worked out
     // here (Rust's parser saturates a long written exponent, which a long
     // run of zeros could otherwise have brought back into range).
@@ -414,21 +411,6 @@ pub fn strtod_whole(t: &str) -> Option<f64> {
     let Some(first) = digits.find(|c: char| c != '0') else {
         // Zero, whatever the exponent: no underflow.
         return Some(signed(0.0));
-    };
-    let written: i64 = match exponent.strip_prefix('e') {
-        None => 0,
-        Some(e) => {
-            let magnitude: i64 = e
-                .trim_start_matches(['+', '-'])
-                .parse()
-                .unwrap_or(i64::MAX)
-                .min(1 << 40);
-            if e.starts_with('-') {
-                -magnitude
-            } else {
-                magnitude
-            }
-        }
     };
     let point = i64::try_from(whole.len()).ok()? - i64::try_from(first).ok()?;
     let e = point + written;
@@ -445,6 +427,22 @@ pub fn strtod_whole(t: &str) -> Option<f64> {
     Some(signed(v))
 }
 
+/// An exponent's text after its `e` or `p`: an optional sign and one digit
+/// at least, saturated at 2^40 either way, where no mantissa of a text this
+/// reader takes (16 MiB) can bring the value back into range.
+fn exponent_value(e: &str) -> Option<i64> {
+    let digits = e.strip_prefix(['+', '-']).unwrap_or(e);
+    if digits.is_empty() || !digits.bytes().all(|c| c.is_ascii_digit()) {
+        return None;
+    }
+    let magnitude: i64 = digits.parse().unwrap_or(i64::MAX).min(1 << 40);
+    Some(if e.starts_with('-') {
+        -magnitude
+    } else {
+        magnitude
+    })
+}
+
 /// A hexadecimal float's digits after "0x" (`1.8p3`), when well formed and in
 /// the normal range: correctly rounded (to nearest, ties to even).
 fn hex_float(t: &str) -> Option<f64> {
@@ -452,22 +450,9 @@ fn hex_float(t: &str) -> Option<f64> {
         Some(i) => (&t[..i], Some(&t[i + 1..])),
         None => (t, None),
     };
-    let binary_exponent: i64 = match exponent {
+    let binary_exponent = match exponent {
         None => 0,
-        Some(e) => {
-            let digits = e.strip_prefix(['+', '-']).unwrap_or(e);
-            if digits.is_empty() || !digits.bytes().all(|c| c.is_ascii_digit()) {
-                return None;
-            }
-            // Saturated where no mantissa of a text this reader takes (16
-            // MiB, 2^26 hex digits) can bring the value back into range.
-            let magnitude: i64 = digits.parse().unwrap_or(i64::MAX).min(1 << 40);
-            if e.starts_with('-') {
-                -magnitude
-            } else {
-                magnitude
-            }
-        }
+        Some(e) => exponent_value(e)?,
     };
     if mantissa.matches('.').count() > 1 || !mantissa.bytes().any(|c| c.is_ascii_hexdigit()) {
         return None;
