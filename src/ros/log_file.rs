@@ -279,24 +279,24 @@ pub fn is_open() -> bool {
 
 /// Queues, ahead of what comes next, how many lines found the queue full
 /// since the last such note (kept for the next if it does not fit either).
-fn note_dropped(jobs: &SyncSender<Job>) {
-    let dropped = DROPPED.swap(0, Ordering::Relaxed);
+fn note_dropped(jobs: &SyncSender<Job>, count: &AtomicU64) {
+    let dropped = count.swap(0, Ordering::Relaxed);
     if dropped > 0 {
         let note = format!(
             "[WARN] [log-file]: {dropped} line(s) missing here: the log file's queue was full (a slow disk?)"
         );
         if jobs.try_send(Job::Line(note, false)).is_err() {
-            DROPPED.fetch_add(dropped, Ordering::Relaxed);
+            count.fetch_add(dropped, Ordering::Relaxed);
         }
     }
 }
 
 /// Queues `job` without waiting; a line that finds the queue full is
-/// counted.
-fn queue(jobs: &SyncSender<Job>, job: Job) {
-    note_dropped(jobs);
+/// counted in `count` (the process's [`DROPPED`]).
+fn queue(jobs: &SyncSender<Job>, job: Job, count: &AtomicU64) {
+    note_dropped(jobs, count);
     if let Err(TrySendError::Full(Job::Line(..))) = jobs.try_send(job) {
-        DROPPED.fetch_add(1, Ordering::Relaxed);
+        count.fetch_add(1, Ordering::Relaxed);
     }
 }
 
@@ -304,7 +304,7 @@ fn queue(jobs: &SyncSender<Job>, job: Job) {
 /// (`flush`) is flushed as soon as the writer takes it. Never waits.
 pub fn write_line(line: &str, flush: bool) {
     if let Some(Some(jobs)) = JOBS.get() {
-        queue(jobs, Job::Line(line.to_owned(), flush));
+        queue(jobs, Job::Line(line.to_owned(), flush), &DROPPED);
     }
 }
 
@@ -313,35 +313,120 @@ pub fn write_line(line: &str, flush: bool) {
 pub fn request_flush() {
     if let Some(Some(jobs)) = JOBS.get() {
         let (done, _) = sync_channel(1);
-        queue(jobs, Job::Flush(done));
+        queue(jobs, Job::Flush(done), &DROPPED);
     }
 }
 
 /// Sends what is queued to the file, waiting at most [`FLUSH_WAIT`]
 /// (also for room in a full queue): on the way out of the process.
 pub fn flush() {
-    let Some(Some(jobs)) = JOBS.get() else {
-        return;
-    };
-    let deadline = Instant::now() + FLUSH_WAIT;
+    if let Some(Some(jobs)) = JOBS.get() {
+        flush_within(jobs, &DROPPED, FLUSH_WAIT);
+    }
+}
+
+/// [`flush`] on `jobs`, the dropped lines counted in `count`, waiting at
+/// most `wait`: whether the writer said it flushed in time.
+fn flush_within(jobs: &SyncSender<Job>, count: &AtomicU64, wait: Duration) -> bool {
+    let deadline = Instant::now() + wait;
     let (done, flushed) = sync_channel(1);
     let mut job = Job::Flush(done);
     loop {
-        note_dropped(jobs);
+        note_dropped(jobs, count);
         match jobs.try_send(job) {
             Ok(()) => break,
             Err(TrySendError::Full(back)) if Instant::now() < deadline => {
                 job = back;
                 std::thread::sleep(Duration::from_millis(5));
             }
-            Err(_) => return,
+            Err(_) => return false,
         }
     }
-    let _ = flushed.recv_timeout(deadline.saturating_duration_since(Instant::now()));
+    flushed
+        .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+        .is_ok()
 }
 
 /// As [`write_line`] then [`flush`]: a last line before the process exits.
 pub fn write_line_and_flush(line: &str) {
     write_line(line, true);
     flush();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Read;
+    use std::os::unix::ffi::OsStrExt;
+
+    /// A log disk that stalls: the file is a FIFO that nobody reads until
+    /// the test says, so the writer thread blocks once the pipe and its
+    /// buffer are full. Logging must not wait for it, every line that found
+    /// the queue full must be counted, and once the disk moves the file must
+    /// hold the lines that got in, whole and in order, then the count.
+    #[test]
+    fn a_stalled_disk_drops_and_counts_lines_and_never_blocks_the_logger() {
+        const LINES: usize = 1000;
+        const CAPACITY: usize = 16;
+        let dir = std::env::temp_dir().join(format!("log_file_fifo_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("stalled.log");
+        let c_path = std::ffi::CString::new(path.as_os_str().as_bytes()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o600) }, 0);
+        // Read and write: opening does not wait for a reader.
+        let fifo = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .unwrap();
+        let mut reader = std::fs::File::open(&path).unwrap();
+
+        let (jobs, queued) = sync_channel::<Job>(CAPACITY);
+        let writer = std::thread::spawn(move || write_jobs(queued, BufWriter::new(fifo)));
+        let count = std::sync::Arc::new(AtomicU64::new(0));
+        let (logged, logging_done) = sync_channel::<SyncSender<Job>>(1);
+        let logger_count = count.clone();
+        std::thread::spawn(move || {
+            for i in 0..LINES {
+                let line = format!("line {i:04} {}", "x".repeat(990));
+                queue(&jobs, Job::Line(line, false), &logger_count);
+            }
+            let _ = logged.send(jobs);
+        });
+        // 1,000 lines of 1 kB against a 64 kB pipe, an 8 kB buffer and 16
+        // queued lines: a logger that waited for the disk would still be
+        // waiting.
+        let jobs = logging_done
+            .recv_timeout(Duration::from_secs(20))
+            .expect("the logger went on while the disk was stalled");
+        let dropped = count.load(Ordering::Relaxed);
+        assert!(dropped > 800, "only {dropped} lines counted as dropped");
+
+        // The disk moves again.
+        let read = std::thread::spawn(move || {
+            let mut text = String::new();
+            reader.read_to_string(&mut text).map(|_| text)
+        });
+        assert!(flush_within(&jobs, &count, Duration::from_secs(20)));
+        assert_eq!(count.load(Ordering::Relaxed), 0, "the count was written");
+        drop(jobs);
+        writer.join().unwrap();
+        let text = read.join().unwrap().unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+
+        let lines: Vec<&str> = text.lines().collect();
+        let (note, kept) = lines.split_last().unwrap();
+        for (i, line) in kept.iter().enumerate() {
+            assert_eq!(*line, format!("line {i:04} {}", "x".repeat(990)));
+        }
+        assert_eq!(
+            *note,
+            format!(
+                "[WARN] [log-file]: {dropped} line(s) missing here: the log file's queue was full (a slow disk?)"
+            )
+        );
+        assert_eq!(kept.len() as u64 + dropped, LINES as u64);
+    }
 }
