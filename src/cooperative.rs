@@ -522,12 +522,19 @@ impl ClusterEstimator {
     }
 
     fn weight(&self) -> f64 {
-        let s = if self.config.bearing_stddev_rad > 0.0 {
+        let s = self.bearing_weighting_rad();
+        1.0 / (s * s)
+    }
+
+    /// The bearing noise the bearings are weighted by, radians: the
+    /// configured one, or [`NOISE_FREE_WEIGHTING_RAD`] when that is zero.
+    /// The covariances are of that noise.
+    pub fn bearing_weighting_rad(&self) -> f64 {
+        if self.config.bearing_stddev_rad > 0.0 {
             self.config.bearing_stddev_rad
         } else {
             NOISE_FREE_WEIGHTING_RAD
-        };
-        1.0 / (s * s)
+        }
     }
 
     /// Gauss-Newton over the window from the current estimate: the solution
@@ -996,6 +1003,9 @@ pub struct PooledCluster {
     shared: Option<SharedRounds>,
     /// Rounds taken from `shared` rather than solved here.
     rounds_shared: u32,
+    /// The RMS bearing residual of the window at the last solve, radians
+    /// (NaN before the first and after a fresh start).
+    last_rms_residual_rad: f64,
 }
 
 impl PooledCluster {
@@ -1012,6 +1022,7 @@ impl PooledCluster {
             dropped_moves: 0,
             shared: None,
             rounds_shared: 0,
+            last_rms_residual_rad: f64::NAN,
         }
     }
 
@@ -1035,6 +1046,13 @@ impl PooledCluster {
     /// The last round pooled (0 before the first).
     pub fn pooled_round(&self) -> u32 {
         self.pooled_round
+    }
+
+    /// The RMS bearing residual of the window at the last solve, radians:
+    /// NaN before the first round and after a refused one (the estimator
+    /// started afresh).
+    pub fn last_rms_residual_rad(&self) -> f64 {
+        self.last_rms_residual_rad
     }
 
     /// Replaces the estimator before the first round is pooled (to weight the
@@ -1124,8 +1142,9 @@ impl PooledCluster {
                 None => self.estimator.add_round(bearings),
             };
             match added {
-                Ok(_) => {}
+                Ok(report) => self.last_rms_residual_rad = report.rms_residual_rad,
                 Err(e) if e.is_refused_round() => {
+                    self.last_rms_residual_rad = f64::NAN;
                     // Afresh from the slots, where the moves of this round
                     // head: they are dropped, as are their late copies.
                     self.estimator = self.fresh.clone();

@@ -767,3 +767,129 @@ fn a_relayed_move_dropped_on_the_way_is_counted_and_the_round_answered() {
     answer(&mut f, a, fy03);
     assert_eq!(f.dropped_moves(), 1);
 }
+
+/// Test idea: one assignment numbered far ahead (crafted, or a corrupted
+/// sample) was taken as the current one, and every real round after it was
+/// refused as stale: the follower never answered again. It is refused as
+/// far-future bearings are, and the rounds go on.
+#[test]
+fn an_assignment_far_ahead_is_refused_and_the_rounds_go_on() {
+    let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
+    let mut f = Follower::new(settings(), &c).unwrap();
+    f.on_assignment(assignment(1), 0.0).unwrap();
+    assert!(f.on_bearings(bearings(1, 0.0), 0.0).unwrap().is_some());
+    for round in [u32::MAX, 100_002] {
+        assert_eq!(
+            f.on_assignment(assignment(round), 0.1),
+            Err(FollowerError::FarFuture {
+                current: 1,
+                got: round,
+                limit: formation_keeping::nodes::follower::ROUNDS_AHEAD_BELIEVED
+            })
+        );
+    }
+    // The furthest believed is taken.
+    let mut g = Follower::new(settings(), &c).unwrap();
+    g.on_assignment(assignment(1), 0.0).unwrap();
+    assert_eq!(g.on_assignment(assignment(100_001), 0.1), Ok(None));
+    // The real next round is answered.
+    assert!(f.on_assignment(assignment(2), 1.5).unwrap().is_none());
+    let out = f.on_bearings(bearings(2, 0.0), 1.5).unwrap().unwrap();
+    assert_eq!((out.fix.round, out.fix.status), (2, PositionFix::STATUS_OK));
+}
+
+/// Test idea: in pooled mode the fix is the pooled estimate, and so are its
+/// residual and GDOP. When the UAV's own bearings give no fix of their own
+/// (two here), they were left NaN in a fix marked OK, which the package's own
+/// `validate` (and so the leader) refuses; the residual is now the pooled
+/// window's, and the GDOP is sqrt(trace(covariance)) per radian of the noise
+/// the estimator weights by, as PositionFix.msg defines it.
+#[test]
+fn a_pooled_fix_without_an_own_fix_is_a_valid_message() {
+    let noise_rad = 1e-3;
+    let mut f = pooled(10.0);
+    f.on_assignment(pooled_assignment(1), 0.0).unwrap();
+    let mut two = bearings_of(3, 1);
+    two.bearings.truncate(2);
+    two.bearing_stddev = noise_rad;
+    let mut fy04 = bearings_of(4, 1);
+    fy04.bearing_stddev = noise_rad;
+    assert!(f.on_bearings(two, 0.0).is_err());
+    let out = f.on_bearings(fy04, 0.0).unwrap().unwrap();
+    assert_eq!(
+        out.fix.status,
+        PositionFix::STATUS_OK,
+        "{}",
+        out.fix.message
+    );
+    assert!(out.fix.message.contains("own fix"), "{}", out.fix.message);
+    assert_eq!(out.fix.validate(), Ok(()));
+    // Noise-free bearings (stated 1 mrad): the window fits them but for the
+    // prior's pull towards the slots.
+    assert!(
+        out.fix.residual_rms > 0.0 && out.fix.residual_rms < 0.05 * noise_rad,
+        "{}",
+        out.fix.residual_rms
+    );
+    let c = out.fix.covariance;
+    let gdop = (c[0] + c[3]).sqrt() / noise_rad;
+    assert!(
+        (out.fix.gdop - gdop).abs() <= 1e-12 * gdop && gdop > 0.0,
+        "{} against {gdop}",
+        out.fix.gdop
+    );
+}
+
+/// Test idea: the follower notes the rounds it hears to see a lost link (a
+/// gap of rounds heard from the others but not pooled), keeping the 64
+/// largest. Far-future rounds were noted before they were refused, so 64 of
+/// them stayed for good and every real round was dropped at once: a gap then
+/// went unseen and the estimator chained across it. They are not noted now.
+#[test]
+fn far_future_rounds_do_not_hide_a_gap_of_missed_rounds() {
+    let restarts = |crafted: bool| {
+        let mut f = pooled(10.0);
+        let mut fy03 = table_a1_positions_m()[3];
+        for round in [1, 2] {
+            f.on_assignment(pooled_assignment(round), round as f64)
+                .unwrap();
+            assert!(f
+                .on_bearings(bearings_at(3, round, fy03), round as f64)
+                .is_err());
+            let out = f
+                .on_bearings(bearings_of(4, round), round as f64)
+                .unwrap()
+                .expect("answered");
+            assert_eq!(
+                out.fix.status,
+                PositionFix::STATUS_OK,
+                "{}",
+                out.fix.message
+            );
+            fy03 = flown_to(&out);
+        }
+        if crafted {
+            for round in u32::MAX - 63..=u32::MAX {
+                assert!(matches!(
+                    f.on_bearings(bearings_of(4, round), 3.0),
+                    Err(FollowerError::FarFuture { .. })
+                ));
+            }
+        }
+        // FY03 is cut off for rounds 3 and 4; one of FY04's bearings of
+        // round 3 reaches it late.
+        assert_eq!(f.on_bearings(bearings_of(4, 3), 5.0), Ok(None));
+        f.on_assignment(pooled_assignment(5), 5.0).unwrap();
+        assert!(f.on_bearings(bearings_at(3, 5, fy03), 5.0).is_err());
+        let out = f.on_bearings(bearings_of(4, 5), 5.0).unwrap().unwrap();
+        assert_eq!(
+            out.fix.status,
+            PositionFix::STATUS_OK,
+            "{}",
+            out.fix.message
+        );
+        f.estimator_restarts()
+    };
+    assert_eq!(restarts(false), 1, "the gap is seen");
+    assert_eq!(restarts(true), 1, "and still seen after the crafted rounds");
+}

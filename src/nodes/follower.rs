@@ -458,6 +458,17 @@ impl Follower {
                     got: assignment.round,
                 });
             }
+            // One assignment far ahead (crafted, or corrupted) would make
+            // every later real round stale, and the follower would never
+            // answer again: refused, as far-future bearings are.
+            let now = self.current_round();
+            if assignment.round > now.saturating_add(ROUNDS_AHEAD_BELIEVED) {
+                return Err(FollowerError::FarFuture {
+                    current: now,
+                    got: assignment.round,
+                    limit: ROUNDS_AHEAD_BELIEVED,
+                });
+            }
         }
         // The other members' moves the leader relays (pooled mode): checked
         // before anything is taken, so a refused assignment changes nothing.
@@ -478,6 +489,11 @@ impl Follower {
         }
         self.first_round.get_or_insert(assignment.round);
         self.assignment = Some(assignment);
+        // Rounds heard before the first assignment could not be told far
+        // ahead; those that are now would stay the largest in the set and
+        // push out every real round heard (see `heard_round`).
+        let believed = self.current_round().saturating_add(ROUNDS_AHEAD_BELIEVED);
+        self.rounds_heard.retain(|&r| r <= believed);
         // A move the estimator cannot take (a displacement that overflows) is
         // reported, but neither stops the others nor loses the round's answer.
         let mut refused = None;
@@ -776,10 +792,15 @@ impl Follower {
         out
     }
 
-    /// Notes that a member's message of `round` arrived.
+    /// Notes that a member's message of `round` arrived. A round too far
+    /// ahead to be believed is not noted: the set drops its smallest rounds
+    /// first, so such rounds would stay and push out the real ones, and a
+    /// gap of missed rounds would go unseen.
     fn heard_round(&mut self, round: u32) {
         let pooled = self.pool.as_ref().map_or(0, |p| p.pooled_round());
-        if round > pooled {
+        let believed = self.assignment.is_none()
+            || round <= self.current_round().saturating_add(ROUNDS_AHEAD_BELIEVED);
+        if round > pooled && believed {
             self.rounds_heard.insert(round);
         }
         while self.rounds_heard.len() > ROUNDS_HEARD_KEPT {
@@ -956,11 +977,18 @@ impl Follower {
         fix.position = Point::from(position_m);
         fix.covariance = wire::matrix2_to_row_major(&covariance_m2);
         fix.transmitter_ids = own.bearings.iter().map(|b| b.transmitter_id).collect();
+        // The residual and the GDOP are of what is published, the pooled
+        // estimate: the window's residual, and the covariance per radian of
+        // the noise it is weighted by. They stay finite when the own fix
+        // fails (two bearings, a danger circle), where pooling helps most.
+        if let Some(pool) = &self.pool {
+            fix.residual_rms = pool.last_rms_residual_rad();
+            let sigma_rad = pool.estimator().bearing_weighting_rad();
+            fix.gdop = covariance_m2.trace().max(0.0).sqrt() / sigma_rad;
+        }
         match &own_fix {
             Ok(f) => {
                 fix.heading = f.heading_rad.unwrap_or(f64::NAN);
-                fix.residual_rms = f.rms_residual_rad;
-                fix.gdop = f.gdop;
                 fix.message = format!("pooled {} receivers", heard.len());
             }
             Err(e) => {
