@@ -1469,8 +1469,8 @@ impl EndpointTarget {
 }
 
 impl TrajectorySetpoint {
-    /// Rejects an invalid header stamp, `uav_id == UNKNOWN_ID` and any
-    /// non-finite component.
+    /// Rejects an invalid header stamp, `uav_id == UNKNOWN_ID`, any
+    /// non-finite component and a status none of the `STATUS_` constants.
     pub fn validate(&self) -> Result<(), WireError> {
         self.header.validate_at("header")?;
         check_uav_id(self.uav_id, || "uav_id".to_owned())?;
@@ -1478,11 +1478,13 @@ impl TrajectorySetpoint {
         check_vector3(&self.velocity, "velocity")?;
         check_vector3(&self.acceleration, "acceleration")?;
         check_vector3(&self.jerk, "jerk")?;
-        if self.status > Self::STATUS_STRETCHED {
+        if self.status > Self::STATUS_SEPARATION_CONFLICT {
             return Err(WireError::OutOfRange {
                 field: "status".to_owned(),
                 value: self.status.to_string(),
-                expected: "STATUS_ON_TIME (0) or STATUS_STRETCHED (1)".to_owned(),
+                expected: "STATUS_ON_TIME (0), STATUS_STRETCHED (1), STATUS_SEPARATION_HOLD (2) \
+                           or STATUS_SEPARATION_CONFLICT (3)"
+                    .to_owned(),
             });
         }
         Ok(())

@@ -283,3 +283,79 @@ fn a_target_beyond_the_limits_is_refused_when_asked_or_beyond_the_largest_stretc
     assert!(e.to_string().contains("even stretched"), "{e}");
     assert!(t.round().is_none());
 }
+
+/// Test idea: an arrival 1 ms after now (a re-delivered target just before
+/// its arrival) was planned: its first setpoint commanded hundreds of m/s and
+/// the next, a period later, was the target itself, a 100 m jump, with the
+/// status "on time". With the node's minimum (one setpoint period) it is
+/// refused, and the running plan is kept; a little over one period is flown.
+#[test]
+fn an_arrival_sooner_than_one_setpoint_period_is_refused() {
+    let mut t = Tracker::new(3, "formation").with_min_duration(0.02);
+    t.on_target(&target(1, (0.0, 0.0), (3.0, -4.0), 110.0), 100.0)
+        .unwrap();
+    let r = t.on_target(&target(2, (0.0, 0.0), (100.0, 0.0), 100.001), 100.0);
+    assert!(
+        matches!(r, Err(TrackerError::ArrivalTooSoon { min_s, .. }) if min_s == 0.02),
+        "{r:?}"
+    );
+    assert!(r.unwrap_err().to_string().contains("jump"));
+    assert_eq!(t.round(), Some(1), "the running plan is kept");
+    t.on_target(&target(2, (0.0, 0.0), (0.1, 0.0), 100.021), 100.0)
+        .unwrap();
+    assert_eq!(t.round(), Some(2));
+}
+
+/// Test idea: the latest ROS time is 2^31 s less a nanosecond; an arrival
+/// there is read as a double of exactly 2^31 s, past it. The plan was taken,
+/// and its path's last poses, which no `Time` can hold, were stamped with
+/// the planning time, so every peer refused the path (not increasing) and
+/// kept checking against the old one.
+#[test]
+fn an_arrival_past_the_last_ros_time_is_refused() {
+    let mut t = Tracker::new(3, "formation");
+    let mut last = target(1, (0.0, 0.0), (3.0, -4.0), 110.0);
+    last.arrival_time = Time {
+        sec: i32::MAX,
+        nanosec: 999_999_999,
+    };
+    let r = t.on_target(&last, 1.7e9);
+    assert!(
+        matches!(r, Err(TrackerError::ArrivalOutOfRange { .. })),
+        "{r:?}"
+    );
+    assert!(t.round().is_none());
+    // A second earlier is flown, and its path is one peers take.
+    last.arrival_time.sec -= 1;
+    t.on_target(&last, 1.7e9).unwrap();
+    let path = t.path(10.0, Time::default()).unwrap();
+    let stamps: Vec<f64> = path
+        .poses
+        .iter()
+        .map(|p| p.header.stamp.as_secs_f64())
+        .collect();
+    assert!(stamps.windows(2).all(|w| w[0] < w[1]), "increasing stamps");
+}
+
+/// Test idea: the target being flown, delivered again (after other targets
+/// pushed it out of the node's filter of copies), was replanned from its
+/// start: the setpoint snapped back mid-flight. It is known as the one flown.
+#[test]
+fn the_target_being_flown_is_not_replanned_when_it_comes_again() {
+    let mut t = Tracker::new(3, "formation");
+    let a = target(1, (0.0, 0.0), (3.0, -4.0), 110.0);
+    t.on_target(&a, 100.0).unwrap();
+    assert!(t.flies(&a));
+    let mid = t.setpoint(105.0, Time::default()).unwrap();
+    assert_eq!(
+        t.on_target(&a, 105.0),
+        Err(TrackerError::Repeated { round: 1 })
+    );
+    let again = t.setpoint(105.0, Time::default()).unwrap();
+    assert_eq!(mid.position.x, again.position.x, "no snap back");
+    // Another target of the same round is still a new plan.
+    let b = target(1, (1.5, -2.0), (3.0, -3.0), 110.0);
+    assert!(!t.flies(&b));
+    t.on_target(&b, 105.0).unwrap();
+    assert!(t.flies(&b) && !t.flies(&a));
+}

@@ -3065,3 +3065,28 @@ fn formation_truth_refuses_what_a_truth_cannot_be() {
     t.true_positions = vec![Point::default(); 1_000_000];
     assert!(matches!(t.validate(), Err(WireError::TooLong { .. })));
 }
+
+/// Test idea: the trajectory node sends setpoints with the separation
+/// statuses (2 and 3) that TrajectorySetpoint.msg defines, and `validate`
+/// refused them, so a consumer validating as the nodes do dropped the very
+/// setpoints that hold or report a conflict. Every constant passes; the
+/// next value is refused, naming the field.
+#[test]
+fn every_setpoint_status_the_msg_defines_is_valid() {
+    let mut s = TrajectorySetpoint::sample();
+    for status in [
+        TrajectorySetpoint::STATUS_ON_TIME,
+        TrajectorySetpoint::STATUS_STRETCHED,
+        TrajectorySetpoint::STATUS_SEPARATION_HOLD,
+        TrajectorySetpoint::STATUS_SEPARATION_CONFLICT,
+    ] {
+        s.status = status;
+        assert_eq!(s.validate(), Ok(()), "status {status}");
+    }
+    s.status = TrajectorySetpoint::STATUS_SEPARATION_CONFLICT + 1;
+    let e = rejected(s.validate(), "status", "4");
+    assert!(
+        e.to_string().contains("STATUS_SEPARATION_CONFLICT (3)"),
+        "{e}"
+    );
+}

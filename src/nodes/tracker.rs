@@ -48,6 +48,37 @@ pub enum TrackerError {
         /// Now, seconds.
         now_s: f64,
     },
+    /// The arrival comes sooner than one setpoint period: the plan would be
+    /// flown as a jump to the target (the first setpoint is the plan's
+    /// start, the next already the target).
+    #[error(
+        "arrival time {arrival_s:.3} s is only {:.1} ms after now ({now_s:.3} s): less than \
+         one setpoint period ({:.1} ms), the UAV would jump to the target",
+        (arrival_s - now_s) * 1e3,
+        min_s * 1e3
+    )]
+    ArrivalTooSoon {
+        /// Arrival, seconds.
+        arrival_s: f64,
+        /// Now, seconds.
+        now_s: f64,
+        /// The shortest plan flown, seconds.
+        min_s: f64,
+    },
+    /// The plan's arrival cannot be written as a ROS time (`int32` seconds),
+    /// so neither can the planned path's last poses.
+    #[error("arrival time {arrival_s:.3} s is past the last ROS time (2^31 s)")]
+    ArrivalOutOfRange {
+        /// Arrival, seconds.
+        arrival_s: f64,
+    },
+    /// The target is the one the running plan flies to (delivered again):
+    /// replanning it would restart the plan from its start.
+    #[error("target of round {round} is the one being flown already")]
+    Repeated {
+        /// Its round.
+        round: u32,
+    },
     /// A coordinate is not finite.
     #[error("{field} is not finite: ({x}, {y})")]
     NonFinite {
@@ -167,6 +198,8 @@ struct Running {
     status: u8,
     /// When it was planned, seconds.
     planned_at_s: f64,
+    /// The target it flies to (or was given up for a stop).
+    target: EndpointTarget,
 }
 
 /// Turns targets into plans and plans into setpoints, for one UAV.
@@ -185,6 +218,8 @@ pub struct Tracker {
     separation: Option<SeparationSettings>,
     /// The latest planned path of each other member of the cluster.
     peers: BTreeMap<UavId, PeerPath>,
+    /// The shortest plan taken, seconds (see [`Tracker::with_min_duration`]).
+    min_duration_s: f64,
 }
 
 impl Tracker {
@@ -201,7 +236,20 @@ impl Tracker {
             scratch: State::zeros(2),
             separation: None,
             peers: BTreeMap::new(),
+            min_duration_s: 0.0,
         }
+    }
+
+    /// Refuses targets that arrive sooner than `min_s` after they are taken
+    /// (the node: one setpoint period), which would be flown as a jump.
+    pub fn with_min_duration(mut self, min_s: f64) -> Self {
+        self.min_duration_s = min_s;
+        self
+    }
+
+    /// Whether `target` is the one the running plan flies to.
+    pub fn flies(&self, target: &EndpointTarget) -> bool {
+        self.running.as_ref().is_some_and(|r| r.target == *target)
     }
 
     /// Checks every plan against the cluster's planned paths (see
@@ -323,11 +371,13 @@ impl Tracker {
         let trajectory = plan_from_state(&request, &s.acceleration_mps2)
             .map_err(|e| TrackerError::Plan(e.to_string()))?;
         let round = r.round;
+        let target = r.target.clone();
         self.running = Some(Running {
             trajectory,
             round,
             status: TrajectorySetpoint::STATUS_SEPARATION_HOLD,
             planned_at_s: now_s,
+            target,
         });
         self.hold_m = Some(rest);
         Ok(())
@@ -382,6 +432,11 @@ impl Tracker {
                     got: target.round,
                 });
             }
+            if r.target == *target {
+                return Err(TrackerError::Repeated {
+                    round: target.round,
+                });
+            }
         }
         for (field, p) in [("start", target.start), ("target", target.target)] {
             if !(p.x.is_finite() && p.y.is_finite()) {
@@ -395,6 +450,13 @@ impl Tracker {
         let arrival_s = target.arrival_time.as_secs_f64();
         if !arrival_s.is_finite() || arrival_s <= now_s {
             return Err(TrackerError::ArrivalInThePast { arrival_s, now_s });
+        }
+        if arrival_s - now_s < self.min_duration_s {
+            return Err(TrackerError::ArrivalTooSoon {
+                arrival_s,
+                now_s,
+                min_s: self.min_duration_s,
+            });
         }
         let (velocity, acceleration) = match &self.running {
             Some(r) => {
@@ -467,11 +529,16 @@ impl Tracker {
             },
             _ => status,
         };
+        let arrival_s = trajectory.arrival_time_s();
+        if Time::from_secs_f64(arrival_s).is_err() {
+            return Err(TrackerError::ArrivalOutOfRange { arrival_s });
+        }
         self.running = Some(Running {
             trajectory,
             round: target.round,
             status,
             planned_at_s: now_s,
+            target: target.clone(),
         });
         self.hold_m = Some([target.target.x, target.target.y]);
         Ok(())

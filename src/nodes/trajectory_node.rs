@@ -423,6 +423,7 @@ pub async fn run_composed(
     } else {
         Tracker::new(params.uav_id, &params.frame_id)
     };
+    tracker = tracker.with_min_duration(1.0 / params.setpoint_rate_hz);
     if let Some(l) = params.limits {
         tracker = tracker.with_limits(l);
     }
@@ -536,8 +537,10 @@ pub async fn run_composed(
             Some(Incoming::Target(target, source)) => (target, source),
         };
         // The same target twice (both ways when composed, or delivered again)
-        // is planned once.
-        if !seen.is_new(&target) {
+        // is planned once. The one being flown is known however many others
+        // came since (refused ones included, which could push it out of
+        // `seen`): replanning it would restart the plan from its start.
+        if tracker.flies(&target) || !seen.is_new(&target) {
             copies += 1;
             continue;
         }
