@@ -982,6 +982,7 @@ pub fn run_demo(
     let discovery = Discovery {
         range: DiscoveryRange::Localhost,
         static_peers: Vec::new(),
+        warnings: Vec::new(),
     };
     let domain_id = crate::ros_args::env_text("ROS_DOMAIN_ID")
         .and_then(|v| crate::ros_args::domain_id_from_env(v.as_deref()))

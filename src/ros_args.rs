@@ -1150,9 +1150,13 @@ fn validate_namespace(ns: &str) -> Result<(), String> {
     validate_segments(ns)
 }
 
-/// `RMW_NAMESPACE_MAX_LENGTH`: a topic name's 255 less room for `/` and one
-/// character of a name.
-const NAMESPACE_MAX_BYTES: usize = 253;
+/// `RMW_NAMESPACE_MAX_LENGTH`: [`TOPIC_MAX_BYTES`] less room for `/` and one
+/// character of a name (rmw writes `255U - 8U - 2U`).
+const NAMESPACE_MAX_BYTES: usize = TOPIC_MAX_BYTES - 2;
+
+/// `RMW_TOPIC_MAX_NAME_LENGTH`: 255 less 8 kept for the middleware's prefixes
+/// (`rt/`, `rq/`, `Request`...).
+const TOPIC_MAX_BYTES: usize = 255 - 8;
 
 /// The segment rules shared by namespaces and fully qualified topic names.
 fn validate_segments(name: &str) -> Result<(), String> {
@@ -1181,6 +1185,12 @@ fn validate_full_topic_name(name: &str) -> Result<(), String> {
     }
     if name.ends_with('/') {
         return Err("a topic name may not end with '/'".into());
+    }
+    if name.len() > TOPIC_MAX_BYTES {
+        return Err(format!(
+            "a topic name is at most {TOPIC_MAX_BYTES} characters (it has {})",
+            name.len()
+        ));
     }
     validate_segments(name)
 }
@@ -1272,10 +1282,12 @@ fn expand_topic_name(name: &str, node_name: &str, namespace: &str) -> Result<Str
 // ---------------------------------------------------------------------------
 
 /// Reads `ROS_DOMAIN_ID` (`rcl_get_default_domain_id`): unset or empty means 0;
-/// otherwise a decimal integer from 0 to [`MAX_DOMAIN_ID`] (232: above it the
-/// DDS UDP ports `7400 + 250 * id + offset` pass 65535). rcl reads the value
-/// with `strtoul` (so `0x10` or `5abc` slip through to rmw); this refuses
-/// anything but digits, with surrounding whitespace allowed.
+/// otherwise an integer from 0 to [`MAX_DOMAIN_ID`] (232: above it the DDS UDP
+/// ports `7400 + 250 * id + offset` pass 65535), read as rcl's `strtoul(.., 0)`
+/// reads it, so that a C++ node given the same value joins the same domain:
+/// decimal, octal after a leading `0` (`010` is 8, `08` is refused, as rcl
+/// refuses it), hexadecimal after `0x`. rcl takes a number followed by other
+/// text (`5abc` is 5); this refuses it. Surrounding whitespace is allowed.
 pub fn domain_id_from_env(value: Option<&str>) -> Result<u16, ArgsError> {
     let Some(raw) = value else {
         return Ok(0);
@@ -1288,10 +1300,19 @@ pub fn domain_id_from_env(value: Option<&str>) -> Result<u16, ArgsError> {
         reason,
     };
     let v = raw.trim();
-    if v.is_empty() || !v.bytes().all(|b| b.is_ascii_digit()) {
-        return Err(bad("not a non-negative decimal integer".into()));
+    let (digits, radix) = match v.strip_prefix("0x").or_else(|| v.strip_prefix("0X")) {
+        Some(hex) => (hex, 16),
+        None if v.len() > 1 && v.starts_with('0') => (&v[1..], 8),
+        None => (v, 10),
+    };
+    if digits.is_empty() || !digits.chars().all(|c| c.is_digit(radix)) {
+        return Err(bad(
+            "not a non-negative integer as rcl reads it (decimal, octal after a leading 0, \
+             hexadecimal after 0x)"
+                .into(),
+        ));
     }
-    match v.parse::<u32>() {
+    match u32::from_str_radix(digits, radix) {
         Ok(n) if n <= u32::from(MAX_DOMAIN_ID) => {
             u16::try_from(n).map_err(|_| bad("out of range".into()))
         }
@@ -1322,6 +1343,49 @@ pub struct Discovery {
     pub range: DiscoveryRange,
     /// Hosts or IP addresses to contact directly (`ROS_STATIC_PEERS`).
     pub static_peers: Vec<String>,
+    /// What reading the environment had to say, as rcl warns it (logged by
+    /// the node once it can log).
+    pub warnings: Vec<String>,
+}
+
+/// rcl's warnings when `ROS_LOCALHOST_ONLY` is set (Jazzy `rcl_init`).
+const LOCALHOST_ONLY_DEPRECATED: &str = "ROS_LOCALHOST_ONLY is deprecated but still honored if \
+     it is enabled. Use ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS instead.";
+
+/// As [`discovery_from_env`], with `ROS_LOCALHOST_ONLY` read as Jazzy's rcl
+/// still reads it (deprecated, `rcl_get_localhost_only`): a value starting
+/// with `1` forces the `LOCALHOST` range and drops the static peers,
+/// whatever the other two variables say (they are not read); any other
+/// non-empty value leaves them in charge. Either way rcl's warnings are
+/// kept in [`Discovery::warnings`].
+pub fn discovery_from_env_vars(
+    range: Option<&str>,
+    static_peers: Option<&str>,
+    localhost_only: Option<&str>,
+) -> Result<Discovery, ArgsError> {
+    match localhost_only.filter(|v| !v.is_empty()) {
+        None => discovery_from_env(range, static_peers),
+        Some(v) if v.starts_with('1') => Ok(Discovery {
+            range: DiscoveryRange::Localhost,
+            static_peers: Vec::new(),
+            warnings: vec![
+                LOCALHOST_ONLY_DEPRECATED.to_owned(),
+                "'localhost_only' is enabled, 'automatic_discovery_range' and 'static_peers' \
+                 will be ignored."
+                    .to_owned(),
+            ],
+        }),
+        Some(_) => {
+            let mut d = discovery_from_env(range, static_peers)?;
+            d.warnings = vec![
+                LOCALHOST_ONLY_DEPRECATED.to_owned(),
+                "'localhost_only' is disabled, 'automatic_discovery_range' and 'static_peers' \
+                 will be used."
+                    .to_owned(),
+            ];
+            Ok(d)
+        }
+    }
 }
 
 /// Reads `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_STATIC_PEERS`
@@ -1370,6 +1434,7 @@ pub fn discovery_from_env(
     Ok(Discovery {
         range,
         static_peers: peers,
+        warnings: Vec::new(),
     })
 }
 

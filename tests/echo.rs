@@ -89,10 +89,19 @@ fn topics_and_echo_show_a_published_assignment() {
         "{}",
         String::from_utf8_lossy(&topics.stderr)
     );
+    // ROS names, as `ros2 topic list -t` shows them: no DDS prefix, and
+    // neither services nor DDS-only topics.
     assert!(
-        listed.contains("/formation/leaders [formation_keeping/msg/LeaderAssignment]"),
+        listed
+            .lines()
+            .any(|l| l == "/formation/leaders [formation_keeping/msg/LeaderAssignment]"),
         "{listed}"
     );
+    assert!(
+        listed.lines().all(|l| l.starts_with('/')),
+        "only ROS topic names: {listed}"
+    );
+    assert!(!listed.contains("ros_discovery_info"), "{listed}");
     let printed = String::from_utf8_lossy(&echo.stdout);
     assert!(
         echo.status.success(),

@@ -171,6 +171,7 @@ fn watch(stop_below_m: f64, last_round: u32) -> Seen {
         let subnet = Discovery {
             range: DiscoveryRange::Subnet,
             static_peers: Vec::new(),
+            warnings: Vec::new(),
         };
         let mut peer = DdsPeer::with(DOMAIN, &subnet, "/", "partition_test");
         let truths = peer.subscription::<FormationTruth>("/formation", "truth", &qos::TRUTH);

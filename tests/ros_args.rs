@@ -799,11 +799,21 @@ fn domain_id_edge_cases() {
     assert_eq!(domain_id_from_env(Some("42")), Ok(42));
     assert_eq!(domain_id_from_env(Some(" 7 ")), Ok(7));
     assert_eq!(domain_id_from_env(Some("232")), Ok(232));
+    // As rcl's strtoul(.., 0) reads them, so a C++ node given the same value
+    // is on the same domain: octal after a 0, hexadecimal after 0x.
+    assert_eq!(domain_id_from_env(Some("010")), Ok(8));
+    assert_eq!(domain_id_from_env(Some("00")), Ok(0));
+    assert_eq!(domain_id_from_env(Some("0350")), Ok(232));
+    assert_eq!(domain_id_from_env(Some("0x10")), Ok(16));
+    assert_eq!(domain_id_from_env(Some("0XE8")), Ok(232));
     for bad in [
         "233",
         "-1",
         "abc",
-        "0x10",
+        "08",
+        "0x",
+        "0xE9",
+        "0351",
         "5abc",
         "1.5",
         " ",
@@ -837,6 +847,56 @@ fn discovery_range_is_read_case_insensitively() {
         );
         assert!(e.to_string().contains(bad), "{e}");
     }
+}
+
+/// Test idea: Jazzy's rcl still honours the deprecated ROS_LOCALHOST_ONLY:
+/// a value starting with 1 forces LOCALHOST and drops the static peers,
+/// whatever ROS_AUTOMATIC_DISCOVERY_RANGE says. Ignored, it let a node the
+/// user meant to keep on the machine discover over every interface.
+#[test]
+fn ros_localhost_only_is_honoured_as_jazzy_does() {
+    use formation_keeping::ros_args::discovery_from_env_vars;
+    for on in ["1", "1x", "10"] {
+        let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some(on)).unwrap();
+        assert_eq!(d.range, DiscoveryRange::Localhost, "{on}");
+        assert!(d.static_peers.is_empty(), "{on}");
+        assert!(
+            d.warnings.iter().any(|w| w.contains("deprecated"))
+                && d.warnings.iter().any(|w| w.contains("will be ignored")),
+            "{:?}",
+            d.warnings
+        );
+        // Not read at all: a range rcl would not know is no error either.
+        assert!(discovery_from_env_vars(Some("LAN"), None, Some(on)).is_ok());
+    }
+    let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some("0")).unwrap();
+    assert_eq!(
+        (d.range, d.static_peers.clone()),
+        (DiscoveryRange::Subnet, vec!["10.0.0.1".to_owned()])
+    );
+    assert!(
+        d.warnings.iter().any(|w| w.contains("will be used")),
+        "{:?}",
+        d.warnings
+    );
+    for unset in [None, Some("")] {
+        let d = discovery_from_env_vars(Some("SUBNET"), None, unset).unwrap();
+        assert_eq!(d, discovery_from_env(Some("SUBNET"), None).unwrap());
+        assert!(d.warnings.is_empty());
+    }
+    assert!(discovery_from_env_vars(Some("LAN"), None, Some("0")).is_err());
+    // The warnings reach the node's log with the context's.
+    let notes = formation_keeping::ros::dds::plan_networks(
+        &discovery_from_env_vars(None, None, Some("1")).unwrap(),
+    );
+    assert!(notes
+        .warnings
+        .iter()
+        .any(|w| w.contains("ROS_LOCALHOST_ONLY")));
+    assert_eq!(
+        notes.only_networks,
+        Some(vec![std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)])
+    );
 }
 
 #[test]
@@ -987,13 +1047,21 @@ fn renamed_nodes_and_namespaces_keep_rmw_length_limits() {
         "{e}"
     );
     ok(&["--ros-args", "-r", &format!("__node:={}", "n".repeat(255))]);
-    let ns = format!("/{}", "s".repeat(253));
+    // RMW_NAMESPACE_MAX_LENGTH: 255 - 8 - 2 = 245.
+    let ns = format!("/{}", "s".repeat(245));
     let e = err(&["--ros-args", "-r", &format!("__ns:={ns}")]);
     assert!(
-        matches!(&e, ArgsError::BadRemap { reason, .. } if reason.contains("at most 253")),
+        matches!(&e, ArgsError::BadRemap { reason, .. } if reason.contains("at most 245")),
         "{e}"
     );
-    ok(&["--ros-args", "-r", &format!("__ns:=/{}", "s".repeat(252))]);
+    ok(&["--ros-args", "-r", &format!("__ns:=/{}", "s".repeat(244))]);
+    // RMW_TOPIC_MAX_NAME_LENGTH: 255 - 8 = 247, for the name a topic ends
+    // up with.
+    let a = ok(&["--ros-args", "-r", &format!("__ns:=/{}", "s".repeat(200))]);
+    let fits = "t".repeat(45);
+    assert_eq!(a.resolve_topic(&fits).unwrap().len(), 247);
+    let e = a.resolve_topic(&format!("{fits}t")).unwrap_err();
+    assert!(e.to_string().contains("at most 247"), "{e}");
 }
 
 #[test]

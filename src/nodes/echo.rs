@@ -4,7 +4,9 @@
 
 use crate::ros::dds::create_context;
 use crate::ros::qos;
-use crate::ros_args::{discovery_from_env, domain_id_from_env, env_text, ArgsError, Discovery};
+use crate::ros_args::{
+    discovery_from_env_vars, domain_id_from_env, env_text, ArgsError, Discovery,
+};
 use crate::wire::{
     BearingMeasurement, EndpointTarget, FormationTruth, LeaderAssignment, Path, PositionFix,
     TrajectorySetpoint, WireType,
@@ -72,15 +74,31 @@ pub fn ros_type_of_dds(dds: &str) -> String {
     }
 }
 
+/// The ROS name of a DDS topic, as `ros2 topic list` shows it: `rt/a/b` is
+/// `/a/b`; services (`rq/`, `rr/`) and DDS topics of no ROS topic
+/// (`ros_discovery_info`) are none.
+fn ros_topic_of_dds(dds: &str) -> Option<String> {
+    dds.strip_prefix("rt/").map(|name| format!("/{name}"))
+}
+
+/// The context's warnings, on stderr (where rcl prints its own): the
+/// command's output stays what it reads.
+fn warn_all(warnings: &[String]) {
+    for w in warnings {
+        eprintln!("[WARN] {w}");
+    }
+}
+
 fn discovery() -> Result<(u16, Discovery), EchoError> {
     let setup = |e: ArgsError| EchoError::Setup(e.to_string());
     let domain =
         domain_id_from_env(env_text("ROS_DOMAIN_ID").map_err(setup)?.as_deref()).map_err(setup)?;
-    let d = discovery_from_env(
+    let d = discovery_from_env_vars(
         env_text("ROS_AUTOMATIC_DISCOVERY_RANGE")
             .map_err(setup)?
             .as_deref(),
         env_text("ROS_STATIC_PEERS").map_err(setup)?.as_deref(),
+        env_text("ROS_LOCALHOST_ONLY").map_err(setup)?.as_deref(),
     )
     .map_err(setup)?;
     Ok((domain, d))
@@ -89,7 +107,8 @@ fn discovery() -> Result<(u16, Discovery), EchoError> {
 /// `formation topics`: every topic discovered within `wait`, with its ROS type.
 pub async fn topics(wait: Duration, mut out: impl Write) -> Result<(), EchoError> {
     let (domain, d) = discovery()?;
-    let (ctx, _) = create_context(domain, &d).map_err(|e| EchoError::Setup(e.to_string()))?;
+    let (ctx, notes) = create_context(domain, &d).map_err(|e| EchoError::Setup(e.to_string()))?;
+    warn_all(&notes.warnings);
     let mut node = ctx
         .new_node(
             NodeName::new("/", &format!("formation_topics_{}", std::process::id()))
@@ -105,7 +124,7 @@ pub async fn topics(wait: Duration, mut out: impl Write) -> Result<(), EchoError
     let mut found: Vec<(String, String)> = ctx
         .discovered_topics()
         .into_iter()
-        .map(|t| (t.name, ros_type_of_dds(&t.type_name)))
+        .filter_map(|t| Some((ros_topic_of_dds(&t.name)?, ros_type_of_dds(&t.type_name))))
         .collect();
     found.sort();
     found.dedup();
@@ -172,7 +191,8 @@ async fn echo_typed<T: WireType + Serialize + DeserializeOwned + 'static>(
     mut out: impl Write,
 ) -> Result<usize, EchoError> {
     let (domain, d) = discovery()?;
-    let (ctx, _) = create_context(domain, &d).map_err(|e| EchoError::Setup(e.to_string()))?;
+    let (ctx, notes) = create_context(domain, &d).map_err(|e| EchoError::Setup(e.to_string()))?;
+    warn_all(&notes.warnings);
     let mut node = ctx
         .new_node(
             NodeName::new("/", &format!("formation_echo_{}", std::process::id()))

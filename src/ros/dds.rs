@@ -52,7 +52,10 @@ pub struct ContextNotes {
 
 /// The interfaces a discovery setting allows, and what cannot be honoured.
 pub fn plan_networks(discovery: &Discovery) -> ContextNotes {
-    let mut notes = ContextNotes::default();
+    let mut notes = ContextNotes {
+        warnings: discovery.warnings.clone(),
+        ..ContextNotes::default()
+    };
     match discovery.range {
         DiscoveryRange::Localhost => {
             notes.only_networks = Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]);

@@ -11,8 +11,8 @@ use crate::ros::security::{
     plan_security, security_from_env, SecurityError, SecurityPlan, BUILT_WITH_SECURITY,
 };
 use crate::ros_args::{
-    discovery_from_env, domain_id_from_env, env_text, parse_args, ArgsError, Discovery, LogLevel,
-    NodeArgs,
+    discovery_from_env_vars, domain_id_from_env, env_text, parse_args, ArgsError, Discovery,
+    LogLevel, NodeArgs,
 };
 use ros2_client::rosout::RosoutRaw;
 use ros2_client::{
@@ -85,9 +85,10 @@ impl NodeSetup {
     pub fn from_env(argv: &[String], default_node_name: &str) -> Result<Self, StartError> {
         let args = parse_args(argv, default_node_name)?;
         let domain_id = domain_id_from_env(env_text("ROS_DOMAIN_ID")?.as_deref())?;
-        let discovery = discovery_from_env(
+        let discovery = discovery_from_env_vars(
             env_text("ROS_AUTOMATIC_DISCOVERY_RANGE")?.as_deref(),
             env_text("ROS_STATIC_PEERS")?.as_deref(),
+            env_text("ROS_LOCALHOST_ONLY")?.as_deref(),
         )?;
         let security_env = security_from_env(
             env_text("ROS_SECURITY_ENABLE")?.as_deref(),
