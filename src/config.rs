@@ -502,6 +502,52 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
 /// uncertainty-driven rounds, the default) and `paper` (the paper run faithfully).
 pub const SCHEMES: &[&str] = &["cooperative", "paper"];
 
+/// Listen-set searches one exact assignment of a cluster may take at most,
+/// as bounded by [`assignment_searches`]: about 0.4 s of one core on the
+/// benchmark machine (a ring of 100 with K = 3, 1.6e7, took 34 ms). The
+/// leader solves a round between two of its messages, so a larger program
+/// would hold the node (and `formation plan`) for minutes a round.
+pub const MAX_ASSIGNMENT_SEARCHES: f64 = 2e8;
+
+/// The exact search's worst case for a ring of `ring_uavs` with at most `k`
+/// ring transmitters: every transmitter set of `k` (C(n, k)) times a listen
+/// set searched for each receiver (n). Round 1, when every deviation factor
+/// is alike, comes near it.
+pub fn assignment_searches(ring_uavs: usize, k: usize) -> f64 {
+    let k = k.min(ring_uavs);
+    let sets = (0..k).fold(1.0, |c, i| c * (ring_uavs - i) as f64 / (i + 1) as f64);
+    sets * ring_uavs as f64
+}
+
+/// Refuses an assignment program no round can solve (too few transmitters
+/// for a strongly deviated receiver) or that would take too long to solve
+/// exactly ([`MAX_ASSIGNMENT_SEARCHES`]).
+fn check_assignment_is_solvable(a: &AssignmentConfig, ring_uavs: usize) -> Result<(), ConfigError> {
+    let k = a.max_ring_transmitters;
+    if k < 3 && a.strong_deviation_threshold < 1.0 {
+        // Deviation factors are at most 1: with a threshold of 1 no receiver
+        // is strongly deviated. Below it, round 1 already has such receivers
+        // (every factor is 1 before any fix), and every round would fail.
+        return Err(ConfigError::Inconsistent(format!(
+            "assignment.max_ring_transmitters = {k} cannot serve a strongly deviated receiver, \
+             which listens to 3 ring transmitters (deviation factor above \
+             assignment.strong_deviation_threshold = {}; in round 1 every receiver is): give at \
+             least 3, or a threshold of 1",
+            a.strong_deviation_threshold
+        )));
+    }
+    let searches = assignment_searches(ring_uavs, k);
+    if searches > MAX_ASSIGNMENT_SEARCHES {
+        return Err(ConfigError::Inconsistent(format!(
+            "a ring of {ring_uavs} with assignment.max_ring_transmitters = {k}: the exact \
+             assignment may search C({ring_uavs}, {k}) x {ring_uavs} = {searches:.2e} listen sets a \
+             round, more than {MAX_ASSIGNMENT_SEARCHES:e} (about 0.4 s of one core): lower \
+             formation.ring_size or assignment.max_ring_transmitters"
+        )));
+    }
+    Ok(())
+}
+
 impl PlanConfig {
     /// Reads and validates a plan configuration from parameters; unknown names are errors.
     pub fn from_params(map: &ParamMap) -> Result<Self, ConfigError> {
@@ -518,6 +564,23 @@ impl PlanConfig {
         let radius_m = r.double("formation.radius_m", 100.0, 1e-3, 1e6)?;
         let spacing_m = r.double("formation.spacing_m", 50.0, 1e-3, 1e6)?;
         let rho_m = r.double_array("formation.initial_rho_m")?;
+        // Where no UAV can be, and where the deviation factors' statistics
+        // overflow (about 1e154 m): they came out NaN, read as a perfect
+        // formation.
+        if let Some((i, rho)) = rho_m
+            .iter()
+            .enumerate()
+            .find(|(_, rho)| rho.abs() > crate::cooperative::MAX_POSITION_M)
+        {
+            return Err(ConfigError::OutOfRange {
+                name: format!("formation.initial_rho_m[{i}]"),
+                value: rho.to_string(),
+                allowed: format!(
+                    "within {:e} m of the centre (cooperative::MAX_POSITION_M)",
+                    crate::cooperative::MAX_POSITION_M
+                ),
+            });
+        }
         let theta_deg = r.double_array("formation.initial_theta_deg")?;
         let radial_stddev_m = r.double("formation.initial_radial_stddev_m", 0.0, 0.0, 1e4)?;
         let angular_stddev_deg =
@@ -617,6 +680,7 @@ impl PlanConfig {
                 allowed: format!("[2, {ring_uavs}]: no more transmitters than ring UAVs"),
             });
         }
+        check_assignment_is_solvable(&assignment, ring_uavs)?;
         let config = Self {
             formation,
             assignment,

@@ -148,3 +148,87 @@ fn the_estimators_consistency_check_is_off_at_0_and_at_least_1_sigma_otherwise()
     );
     assert!(read("-1.0").is_err());
 }
+
+/// Test idea: `max_ring_transmitters: 2` with a threshold below 1 passed the
+/// checks, and the leader then failed every round (round 1's receivers are
+/// all strongly deviated and listen to 3 ring transmitters): nothing was ever
+/// published. It is refused naming both parameters; with a threshold of 1 (no
+/// receiver strongly deviated) two transmitters are a program the leader
+/// solves.
+#[test]
+fn two_ring_transmitters_need_a_threshold_of_one() {
+    use formation_keeping::nodes::leader::Leader;
+    let body = |threshold: f64| {
+        yaml(&format!(
+            "    assignment:\n      max_ring_transmitters: 2\n      strong_deviation_threshold: {threshold:?}\n"
+        ))
+    };
+    let e = PlanConfig::from_yaml(&body(0.5), "t.yaml").unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("assignment.max_ring_transmitters = 2")
+            && text.contains("strong_deviation_threshold = 0.5"),
+        "{text}"
+    );
+    // Why: taken anyway, the leader plans no round.
+    let mut refused = PlanConfig::table_a1().unwrap();
+    refused.assignment.max_ring_transmitters = 2;
+    let mut leader = Leader::new(refused, 0.0, "formation").unwrap();
+    assert!(leader.next_round(0.0).is_err());
+    // A threshold of 1 is solved, round after round.
+    let c = PlanConfig::from_yaml(&body(1.0), "t.yaml").unwrap();
+    let mut leader = Leader::new(c, 0.0, "formation").unwrap();
+    for round in 0..3 {
+        let a = leader.next_round(round as f64 * 1.5).unwrap();
+        assert!(a[0].transmitter_ids.len() <= 1 + 1 + 2, "{a:?}");
+    }
+}
+
+/// Test idea: a ring of 1,000 (allowed) with K = 3 made the exact assignment
+/// search about 1.7e11 listen sets a round, minutes in which the leader's node
+/// handled nothing else. A program past MAX_ASSIGNMENT_SEARCHES is refused
+/// with the count and the parameters to lower; the bound sits between a ring
+/// of 186 and one of 187 at K = 3.
+#[test]
+fn an_assignment_too_large_to_solve_exactly_in_time_is_refused() {
+    use formation_keeping::config::{assignment_searches, MAX_ASSIGNMENT_SEARCHES};
+    let ring = |n: usize, k: usize| {
+        PlanConfig::from_yaml(
+            &yaml(&format!(
+                "    formation:\n      ring_size: {n}\n    assignment:\n      max_ring_transmitters: {k}\n"
+            )),
+            "t.yaml",
+        )
+    };
+    for (n, k) in [(1000, 3), (187, 3), (100, 10), (88, 4)] {
+        let e = ring(n, k).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("a ring of {n}"))
+                && e.contains("formation.ring_size")
+                && e.contains("assignment.max_ring_transmitters"),
+            "{e}"
+        );
+    }
+    for (n, k) in [(9, 3), (100, 3), (186, 3), (87, 4), (9, 9)] {
+        ring(n, k).unwrap_or_else(|e| panic!("{n}, {k}: {e}"));
+    }
+    assert_eq!(assignment_searches(9, 3), 84.0 * 9.0);
+    assert_eq!(assignment_searches(100, 3), 161_700.0 * 100.0);
+    assert!(assignment_searches(186, 3) <= MAX_ASSIGNMENT_SEARCHES);
+    assert!(assignment_searches(187, 3) > MAX_ASSIGNMENT_SEARCHES);
+}
+
+/// Test idea: an explicit initial position of 1e200 m overflowed the
+/// deviation factors' statistics to NaN, which read as a perfect formation.
+/// Positions past where the estimator believes any UAV can be are refused.
+#[test]
+fn initial_positions_past_the_estimators_range_are_refused() {
+    let body = "    formation:\n      initial_rho_m: [0.0, 100.0, 1.0e200, 100, 100, 100, 100, 100, 100, 100]\n      initial_theta_deg: [0, 0, 40, 80, 120, 160, 200, 240, 280, 320]\n";
+    let e = PlanConfig::from_yaml(&yaml(body), "t.yaml").unwrap_err();
+    assert!(
+        e.to_string().contains("formation.initial_rho_m[2]") && e.to_string().contains("1e7"),
+        "{e}"
+    );
+    let body = body.replace("1.0e200", "1.0e7");
+    PlanConfig::from_yaml(&yaml(&body), "t.yaml").unwrap();
+}
