@@ -6,11 +6,12 @@
 //! the closest approach over the time both are in the air, each UAV holding
 //! its last planned position after its path ends.
 //!
-//! The own plan is sampled every [`CHECK_STEP_S`] (or coarser, so that a check
-//! takes at most [`MAX_CHECK_STEPS`] steps); between samples both UAVs are taken
-//! to move in straight lines and the closest approach on each interval is
-//! solved exactly, so a crossing between two samples is not missed. A peer's
-//! path is interpolated linearly between its poses.
+//! The own plan is sampled every [`CHECK_STEP_S`] while it flies (or coarser,
+//! so that a check takes at most [`MAX_CHECK_STEPS`] steps); between samples
+//! both UAVs are taken to move in straight lines and the closest approach on
+//! each interval is solved exactly, so a crossing between two samples is not
+//! missed. A peer's path is interpolated linearly between its poses; after
+//! the own plan ends, each of the peer's pose intervals is checked exactly.
 
 use crate::wire::Path;
 use crate::UavId;
@@ -189,32 +190,39 @@ pub struct Approach {
 
 /// The closest approach between the own plan `own` (time -> formation position)
 /// and `peer` from `from_s` on, until both have ended (`own_end_s` and the
-/// peer's last pose). `own` is called at non-decreasing times.
+/// peer's last pose). `own` is called at non-decreasing times, up to
+/// `own_end_s`: after it the own UAV holds where its plan ended.
+///
+/// The own plan is sampled over its flight only: a peer path that ends far
+/// later (hours, or a clock ahead) would otherwise spread the samples over
+/// the whole span and step across the own manoeuvre. After the own plan
+/// ends both UAVs move in straight lines between the peer's poses, which are
+/// each checked exactly.
 pub fn closest_approach(
     mut own: impl FnMut(f64) -> [f64; 2],
     from_s: f64,
     own_end_s: f64,
     peer: &PeerPath,
 ) -> Approach {
-    let to_s = own_end_s.max(peer.end_s()).max(from_s);
-    let span_s = to_s - from_s;
+    let own_to_s = own_end_s.max(from_s);
+    let span_s = own_to_s - from_s;
     let steps = ((span_s / CHECK_STEP_S).ceil() as usize).clamp(1, MAX_CHECK_STEPS);
     let step_s = span_s / steps as f64;
-    let mut relative = |t: f64| {
-        let a = own(t);
+    let relative = |a: [f64; 2], t: f64| {
         let b = peer.position_at(t);
         [a[0] - b[0], a[1] - b[1]]
     };
-    let mut r0 = relative(from_s);
+    let mut held = own(from_s);
+    let mut t0 = from_s;
+    let mut r0 = relative(held, from_s);
     let mut best = Approach {
         peer: peer.uav_id,
         distance_m: r0[0].hypot(r0[1]),
         time_s: from_s,
     };
-    for k in 1..=steps {
-        let t1 = from_s + step_s * k as f64;
-        let r1 = relative(t1);
-        // r(s) = r0 + s (r1 - r0) on s in [0, 1]: the nearest point in closed form.
+    // r(s) = r0 + s (r1 - r0) on s in [0, 1] from t0 to t1: the nearest
+    // point in closed form.
+    let mut segment_to = |t1: f64, r1: [f64; 2], t0: f64, r0: [f64; 2]| {
         let d = [r1[0] - r0[0], r1[1] - r0[1]];
         let dd = d[0] * d[0] + d[1] * d[1];
         let s = if dd > 0.0 {
@@ -228,10 +236,27 @@ pub fn closest_approach(
             best = Approach {
                 peer: peer.uav_id,
                 distance_m,
-                time_s: t1 - (1.0 - s) * step_s,
+                time_s: t0 + s * (t1 - t0),
             };
         }
-        r0 = r1;
+    };
+    for k in 1..=steps {
+        let t1 = if k == steps {
+            own_to_s
+        } else {
+            from_s + step_s * k as f64
+        };
+        held = own(t1);
+        let r1 = relative(held, t1);
+        segment_to(t1, r1, t0, r0);
+        (t0, r0) = (t1, r1);
+    }
+    // The own UAV holds `held`; the peer flies on, straight between poses.
+    let first = peer.times_s.partition_point(|&t| t <= own_to_s);
+    for &t1 in &peer.times_s[first..] {
+        let r1 = relative(held, t1);
+        segment_to(t1, r1, t0, r0);
+        (t0, r0) = (t1, r1);
     }
     best
 }

@@ -271,3 +271,40 @@ proptest! {
         let _ = t.on_peer_path(5, &path_of(&raw, "formation", 0.0), 1.0);
     }
 }
+
+/// Test idea: the own plan was sampled over the span until both plans end,
+/// so a peer path whose last pose lay hours ahead (a clock ahead, or a long
+/// hover) stepped the samples across the own manoeuvre: a 5 s move crossing
+/// the peer's track read 1.6 m (10 h ahead) and 3.1 m (24 h ahead) at closest
+/// for a true 0. The own plan is now sampled over its flight only, and the
+/// peer's later poses are checked exactly.
+#[test]
+fn a_peer_path_ending_hours_later_does_not_coarsen_the_check() {
+    // The peer flies along y = 0 at 10 m/s from x = -25 at t = 0 (at x = 0 at
+    // t = 2.5 s), then hovers at x = 50 until its last pose, `end_s`.
+    // The own UAV crosses y = 0 at x = 0, at t = 2.5 s (a min-jerk move from
+    // y = -10 to y = 10 in 5 s is at y = 0 halfway).
+    let own = |t: f64| {
+        let s = (t / 5.0).clamp(0.0, 1.0);
+        let h = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+        [0.0, -10.0 + 20.0 * h]
+    };
+    for end_s in [10.0, 36_000.0, 86_400.0, 2.0e9] {
+        let p = peer(&[(0.0, -25.0, 0.0), (7.5, 50.0, 0.0), (end_s, 50.0, 0.0)]);
+        let a = closest_approach(own, 0.0, 5.0, &p);
+        assert!(a.distance_m < 1e-9, "last pose at {end_s} s: {a:?}");
+        assert!((a.time_s - 2.5).abs() < 1e-9, "{a:?}");
+    }
+    // After the own plan, the peer's pose intervals are exact: it comes back
+    // along y = 1 and passes the own UAV, hovering at (0, 10), 9 m off at
+    // t = 100 s.
+    let p = peer(&[
+        (0.0, 50.0, 1.0),
+        (99.0, 50.0, 1.0),
+        (101.0, -50.0, 1.0),
+        (86_400.0, -50.0, 1.0),
+    ]);
+    let a = closest_approach(own, 0.0, 5.0, &p);
+    assert!((a.distance_m - 9.0).abs() < 1e-9, "{a:?}");
+    assert!((a.time_s - 100.0).abs() < 1e-9, "{a:?}");
+}
