@@ -175,6 +175,11 @@ fn two_ring_transmitters_need_a_threshold_of_one() {
     refused.assignment.max_ring_transmitters = 2;
     let mut leader = Leader::new(refused, 0.0, "formation").unwrap();
     assert!(leader.next_round(0.0).is_err());
+    // A round not planned keeps its number: the node's error names round 1,
+    // and the next try is round 1 again.
+    assert_eq!((leader.round(), leader.next_round_number()), (0, 1));
+    assert!(leader.next_round(1.5).is_err());
+    assert_eq!(leader.next_round_number(), 1);
     // A threshold of 1 is solved, round after round.
     let c = PlanConfig::from_yaml(&body(1.0), "t.yaml").unwrap();
     let mut leader = Leader::new(c, 0.0, "formation").unwrap();

@@ -363,7 +363,9 @@ fn a_restarted_leader_goes_on_from_the_rounds_the_uavs_flew() {
         };
         leader.on_target(&t, 99.0).unwrap();
     }
+    assert_eq!(leader.next_round_number(), 9);
     let a = leader.next_round(100.0).unwrap();
+    assert_eq!(leader.next_round_number(), 10);
     assert_eq!(
         a[0].round, 9,
         "after round 7, skipping 8 (maybe published, unanswered)"

@@ -185,6 +185,19 @@ impl Leader {
         self.round
     }
 
+    /// The number the next round planned will have: the one after the last,
+    /// or, for a leader resuming the rounds of a previous one, two after the
+    /// last it heard of (one number is skipped: the previous leader may have
+    /// published a round that no target answered yet).
+    pub fn next_round_number(&self) -> u32 {
+        let last = if self.round == 0 && self.resume_after > 0 {
+            self.resume_after.saturating_add(1)
+        } else {
+            self.round
+        };
+        last.saturating_add(1)
+    }
+
     /// The clusters this leader runs.
     pub fn clusters(&self) -> impl Iterator<Item = &Cluster> {
         self.clusters.iter().map(|c| &c.cluster)
@@ -353,12 +366,9 @@ impl Leader {
                 state.dropped_reported = dropped;
             }
         }
-        if self.round == 0 && self.resume_after > 0 {
-            // One number is skipped: the previous leader may have published a
-            // round that no target answered yet.
-            self.round = self.resume_after.saturating_add(1);
-        }
-        self.round = self.round.saturating_add(1);
+        // Taken once the round is planned: a round that fails keeps its
+        // number for the next try (and the error names it).
+        let round = self.next_round_number();
         let stamp = Time::from_secs_f64(now_s).unwrap_or_default();
         let mut out = Vec::with_capacity(self.clusters.len());
         for state in &self.clusters {
@@ -392,7 +402,7 @@ impl Leader {
                     stamp,
                     frame_id: self.frame_id.clone(),
                 },
-                round: self.round,
+                round,
                 cluster_id: state.cluster.cluster_id,
                 transmitter_ids: a.transmitter_ids.clone(),
                 transmitter_positions: positions,
@@ -436,6 +446,7 @@ impl Leader {
         for (state, a) in self.clusters.iter_mut().zip(&mut out) {
             a.member_targets = std::mem::take(&mut state.relay);
         }
+        self.round = round;
         Ok(out)
     }
 

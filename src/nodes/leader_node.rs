@@ -467,7 +467,7 @@ pub async fn run_until(
                             publish_markers(&ros, drawing, &board, &leader, markers_due.take());
                         }
                     }
-                    Err(e) => ros.log(LogLevel::Error, &format!("round {} not planned: {e}", leader.round().saturating_add(1))),
+                    Err(e) => ros.log(LogLevel::Error, &format!("round {} not planned: {e}", leader.next_round_number())),
                 }
             },
             Some(received) = next_or_pending(&mut fix_stream) => match received {
