@@ -15,7 +15,8 @@
 //! Patterns follow rcl: `*` matches one name segment, `**` any number, a key
 //! without a leading `/` is taken from the root namespace, and namespace levels
 //! may nest (`fy03: {follower_node: {ros__parameters: ...}}`). Sections apply in
-//! file order, so a later match overrides an earlier one.
+//! file order, so a later match overrides an earlier one; several files merge
+//! as rcl merges them ([`ParamSections`]).
 //!
 //! Values are typed as rcl types them, not as YAML 1.2 would (`yes` is a bool,
 //! `010` is eight, `null` a string: [`crate::rcl_yaml`]), with two leniencies,
@@ -134,6 +135,57 @@ pub fn read_params_yaml(
     node_fqn: &str,
     into: &mut ParamMap,
 ) -> Result<(), ParamError> {
+    let mut sections = ParamSections::default();
+    sections.read_yaml(text, source_name)?;
+    sections.apply(node_fqn, into);
+    Ok(())
+}
+
+/// Parameter files merged as rcl merges every `--params-file` of a command
+/// line into one `rcl_params_t`: one list of node sections, keyed by the
+/// node name as written (`/**`, `fy03/follower_node`), each where its key
+/// first appeared, a later file's values overwriting an earlier one's in
+/// place. rclcpp then applies the sections matching the node in that order.
+///
+/// So a later file does not always win: with `/**` then `/follower_node` in
+/// a first file, a second file's `/**` is applied first, where `/**` first
+/// appeared, and the first file's `/follower_node` still overrides it.
+#[derive(Debug, Clone, Default)]
+pub struct ParamSections {
+    sections: Vec<(String, ParamMap)>,
+}
+
+impl ParamSections {
+    /// Adds the sections of one parameter file (every node's: rcl reads, and
+    /// refuses errors in, all of them).
+    pub fn read_yaml(&mut self, text: &str, source_name: &str) -> Result<(), ParamError> {
+        let mut read = Vec::new();
+        read_params_sections(text, source_name, &mut read)?;
+        for (key, params) in read {
+            match self.sections.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, kept)) => kept.extend(params),
+                None => self.sections.push((key, params)),
+            }
+        }
+        Ok(())
+    }
+
+    /// Merges into `into` the sections that apply to `node_fqn`, in order.
+    pub fn apply(&self, node_fqn: &str, into: &mut ParamMap) {
+        for (key, params) in &self.sections {
+            if node_pattern_matches(key, node_fqn) {
+                into.extend(params.iter().map(|(k, v)| (k.clone(), v.clone())));
+            }
+        }
+    }
+}
+
+/// Every node section of a parameter file, flattened, in file order.
+fn read_params_sections(
+    text: &str,
+    source_name: &str,
+    into: &mut Vec<(String, ParamMap)>,
+) -> Result<(), ParamError> {
     let doc = rcl_yaml::parse(text).map_err(|message| ParamError::Yaml {
         source_name: source_name.to_owned(),
         message,
@@ -152,7 +204,7 @@ pub fn read_params_yaml(
         }
     };
     for (key, section) in &top {
-        read_section(&key.text, section, node_fqn, into, &structure)?;
+        read_section(&key.text, section, into, &structure)?;
     }
     Ok(())
 }
@@ -163,8 +215,7 @@ pub fn read_params_yaml(
 fn read_section(
     pattern: &str,
     section: &Node,
-    node_fqn: &str,
-    into: &mut ParamMap,
+    into: &mut Vec<(String, ParamMap)>,
     structure: &dyn Fn(String) -> ParamError,
 ) -> Result<(), ParamError> {
     let Node::Map(m) = section else {
@@ -178,18 +229,17 @@ fn read_section(
                 other.text, other.line
             )));
         }
-        if node_pattern_matches(pattern, node_fqn) {
-            for (_, v) in m {
-                flatten("", v, into)?;
-            }
+        let mut params = ParamMap::new();
+        for (_, v) in m {
+            flatten("", v, &mut params)?;
         }
+        into.push((pattern.to_owned(), params));
         return Ok(());
     }
     for (k, v) in m {
         read_section(
             &format!("{}/{}", pattern.trim_end_matches('/'), k.text),
             v,
-            node_fqn,
             into,
             structure,
         )?;

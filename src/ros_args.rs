@@ -539,9 +539,11 @@ pub fn parse_args(argv: &[String], default_node_name: &str) -> Result<NodeArgs, 
     }
 
     let node_fqn = out.fqn();
+    let mut sections = params::ParamSections::default();
     for path in &out.param_files {
-        read_params_file(path, &node_fqn, &mut out.params)?;
+        read_params_file(path, &mut sections)?;
     }
+    sections.apply(&node_fqn, &mut out.params);
     // Unprefixed overrides first, then those naming this node, so the more
     // specific one wins (the ROS 2 convention for parameter precedence).
     for o in overrides.iter().filter(|o| o.node.is_none()) {
@@ -596,17 +598,16 @@ pub fn params_file_text(path: &Path) -> Result<String, TextFileError> {
         .clone()
 }
 
-fn read_params_file(path: &Path, node_fqn: &str, into: &mut ParamMap) -> Result<(), ArgsError> {
+fn read_params_file(path: &Path, into: &mut params::ParamSections) -> Result<(), ArgsError> {
     let text = params_file_text(path).map_err(|error| ArgsError::ParamsFileUnreadable {
         path: path.to_owned(),
         error,
     })?;
-    params::read_params_yaml(&text, &path.display().to_string(), node_fqn, into).map_err(|error| {
-        ArgsError::ParamsFile {
+    into.read_yaml(&text, &path.display().to_string())
+        .map_err(|error| ArgsError::ParamsFile {
             path: path.to_owned(),
             error,
-        }
-    })
+        })
 }
 
 /// The largest `--params-file` read: a formation's parameters are

@@ -280,6 +280,57 @@ fn later_params_file_overrides_earlier() {
     assert_eq!(a.param_files, vec![f1.0.clone(), f2.0.clone()]);
 }
 
+/// Test idea: rcl merges every parameter file into one list of node
+/// sections, each where its key first appeared, later values overwriting in
+/// place; rclcpp applies the matching sections in that order. So a second
+/// file's `/**` is applied where the first file's `/**` was, before the first
+/// file's `/follower_node`, which still wins: Jazzy gives 2 here. Applying
+/// the files one after the other gave 3, and a node here and its C++
+/// counterpart started with different values from the same files.
+#[test]
+fn parameter_files_merge_by_node_section_as_rcl_merges_them() {
+    let f1 = TempFile::new(
+        "base",
+        "/**:\n  ros__parameters:\n    a: 1\n    c: 1\n/follower_node:\n  ros__parameters:\n    a: 2\n",
+    );
+    let f2 = TempFile::new(
+        "layer",
+        "/**:\n  ros__parameters:\n    a: 3\n    c: 3\n/*:\n  ros__parameters:\n    d: 4\n",
+    );
+    let a = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &f1.arg(),
+        "--params-file",
+        &f2.arg(),
+    ]));
+    assert_eq!(
+        a.params["a"],
+        ParamValue::Integer(2),
+        "/follower_node is after /**"
+    );
+    assert_eq!(
+        a.params["c"],
+        ParamValue::Integer(3),
+        "the later /** overwrote c"
+    );
+    assert_eq!(a.params["d"], ParamValue::Integer(4));
+    // In the other order of files, /** comes first either way.
+    let b = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &f2.arg(),
+        "--params-file",
+        &f1.arg(),
+    ]));
+    assert_eq!(b.params["a"], ParamValue::Integer(2));
+    assert_eq!(b.params["c"], ParamValue::Integer(1));
+    // A section for another node is read, and its errors refused, as rcl
+    // reads every section.
+    let bad = TempFile::new("other", "/other_node:\n  ros__parameters:\n    \"\": 1\n");
+    parse_args(&argv(&["--ros-args", "--params-file", &bad.arg()]), NODE).unwrap_err();
+}
+
 #[test]
 fn param_override_beats_params_file_given_later() {
     let f = TempFile::new(
