@@ -359,3 +359,55 @@ fn the_target_being_flown_is_not_replanned_when_it_comes_again() {
     t.on_target(&b, 105.0).unwrap();
     assert!(t.flies(&b) && !t.flies(&a));
 }
+
+/// Test idea: plans were flown on the system clock, so a step of that clock
+/// (chrony's makestep, a GPS time set) moved the setpoint along the plan by
+/// the step: 10 s forwards in a 10 s flight put it on the target at once. On
+/// the flight clock (the system clock when the plan is made, the monotonic
+/// clock from there on) the flight goes on smoothly across the step, and the
+/// next plan, made on the stepped system clock, starts with the velocity the
+/// UAV has.
+#[test]
+fn a_step_of_the_system_clock_moves_no_setpoint() {
+    use formation_keeping::nodes::tracker::FlightClock;
+    let mut t = Tracker::new(3, "formation");
+    // Planned at system time 100 s (monotonic 0), to arrive at 110 s.
+    let mut clock = FlightClock::new(100.0, 0.0);
+    t.on_target(&target(1, (0.0, 0.0), (30.0, 0.0), 110.0), 100.0)
+        .unwrap();
+    // Monotonic 4.98 and 5.0 s: the system clock is stepped 10 s forwards
+    // between the two.
+    let before = t.setpoint(clock.now_s(4.98), Time::default()).unwrap();
+    let system_s = 115.0;
+    assert_eq!(clock.offset_s(system_s, 5.0), 10.0);
+    let after = t.setpoint(clock.now_s(5.0), Time::default()).unwrap();
+    let moved_m = after.position.x - before.position.x;
+    assert!(
+        (moved_m - 0.02 * before.velocity.x).abs() < 1e-3,
+        "moved {moved_m} m in 20 ms at {} m/s",
+        before.velocity.x
+    );
+    assert!(after.position.x < 20.0, "not at the target: {}", after.position.x);
+    // The system clock would have put it there.
+    let stepped = t.setpoint(system_s, Time::default()).unwrap();
+    assert_eq!(stepped.position.x, 30.0);
+    // The next target, on the stepped clock (arrival 120 s), is planned from
+    // the state the UAV has, at flight time 105 s: mid-flight speed.
+    let flown_s = clock.now_s(5.0);
+    t.on_target_at(
+        &target(2, (after.position.x, 0.0), (40.0, 0.0), 120.0),
+        system_s,
+        flown_s,
+    )
+    .unwrap();
+    clock.anchor(system_s, 5.0);
+    let next = t.setpoint(clock.now_s(5.0), Time::default()).unwrap();
+    assert!(
+        (next.velocity.x - after.velocity.x).abs() < 1e-9 && after.velocity.x > 1.0,
+        "{} against {}",
+        next.velocity.x,
+        after.velocity.x
+    );
+    assert!((next.position.x - after.position.x).abs() < 1e-9);
+    assert_eq!(clock.now_s(5.0), system_s);
+}

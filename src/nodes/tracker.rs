@@ -202,6 +202,50 @@ struct Running {
     target: EndpointTarget,
 }
 
+/// The time a trajectory node flies its plans on: the ROS (system) clock
+/// when a plan is made, then the monotonic clock from there on.
+///
+/// A plan is a function of time. Evaluated on the system clock, a step of
+/// that clock (chrony's `makestep`, a GPS time set on a computer without a
+/// real-time clock) moved the setpoint along the plan by the step: to the
+/// target at once forwards, back along the flight backwards. On this clock a
+/// flight goes on smoothly; the next plan is made on the system clock again
+/// ([`FlightClock::anchor`]), from the state the UAV has.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightClock {
+    anchor_s: f64,
+    anchor_monotonic_s: f64,
+}
+
+impl FlightClock {
+    /// A difference between the two clocks worth a warning, seconds.
+    pub const STEP_WARNING_S: f64 = 0.5;
+
+    /// A clock reading `system_s` at monotonic time `monotonic_s`.
+    pub fn new(system_s: f64, monotonic_s: f64) -> Self {
+        Self {
+            anchor_s: system_s,
+            anchor_monotonic_s: monotonic_s,
+        }
+    }
+
+    /// The flight time at monotonic time `monotonic_s`, seconds.
+    pub fn now_s(&self, monotonic_s: f64) -> f64 {
+        self.anchor_s + (monotonic_s - self.anchor_monotonic_s)
+    }
+
+    /// The system clock less the flight time: the steps (and the slewing) of
+    /// the system clock since the last anchor, seconds.
+    pub fn offset_s(&self, system_s: f64, monotonic_s: f64) -> f64 {
+        system_s - self.now_s(monotonic_s)
+    }
+
+    /// Sets the flight time to the system clock (when a plan is made).
+    pub fn anchor(&mut self, system_s: f64, monotonic_s: f64) {
+        *self = Self::new(system_s, monotonic_s);
+    }
+}
+
 /// Turns targets into plans and plans into setpoints, for one UAV.
 #[derive(Debug, Clone)]
 pub struct Tracker {
@@ -419,6 +463,19 @@ impl Tracker {
 
     /// Takes a new target at time `now_s` (seconds on the ROS clock).
     pub fn on_target(&mut self, target: &EndpointTarget, now_s: f64) -> Result<(), TrackerError> {
+        self.on_target_at(target, now_s, now_s)
+    }
+
+    /// As [`Tracker::on_target`], the running plan being at `flown_s` on its
+    /// own time (a [`FlightClock`]'s): where the system clock was stepped
+    /// since it was planned, the new plan still starts with the velocity and
+    /// acceleration the UAV has, not those at `now_s` on the plan.
+    pub fn on_target_at(
+        &mut self,
+        target: &EndpointTarget,
+        now_s: f64,
+        flown_s: f64,
+    ) -> Result<(), TrackerError> {
         if target.uav_id != self.uav_id {
             return Err(TrackerError::WrongUav {
                 expected: self.uav_id,
@@ -460,7 +517,7 @@ impl Tracker {
         }
         let (velocity, acceleration) = match &self.running {
             Some(r) => {
-                let s = r.trajectory.state_at(now_s);
+                let s = r.trajectory.state_at(flown_s);
                 (s.velocity_mps, s.acceleration_mps2)
             }
             None => (vec![0.0, 0.0], vec![0.0, 0.0]),

@@ -27,7 +27,8 @@ use crate::nodes::px4::{
 };
 use crate::nodes::setpoint_clock::SetpointClock;
 use crate::nodes::tracker::{
-    LimitPolicy, PeerOutcome, SeparationPolicy, SeparationSettings, SetpointLimits, Tracker,
+    FlightClock, LimitPolicy, PeerOutcome, SeparationPolicy, SeparationSettings, SetpointLimits,
+    Tracker,
 };
 use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
@@ -38,7 +39,7 @@ use crate::wire::px4::{OffboardControlMode, TrajectorySetpoint as Px4Setpoint};
 use crate::wire::{EndpointTarget, Path, PoseStamped, Time, TrajectorySetpoint};
 use crate::UavId;
 use futures::StreamExt;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// The node's validated parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -454,6 +455,11 @@ pub async fn run_composed(
     let (mut taken_intra, mut taken_dds, mut copies) = (0u64, 0u64, 0u64);
     // Peers' plans taken from the board of this process.
     let mut composed_plans = 0u64;
+    // Plans are flown on the monotonic clock from when they are made, so
+    // that a step of the system clock never moves a setpoint (FlightClock).
+    let started = Instant::now();
+    let monotonic_s = move || started.elapsed().as_secs_f64();
+    let mut clock = FlightClock::new(now_s(), monotonic_s());
     loop {
         // In this order: the stream's ticks (rarely ready, and never starved
         // by a flood of messages), then a target handed over in the process
@@ -463,7 +469,7 @@ pub async fn run_composed(
             biased;
             _ = &mut stop => break,
             _ = tick.tick() => {
-                let now = now_s();
+                let now = clock.now_s(monotonic_s());
                 if let Some(sp) = tracker.setpoint(now, stamp(now)) {
                     // Best effort: a setpoint that cannot go out now is superseded
                     // by the next one anyway.
@@ -475,7 +481,7 @@ pub async fn run_composed(
             }
             // No plan, no offboard claim: PX4 needs a setpoint to fly anyway.
             _ = heartbeat.tick(), if px4_enabled && tracker.round().is_some() => {
-                outputs.heartbeat(now_s());
+                outputs.heartbeat(clock.now_s(monotonic_s()));
                 None
             }
             handed = next_handed(&mut link) => handed.map(|t| Incoming::Target(t, TargetSource::IntraProcess)),
@@ -509,14 +515,14 @@ pub async fn run_composed(
         let (target, source) = match incoming {
             None => continue,
             Some(Incoming::PeerPlan(uav, path)) => {
-                match tracker.on_peer_path(uav, &path, now_s()) {
+                match tracker.on_peer_path(uav, &path, clock.now_s(monotonic_s())) {
                     Ok(PeerOutcome::Clear) => {}
                     Ok(PeerOutcome::Stopping(a)) => {
                         ros.log(LogLevel::Warn, &format!(
                             "FY{:02}'s new plan passes {:.3} m from this UAV's at {:.3} s: stopping",
                             a.peer, a.distance_m, a.time_s
                         ));
-                        let now = now_s();
+                        let now = clock.now_s(monotonic_s());
                         if let Some(sp) = tracker.setpoint(now, stamp(now)) {
                             if outputs.send(sp, now) {
                                 counted_out.add(&setpoint_topic);
@@ -544,13 +550,30 @@ pub async fn run_composed(
             copies += 1;
             continue;
         }
-        let now = now_s();
-        let outcome = target
-            .validate()
-            .map_err(|e| e.to_string())
-            .and_then(|()| tracker.on_target(&target, now).map_err(|e| e.to_string()));
+        // A new plan starts on the system clock (the target's arrival is on
+        // it), from the state the UAV has on its flight's clock.
+        let (now, at) = (now_s(), monotonic_s());
+        let flown = clock.now_s(at);
+        let outcome = target.validate().map_err(|e| e.to_string()).and_then(|()| {
+            tracker
+                .on_target_at(&target, now, flown)
+                .map_err(|e| e.to_string())
+        });
         match outcome {
             Ok(()) => {
+                let step_s = clock.offset_s(now, at);
+                clock.anchor(now, at);
+                if step_s.abs() > FlightClock::STEP_WARNING_S {
+                    ros.log(
+                        LogLevel::Warn,
+                        &format!(
+                        "the system clock moved {step_s:+.3} s against the monotonic clock since \
+                         the last plan: the flight went on on the monotonic clock, and round {}'s \
+                         plan starts on the system clock",
+                        target.round
+                    ),
+                    );
+                }
                 match source {
                     TargetSource::IntraProcess => taken_intra += 1,
                     TargetSource::Dds => taken_dds += 1,
@@ -558,7 +581,7 @@ pub async fn run_composed(
                 // The new plan's first setpoint goes out now, not at the
                 // next tick (up to a period later); the stream keeps its
                 // rate from here.
-                let planned = now_s();
+                let planned = clock.now_s(monotonic_s());
                 if let Some(sp) = tracker.setpoint(planned, stamp(planned)) {
                     if outputs.send(sp, planned) {
                         counted_out.add(&setpoint_topic);
