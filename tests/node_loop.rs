@@ -703,3 +703,64 @@ fn followers_pooling_each_round_once_between_them_answer_as_each_alone_to_the_bi
     // own.
     assert_eq!(together.rounds_shared, 7 + 11 * 6);
 }
+
+/// Test idea: the fake formation merged every UAV's setpoint topic into one
+/// stream and moved whichever UAV a setpoint named, so a setpoint of FY04 on
+/// FY03's topic (a miswired or hostile publisher) moved FY04; an invalid stamp
+/// or an unknown frame (read as the formation frame) was taken too. Each is
+/// refused with the reason, and the truth is unchanged.
+#[test]
+fn the_fake_formation_moves_a_uav_only_by_its_own_valid_setpoints() {
+    use formation_keeping::wire::{Point, TrajectorySetpoint};
+    let config = config(0.0, 0);
+    let mut fake = FakeFormation::new(&config, "formation").unwrap();
+    let truth = |f: &FakeFormation| f.truth(0, 0.0).true_positions;
+    let before = truth(&fake);
+    let mut sp = TrajectorySetpoint {
+        uav_id: 4,
+        position: Point::new(500.0, 500.0, 0.0),
+        ..Default::default()
+    };
+    sp.header.frame_id = "formation".into();
+    let e = fake.on_setpoint_from(3, &sp).unwrap_err();
+    assert!(e.contains("FY04 on FY03's topic"), "{e}");
+    let mut bad_stamp = sp.clone();
+    bad_stamp.header.stamp.nanosec = 1_000_000_000;
+    assert!(fake.on_setpoint_from(4, &bad_stamp).is_err());
+    let mut map = sp.clone();
+    map.header.frame_id = "map".into();
+    let e = fake.on_setpoint_from(4, &map).unwrap_err();
+    assert!(e.contains("'map'"), "{e}");
+    assert_eq!(truth(&fake), before, "nothing moved");
+    // Its own valid setpoint moves it.
+    fake.on_setpoint_from(4, &sp).unwrap();
+    assert_ne!(truth(&fake), before);
+}
+
+/// Test idea: one assignment numbered near u32::MAX (crafted, or a stale
+/// leader's) became the cluster's last round in the fake formation, and
+/// every real round after it was older: the cluster was never measured
+/// again, without a word. Such a round is refused with the reason.
+#[test]
+fn the_fake_formation_refuses_rounds_too_far_ahead() {
+    use formation_keeping::nodes::fake::RoundRefused;
+    use formation_keeping::nodes::follower::ROUNDS_AHEAD_BELIEVED;
+    let config = config(0.0, 0);
+    let mut fake = FakeFormation::new(&config, "formation").unwrap();
+    assert!(matches!(
+        fake.admit_round(0, u32::MAX),
+        Err(RoundRefused::FirstTooFar { .. })
+    ));
+    assert_eq!(fake.admit_round(0, 1), Ok(true));
+    assert_eq!(fake.admit_round(0, 1), Ok(false), "once");
+    assert!(matches!(
+        fake.admit_round(0, u32::MAX),
+        Err(RoundRefused::TooFarAhead { last: 1, .. })
+    ));
+    assert_eq!(fake.admit_round(0, 2), Ok(true), "the real rounds go on");
+    assert_eq!(fake.admit_round(0, 2 + ROUNDS_AHEAD_BELIEVED), Ok(true));
+    assert_eq!(fake.admit_round(7, 1), Err(RoundRefused::UnknownCluster(7)));
+    // A leader resuming after MAX_RESUMED_ROUND: its first round is taken.
+    let mut resumed = FakeFormation::new(&config, "formation").unwrap();
+    assert_eq!(resumed.admit_round(0, MAX_RESUMED_ROUND + 2), Ok(true));
+}

@@ -38,6 +38,44 @@ pub struct FakeFormation {
     frame_id: String,
     /// Where the formation frame is, for setpoints published in `world`.
     world: WorldFrame,
+    /// The last round measured, per cluster.
+    last_round: BTreeMap<u16, u32>,
+}
+
+/// Why the fake formation does not measure a round.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RoundRefused {
+    /// A cluster this formation does not have.
+    #[error("cluster {0} is not in the formation")]
+    UnknownCluster(u16),
+    /// A first round past any a leader resumes at.
+    #[error(
+        "round {got} of cluster {cluster_id} is past any round a leader starts at \
+         (at most {max}): not measured"
+    )]
+    FirstTooFar {
+        /// The cluster.
+        cluster_id: u16,
+        /// The round.
+        got: u32,
+        /// The largest first round taken.
+        max: u32,
+    },
+    /// A round too far past the last one measured to be real.
+    #[error(
+        "round {got} of cluster {cluster_id} is more than {limit} rounds past round {last}: \
+         not measured"
+    )]
+    TooFarAhead {
+        /// The cluster.
+        cluster_id: u16,
+        /// The round.
+        got: u32,
+        /// The last round measured.
+        last: u32,
+        /// How far ahead a round is believed.
+        limit: u32,
+    },
 }
 
 impl FakeFormation {
@@ -69,7 +107,49 @@ impl FakeFormation {
             config: config.clone(),
             frame_id: frame_id.to_owned(),
             world: WorldFrame::default(),
+            last_round: BTreeMap::new(),
         })
+    }
+
+    /// Whether to measure round `round` of cluster `cluster_id`: each
+    /// cluster's rounds once and in order (`Ok(false)` for a round measured
+    /// already or older: transient local delivers the latest again), and
+    /// none too far ahead to be real. A crafted round near `u32::MAX` taken as
+    /// the last would make every real round after it older: the cluster
+    /// would never be measured again.
+    pub fn admit_round(&mut self, cluster_id: u16, round: u32) -> Result<bool, RoundRefused> {
+        use crate::nodes::follower::ROUNDS_AHEAD_BELIEVED;
+        use crate::nodes::leader::MAX_RESUMED_ROUND;
+        if !self
+            .formation
+            .clusters
+            .iter()
+            .any(|c| c.cluster_id == cluster_id)
+        {
+            return Err(RoundRefused::UnknownCluster(cluster_id));
+        }
+        match self.last_round.get(&cluster_id) {
+            Some(&last) if round <= last => return Ok(false),
+            Some(&last) if round - last > ROUNDS_AHEAD_BELIEVED => {
+                return Err(RoundRefused::TooFarAhead {
+                    cluster_id,
+                    got: round,
+                    last,
+                    limit: ROUNDS_AHEAD_BELIEVED,
+                })
+            }
+            // A leader resuming after MAX_RESUMED_ROUND skips one number.
+            None if round > MAX_RESUMED_ROUND.saturating_add(2) => {
+                return Err(RoundRefused::FirstTooFar {
+                    cluster_id,
+                    got: round,
+                    max: MAX_RESUMED_ROUND.saturating_add(2),
+                })
+            }
+            _ => {}
+        }
+        self.last_round.insert(cluster_id, round);
+        Ok(true)
     }
 
     /// Setpoints in the `world` frame are taken back into the formation frame
@@ -186,6 +266,33 @@ impl FakeFormation {
                 Vector2::new(fix.position.x, fix.position.y) - at,
             );
         }
+    }
+
+    /// As [`Self::on_setpoint`], for a setpoint that came on `topic_uav`'s
+    /// setpoint topic: one of another UAV, an invalid one, or one in a frame
+    /// this formation does not know is refused with the reason (it would
+    /// have moved that UAV, or read another frame as the formation's).
+    pub fn on_setpoint_from(
+        &mut self,
+        topic_uav: UavId,
+        sp: &TrajectorySetpoint,
+    ) -> Result<(), String> {
+        if sp.uav_id != topic_uav {
+            return Err(format!(
+                "a setpoint of FY{:02} on FY{topic_uav:02}'s topic",
+                sp.uav_id
+            ));
+        }
+        sp.validate().map_err(|e| e.to_string())?;
+        let frame = sp.header.frame_id.as_str();
+        if frame != self.frame_id && frame != "world" {
+            return Err(format!(
+                "FY{topic_uav:02}'s setpoint is in frame '{frame}', neither '{}' nor 'world'",
+                self.frame_id
+            ));
+        }
+        self.on_setpoint(sp);
+        Ok(())
     }
 
     /// A UAV tracking its setpoint perfectly is at `setpoint - e`.

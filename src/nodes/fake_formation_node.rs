@@ -46,7 +46,8 @@ pub struct RoundErrors {
 enum Input {
     Leaders(Result<LeaderAssignment, String>),
     Fix(Result<PositionFix, String>),
-    Setpoint(Result<TrajectorySetpoint, String>),
+    /// A setpoint, with the UAV whose topic it came on.
+    Setpoint(UavId, Result<TrajectorySetpoint, String>),
 }
 
 /// Runs the node until Ctrl-C or SIGTERM.
@@ -79,9 +80,10 @@ pub async fn run_until(
             uav,
             ros.publisher::<BearingMeasurement>(&uav_topic(uav, "bearings"), &qos::BEARINGS)?,
         );
-        setpoint_subs.push(
+        setpoint_subs.push((
+            uav,
             ros.subscribe::<TrajectorySetpoint>(&uav_topic(uav, "setpoint"), &qos::SETPOINT)?,
-        );
+        ));
     }
     ros.spin()?;
     let mut streams: Vec<BoxStream<'_, Input>> = vec![
@@ -94,10 +96,11 @@ pub async fn run_until(
             .map(|r| Input::Fix(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
             .boxed(),
     ];
-    for s in &setpoint_subs {
+    for (uav, s) in &setpoint_subs {
+        let uav = *uav;
         streams.push(
             s.async_stream()
-                .map(|r| Input::Setpoint(r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
+                .map(move |r| Input::Setpoint(uav, r.map(|(m, _)| m).map_err(|e| format!("{e:?}"))))
                 .boxed(),
         );
     }
@@ -109,7 +112,7 @@ pub async fn run_until(
     if let Err(e) = truth.publish(fake.truth(0, now_s())) {
         ros.log(LogLevel::Warn, &format!("truth not published: {e:?}"));
     }
-    let mut last_round = BTreeMap::new();
+    let mut refused_setpoints = 0u64;
     let uav_ids = fake.uav_ids();
     let mut counted_in = SampleCounts::new();
     let mut counted_out = SampleCounts::new();
@@ -127,15 +130,15 @@ pub async fn run_until(
                         ros.log(LogLevel::Warn, &format!("assignment refused: {e}"));
                         continue;
                     }
-                    if !fake.formation().clusters.iter().any(|c| c.cluster_id == a.cluster_id) {
-                        ros.log(LogLevel::Warn, &format!("assignment refused: cluster {} is not in the formation", a.cluster_id));
-                        continue;
-                    }
                     // Each cluster's round once: transient local redelivers the latest.
-                    if last_round.get(&a.cluster_id).is_some_and(|&r| r >= a.round) {
-                        continue;
+                    match fake.admit_round(a.cluster_id, a.round) {
+                        Ok(true) => {}
+                        Ok(false) => continue,
+                        Err(e) => {
+                            ros.log(LogLevel::Warn, &format!("assignment refused: {e}"));
+                            continue;
+                        }
                     }
-                    last_round.insert(a.cluster_id, a.round);
                     let errors = fake.errors();
                     ros.log(LogLevel::Info, &format!(
                         "round {}: max position error {:.3e} m, rms {:.3e} m",
@@ -164,11 +167,20 @@ pub async fn run_until(
                     counted_in.add("/formation/fixes");
                     fake.on_fix(&f)
                 }
-                Input::Setpoint(Ok(s)) => {
-                    counted_in.add(&uav_counted(s.uav_id, &uav_ids, "setpoint"));
-                    fake.on_setpoint(&s)
+                Input::Setpoint(uav, Ok(s)) => {
+                    counted_in.add(&uav_counted(uav, &uav_ids, "setpoint"));
+                    if let Err(e) = fake.on_setpoint_from(uav, &s) {
+                        // At 50 Hz a miswired publisher would flood the log:
+                        // the 1st, 2nd, 4th, 8th... refusal is said.
+                        refused_setpoints += 1;
+                        if refused_setpoints.is_power_of_two() {
+                            ros.log(LogLevel::Warn, &format!(
+                                "setpoint refused ({refused_setpoints} so far): {e}"
+                            ));
+                        }
+                    }
                 }
-                Input::Leaders(Err(e)) | Input::Fix(Err(e)) | Input::Setpoint(Err(e)) => {
+                Input::Leaders(Err(e)) | Input::Fix(Err(e)) | Input::Setpoint(_, Err(e)) => {
                     ros.log(LogLevel::Warn, &format!("undecodable message: {e}"));
                 }
             }
