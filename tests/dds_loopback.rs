@@ -563,3 +563,140 @@ fn the_acknowledgements_of_several_readers_leave_in_one_datagram() {
         );
     });
 }
+
+/// Counts the vendored RustDDS's refusals to make a reassembly buffer: over
+/// the sample cap, and over the reader's budget.
+struct AssemblyRefusals {
+    over_cap: std::sync::atomic::AtomicUsize,
+    over_budget: std::sync::atomic::AtomicUsize,
+}
+
+impl log::Log for AssemblyRefusals {
+    fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
+        metadata.target().starts_with("rustdds")
+    }
+    fn log(&self, record: &log::Record<'_>) {
+        let text = record.args().to_string();
+        if text.contains("MAX_FRAGMENTED_SAMPLE_BYTES") {
+            self.over_cap
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        if text.contains("MAX_READER_ASSEMBLY_BYTES") {
+            self.over_budget
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+    fn flush(&self) {}
+}
+
+static ASSEMBLY_REFUSALS: AssemblyRefusals = AssemblyRefusals {
+    over_cap: std::sync::atomic::AtomicUsize::new(0),
+    over_budget: std::sync::atomic::AtomicUsize::new(0),
+};
+
+/// One RTPS datagram holding one DATA_FRAG to the SPDP reader (which takes
+/// fragments from any participant, matched or not): fragment 1 of a sample
+/// that claims `sample_bytes`, carrying 4 bytes.
+fn forged_data_frag(prefix: [u8; 12], sn: u32, fragment_bytes: u16, sample_bytes: u32) -> Vec<u8> {
+    let mut m = b"RTPS".to_vec();
+    m.extend([2, 4, 0x01, 0x0f]);
+    m.extend(prefix);
+    let mut body = Vec::new();
+    body.extend(0u16.to_le_bytes()); // extraFlags
+    body.extend(28u16.to_le_bytes()); // octetsToInlineQos
+    body.extend([0x00, 0x01, 0x00, 0xc7]); // readerId: SPDP built-in reader
+    body.extend([0x00, 0x01, 0x00, 0xc2]); // writerId: SPDP built-in writer
+    body.extend(0i32.to_le_bytes()); // writerSN high
+    body.extend(sn.to_le_bytes()); // writerSN low
+    body.extend(1u32.to_le_bytes()); // fragmentStartingNum
+    body.extend(1u16.to_le_bytes()); // fragmentsInSubmessage
+    body.extend(fragment_bytes.to_le_bytes());
+    body.extend(sample_bytes.to_le_bytes());
+    body.extend([0u8; 4]); // the payload
+    m.push(0x16); // DATA_FRAG
+    m.push(0x01); // little endian
+    m.extend((body.len() as u16).to_le_bytes());
+    m.extend(body);
+    m
+}
+
+/// This process's resident memory, bytes.
+fn resident_bytes() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let kb: u64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap();
+    kb * 1024
+}
+
+/// Test idea: RustDDS allocated, and zero-filled, a reassembly buffer of the
+/// size a DATA_FRAG claims before any data arrived: one datagram of 60 bytes
+/// to any participant's SPDP reader, claiming 4 GiB, took 4.5 GiB (the bitmap
+/// included), and 128 more per made-up writer. The vendored copy refuses a
+/// sample over 64 MiB and holds at most 256 MiB of reassembly per reader; a
+/// participant under such datagrams stays small and goes on working.
+#[test]
+fn forged_fragment_claims_allocate_nothing_past_the_reassembly_budget() {
+    if !netns::enter("forged_fragment_claims_allocate_nothing_past_the_reassembly_budget") {
+        return;
+    }
+    log::set_logger(&ASSEMBLY_REFUSALS).unwrap();
+    log::set_max_level(log::LevelFilter::Warn);
+    const DOMAIN: u16 = 23;
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let mut target = DdsPeer::with(DOMAIN, &localhost_discovery(), "/fy01", "target");
+        let subscription = target.subscription::<Probe>("/formation", "after_frags", &qos::LEADERS);
+        target.spin();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let before = resident_bytes();
+        let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        // The SPDP ports of domain 23: the well-known one and the unicast
+        // ones of the first participants (RTPS 9.6.2.3).
+        let base = 7400 + 250 * DOMAIN;
+        let ports: Vec<u16> = std::iter::once(base)
+            .chain((0..4).map(|pid| base + 10 + 2 * pid))
+            .collect();
+        let send = |datagram: &[u8]| {
+            for &port in &ports {
+                let _ = socket.send_to(datagram, ("127.0.0.1", port));
+            }
+        };
+        // Over the cap: 4 GiB, in fragments of 4 bytes (the one sent is
+        // padded to 4).
+        send(&forged_data_frag([7; 12], 1, 4, u32::MAX));
+        // Under it, 60 MiB each, from 40 made-up writers: 2.3 GiB claimed.
+        for k in 0..40u8 {
+            let mut prefix = [9; 12];
+            prefix[0] = k;
+            send(&forged_data_frag(prefix, 1, 60_000, 60 * 1024 * 1024));
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let grown = resident_bytes().saturating_sub(before);
+        let over_cap = ASSEMBLY_REFUSALS
+            .over_cap
+            .load(std::sync::atomic::Ordering::Relaxed);
+        let over_budget = ASSEMBLY_REFUSALS
+            .over_budget
+            .load(std::sync::atomic::Ordering::Relaxed);
+        println!(
+            "resident memory grew {} MiB; refused {over_cap} over the cap, {over_budget} over the budget",
+            grown >> 20
+        );
+        assert!(over_cap >= 1, "the 4 GiB claim reached the reader and was refused");
+        assert!(over_budget >= 30, "claims past 256 MiB were refused: {over_budget}");
+        assert!(
+            grown < 400 << 20,
+            "resident memory grew {} MiB",
+            grown >> 20
+        );
+        // And the participant works on.
+        let mut talker = DdsPeer::with(DOMAIN, &localhost_discovery(), "/fy02", "talker");
+        let publisher = talker.publisher::<Probe>("/formation", "after_frags", &qos::LEADERS);
+        talker.spin();
+        publisher.publish(Probe { round: 3, value: 0.5 }).unwrap();
+        assert_eq!(first_sample(&subscription).await.round, 3);
+    });
+}
