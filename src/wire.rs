@@ -1275,18 +1275,11 @@ impl LeaderAssignment {
                 for v in c {
                     check_finite(*v, || field.clone())?;
                 }
-                let symmetric = (c[1] - c[2]).abs()
-                    <= COVARIANCE_TOLERANCE * (c[0].abs() + c[3].abs()).max(1.0);
-                if !symmetric
-                    || c[0] < 0.0
-                    || c[3] < 0.0
-                    || c[0] * c[3] - c[1] * c[2] < -COVARIANCE_TOLERANCE * (c[0] * c[3]).max(1.0)
-                {
-                    return Err(WireError::Invalid {
-                        field,
-                        value: format!("{c:?}"),
-                        reason: "not a symmetric positive semi-definite 2x2 covariance".to_owned(),
-                    });
+                // Scaled first, as a fix's covariance is: the determinant of
+                // large finite entries overflowed to inf - inf = NaN, which
+                // no comparison refused.
+                if let [c0, c1, c2, c3] = *c {
+                    check_covariance(&[c0, c1, c2, c3], &field)?;
                 }
             }
         }

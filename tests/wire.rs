@@ -2987,6 +2987,17 @@ fn leader_assignment_covariances_must_be_four_per_transmitter_and_psd() {
     let mut a = LeaderAssignment::sample();
     a.transmitter_covariances.clear();
     assert!(a.validate().is_ok(), "empty means not known");
+    // Large finite entries: the determinant, -3e400, overflowed to NaN and
+    // the assignment passed.
+    let mut a = LeaderAssignment::sample();
+    a.transmitter_covariances[4..8].copy_from_slice(&[1e200, 2e200, 2e200, 1e200]);
+    let e = a.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("transmitter_covariances[4..8]") && e.contains("positive semi-definite"),
+        "{e}"
+    );
+    a.transmitter_covariances[4..8].copy_from_slice(&[2e200, 1e200, 1e200, 2e200]);
+    assert_eq!(a.validate(), Ok(()), "a valid large one passes");
 }
 
 #[test]
