@@ -527,3 +527,40 @@ fn rosbags_computes_the_same_hash_of_every_type() {
     }
     assert!(ours.len() >= 20, "only {} types compared", ours.len());
 }
+
+/// Test idea: docs/type_hashes.md gives the table of `formation types` for a
+/// reader to compare with a Jazzy peer's; it had kept LeaderAssignment's hash
+/// from before `member_targets`, a false mismatch for whoever compared. Every
+/// published topic's row must hold today's type and hash, and every full hash
+/// in the table must be one of them.
+#[test]
+fn the_documented_hash_table_is_todays() {
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/type_hashes.md"))
+        .unwrap();
+    let rows: Vec<&str> = doc.lines().filter(|l| l.starts_with("| `")).collect();
+    let published = published_hashes().unwrap();
+    for (p, hash) in &published {
+        let topic = format!("| `{}`", p.topic);
+        let row = rows
+            .iter()
+            .find(|r| r.starts_with(&topic))
+            .unwrap_or_else(|| panic!("no row for {}", p.topic));
+        assert!(
+            row.contains(&format!("`{}`", p.type_name)) && row.contains(&format!("`{hash}`")),
+            "{} should read {} {hash}: {row}",
+            p.topic,
+            p.type_name
+        );
+    }
+    for row in rows {
+        for word in row
+            .split('`')
+            .filter(|w| w.starts_with("RIHS01_") && w.len() == 71)
+        {
+            assert!(
+                published.iter().any(|(_, h)| h.to_string() == word),
+                "{word} is no published type's hash: {row}"
+            );
+        }
+    }
+}
