@@ -395,4 +395,21 @@ fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
     let log = procs.log(stuck);
     assert!(ended.success(), "{ended:?}: {log}");
     assert!(log.contains("shutdown did not finish"), "{log}");
+
+    // One node stopped while it starts: the signal handlers were only
+    // installed once its loop began, so SIGTERM killed it (no status, its
+    // queued log lines lost), where an rclcpp node stops cleanly.
+    let starting = procs.spawn(
+        "fy05 follower",
+        follower,
+        &uav_args(5, &["pooled:=false"]),
+        &[
+            ("ROS_DOMAIN_ID", "26"),
+            ("FORMATION_KEEPING_TEST_STALL_START_S", "60"),
+        ],
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    let ended = procs.stop_one(starting, Duration::from_secs(15));
+    let log = procs.log(starting);
+    assert!(ended.success(), "{ended:?}: {log}");
 }

@@ -468,6 +468,11 @@ where
             return ExitCode::from(2);
         }
     };
+    // Ctrl-C and SIGTERM are handled from here on, as rclcpp::init installs
+    // its handlers before any node exists: the node's start (seconds under a
+    // discovery burst) no longer dies by the signal, with its queued log
+    // lines, but stops within SHUTDOWN_GRACE with status 0.
+    let _ = signal_watch();
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
