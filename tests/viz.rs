@@ -345,3 +345,24 @@ fn a_leader_before_its_first_round_draws_slots_only() {
     assert!(by_ns(&out.markers, "bearings")[0].points.is_empty());
     assert_eq!(by_ns(&out.markers, "slots")[0].points.len(), 10);
 }
+
+/// Test idea: the eigenvalues were taken of the covariance as given, and the
+/// sum of two entries near f64::MAX (a fix the wire check passes) overflowed:
+/// the ellipse's half-axes were infinite and its points NaN, which RViz
+/// refuses. They are taken in units of the largest entry.
+#[test]
+fn an_ellipse_of_entries_near_the_largest_double_is_finite() {
+    use formation_keeping::nodes::viz::{covariance_ellipse, ellipse_points};
+    let e = covariance_ellipse(&[f64::MAX, 0.0, 0.0, f64::MAX], 2.0).unwrap();
+    assert!(
+        (e.semi_major_m / (2.0 * f64::MAX.sqrt()) - 1.0).abs() < 1e-12,
+        "{e:?}"
+    );
+    assert!(ellipse_points([1.0, 2.0], &e, 16)
+        .iter()
+        .all(|p| p.x.is_finite() && p.y.is_finite()));
+    // Ordinary ones as before: 2 sigma of variances 4 and 1, rotated.
+    let e = covariance_ellipse(&[2.5, 1.5, 1.5, 2.5], 2.0).unwrap();
+    assert!((e.semi_major_m - 4.0).abs() < 1e-12 && (e.semi_minor_m - 2.0).abs() < 1e-12);
+    assert!((e.angle_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+}

@@ -135,23 +135,27 @@ pub fn covariance_ellipse(c: &[f64; 4], k_sigma: f64) -> Result<Ellipse, Ellipse
     if (c[1] - c[2]).abs() > COVARIANCE_TOLERANCE * scale {
         return Err(EllipseError::Asymmetric { covariance: *c });
     }
-    let (a, b, d) = (c[0], 0.5 * (c[1] + c[2]), c[3]);
+    // In units of the largest entry: the sum of two entries near f64::MAX
+    // overflowed, and the ellipse's points came out NaN.
+    let unit = if scale > 0.0 { scale } else { 1.0 };
+    let (a, b, d) = (c[0] / unit, 0.5 * (c[1] / unit + c[2] / unit), c[3] / unit);
     let mean = 0.5 * (a + d);
     let radius = (0.5 * (a - d)).hypot(b);
     let (major, minor) = (mean + radius, mean - radius);
-    if minor < -COVARIANCE_TOLERANCE * scale {
+    if minor < -COVARIANCE_TOLERANCE {
         return Err(EllipseError::NotPositiveSemiDefinite {
             covariance: *c,
-            eigenvalue: minor,
+            eigenvalue: minor * unit,
         });
     }
     let mut angle_rad = 0.5 * (2.0 * b).atan2(a - d);
     if angle_rad <= -PI / 2.0 {
         angle_rad += PI;
     }
+    let sqrt_unit = unit.sqrt();
     Ok(Ellipse {
-        semi_major_m: k_sigma * major.max(0.0).sqrt(),
-        semi_minor_m: k_sigma * minor.max(0.0).sqrt(),
+        semi_major_m: k_sigma * major.max(0.0).sqrt() * sqrt_unit,
+        semi_minor_m: k_sigma * minor.max(0.0).sqrt() * sqrt_unit,
         angle_rad,
     })
 }
