@@ -1113,12 +1113,26 @@ pub fn run_demo(
         // one flight) stops the run as the whole formation's silence does.
         let silent = wait + std::time::Duration::from_secs_f64(o.trajectory_duration_s);
         let mut last_heard = BTreeMap::new();
-        while let Ok(Some(r)) = tokio::time::timeout(
-            if reported { wait } else { first_wait },
-            report_rx.recv(),
-        )
-        .await
-        {
+        // Ctrl-C or SIGTERM stops the nodes and still gives the summary (the
+        // signal arms SHUTDOWN_GRACE for what follows).
+        let interrupted = crate::ros::node::shutdown_signal();
+        tokio::pin!(interrupted);
+        let mut was_interrupted = false;
+        loop {
+            let next = tokio::select! {
+                _ = &mut interrupted => {
+                    writeln!(output, "interrupted: stopping the nodes")?;
+                    was_interrupted = true;
+                    break;
+                }
+                next = tokio::time::timeout(
+                    if reported { wait } else { first_wait },
+                    report_rx.recv(),
+                ) => next,
+            };
+            let Ok(Some(r)) = next else {
+                break;
+            };
             let now = std::time::Instant::now();
             if !reported {
                 last_heard = flown.keys().map(|&c| (c, now)).collect();
@@ -1166,13 +1180,26 @@ pub fn run_demo(
             }
         }
         let _ = stop_tx.send(true);
-        for t in tasks {
-            match tokio::time::timeout(std::time::Duration::from_secs(5), t).await {
-                Ok(Ok(Ok(()))) => {}
-                Ok(Ok(Err(e))) => writeln!(output, "a node failed: {e}")?,
-                Ok(Err(e)) => writeln!(output, "a node panicked: {e}")?,
-                Err(_) => writeln!(output, "a node did not stop within 5 s")?,
+        // The nodes stop together, within 10 s, or 2 s after a signal (inside
+        // SHUTDOWN_GRACE, so that the summary is still given); one by one,
+        // 5 s each, a stuck one held up the rest.
+        let stop_within = std::time::Duration::from_secs(if was_interrupted { 2 } else { 10 });
+        let stopping = futures::future::join_all(tasks);
+        match tokio::time::timeout(stop_within, stopping).await {
+            Ok(ended) => {
+                for t in ended {
+                    match t {
+                        Ok(Ok(())) => {}
+                        Ok(Err(e)) => writeln!(output, "a node failed: {e}")?,
+                        Err(e) => writeln!(output, "a node panicked: {e}")?,
+                    }
+                }
             }
+            Err(_) => writeln!(
+                output,
+                "some nodes did not stop within {} s",
+                stop_within.as_secs()
+            )?,
         }
         match last {
             Some(e) => writeln!(

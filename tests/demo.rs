@@ -134,3 +134,49 @@ fn the_demo_counts_the_rounds_a_cluster_flies_not_the_round_numbers() {
     assert!(stdout.contains("summary: NOT converged"), "{stdout}");
     assert!(!out.status.success(), "{stdout}");
 }
+
+/// Test idea: the demo did not handle Ctrl-C: the signal killed it, with no
+/// summary and its nodes' last log lines lost. It now stops its nodes and
+/// gives the summary, within the shutdown grace.
+#[test]
+fn an_interrupted_demo_stops_its_nodes_and_gives_the_summary() {
+    if !netns::enter("an_interrupted_demo_stops_its_nodes_and_gives_the_summary") {
+        return;
+    }
+    use std::io::BufRead;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["demo", "--no-netns", "--rounds", "1000", "--tolerance-m", "0"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut seen = Vec::new();
+    // Until the first round is reported.
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        let first_round = line.starts_with("round");
+        seen.push(line);
+        if first_round {
+            break;
+        }
+    }
+    let interrupted_at = std::time::Instant::now();
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    seen.extend(lines.map(Result::unwrap));
+    let status = child.wait().unwrap();
+    let text = seen.join("\n");
+    println!("{text}");
+    assert!(status.code().is_some(), "exited by itself: {status:?}");
+    assert!(
+        interrupted_at.elapsed() < std::time::Duration::from_secs(5),
+        "{:?}",
+        interrupted_at.elapsed()
+    );
+    assert!(text.contains("interrupted: stopping the nodes"), "{text}");
+    assert!(text.contains("summary: NOT converged"), "{text}");
+    assert!(!text.contains("did not stop"), "{text}");
+}
