@@ -16,7 +16,9 @@
 //! This module knows nothing about rounds, messages or time.
 
 use crate::fix::{check_request, solve_perturbed, Angle, Bearing, FixRequest, Observation, Source};
-use crate::geometry::{atan2_fast, atan_taylor, atan_terms, to_polar, wrap_angle_rad, Polar};
+use crate::geometry::{
+    atan2_fast, atan_taylor, atan_terms, to_polar, wrap_angle_rad, Polar, UavId,
+};
 use crate::sample_stream::{self, SampleStream};
 use nalgebra::{Matrix2, Vector2};
 use rand_distr::{Distribution, StandardNormal};
@@ -219,6 +221,7 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
                     range,
                 };
             }
+            let identified = identified_sources(&request);
             // Two blocks of four samples' streams at a time (see
             // `crate::sample_stream`): the same words as `sample_rng(seed, i)`.
             let key = sample_stream::key_words(seed);
@@ -272,7 +275,8 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
                         for (a, o) in now.iter_mut().zip(orig) {
                             let ea = noise_of(o.a, &mut normal);
                             let eb = noise_of(o.b, &mut normal);
-                            let sign = predicted_sign(original, problem.fix_m, o.a, o.b);
+                            let sign =
+                                predicted_sign(original, &identified, problem.fix_m, o.a, o.b);
                             let noisy = (o.angle_rad + sign * (ea - eb)).abs();
                             *a = Angle {
                                 angle_rad: if noisy > PI { 2.0 * PI - noisy } else { noisy },
@@ -306,16 +310,55 @@ pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> Sa
     }
 }
 
-/// The sign of `wrap(phi_a - phi_b)` seen from `at`, when both transmitters are
-/// numbered and listed; +1 otherwise (the angle's noise is then symmetric anyway).
-fn predicted_sign(request: &FixRequest, at: Vector2<f64>, a: Source, b: Source) -> f64 {
-    let position = |s: Source| match s {
-        Source::Known(id) => request
+/// For unsigned angles with anonymous ends, the transmitter the fix of the
+/// original angles identifies for each (the fix lists the distinct sources'
+/// transmitters in order of first appearance, `a` before `b`); empty when
+/// there is none or the fix fails.
+fn identified_sources(request: &FixRequest) -> Vec<(Source, UavId)> {
+    let Observation::Angles(angles) = &request.observation else {
+        return Vec::new();
+    };
+    let anonymous = |s: &Source| matches!(s, Source::Unknown(_));
+    if !angles.iter().any(|a| anonymous(&a.a) || anonymous(&a.b)) {
+        return Vec::new();
+    }
+    let Ok(fix) = solve_perturbed(request) else {
+        return Vec::new();
+    };
+    let mut sources: Vec<Source> = Vec::new();
+    for s in angles.iter().flat_map(|a| [a.a, a.b]) {
+        if !sources.contains(&s) {
+            sources.push(s);
+        }
+    }
+    sources.into_iter().zip(fix.transmitter_ids).collect()
+}
+
+/// The sign of `wrap(phi_a - phi_b)` seen from `at`, from the transmitters'
+/// positions: an anonymous one's is the one `identified` names. +1 when one
+/// cannot be placed.
+///
+/// Angles that share a transmitter share its noise, and how depends on this
+/// sign: taking +1 for an angle with an anonymous end, whose true sign is -1,
+/// made the perturbed angles inconsistent, and the samples' scatter 0.19 of
+/// the fix's covariance.
+fn predicted_sign(
+    request: &FixRequest,
+    identified: &[(Source, UavId)],
+    at: Vector2<f64>,
+    a: Source,
+    b: Source,
+) -> f64 {
+    let position = |s: Source| {
+        let id = match s {
+            Source::Known(id) => id,
+            Source::Unknown(_) => identified.iter().find(|(k, _)| *k == s)?.1,
+        };
+        request
             .transmitters
             .iter()
             .find(|t| t.id == id)
-            .map(|t| t.position_m),
-        Source::Unknown(_) => None,
+            .map(|t| t.position_m)
     };
     match (position(a), position(b)) {
         (Some(qa), Some(qb)) => {

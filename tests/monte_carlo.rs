@@ -253,6 +253,25 @@ fn a_uav_within_its_uncertainty_of_its_slot_is_sent_to_the_slot_not_away() {
 fn unsigned_angle_samples_scatter_like_the_fix_covariance() {
     // Angles that share a transmitter share its noise: resampling them
     // independently would shrink the scatter to 2/3 of the truth here.
+    unsigned_angle_samples_scatter(&[(0, 1), (0, 2), (1, 2)], None);
+}
+
+/// Test idea: with an anonymous transmitter (FY05, unnamed), the noise of an
+/// angle with an anonymous end was taken with sign +1, but angles sharing a
+/// transmitter share its noise through the angles' true signs: listed as
+/// (FY05, FY00), whose sign is -1, the perturbed angles were no longer
+/// consistent and the samples scattered 0.19 of the fix's covariance, an
+/// overconfident target. The sign is now that of the identified transmitter.
+#[test]
+fn unsigned_angle_samples_with_an_anonymous_transmitter_scatter_like_the_fix() {
+    unsigned_angle_samples_scatter(&[(2, 0), (0, 1), (1, 2)], Some(2));
+    unsigned_angle_samples_scatter(&[(0, 2), (1, 0), (2, 1)], Some(2));
+}
+
+/// The angles `pairs` between the bearings of `problem`'s FY00, FY01 and
+/// FY05 (indices 0, 1, 2), the one at `anonymous` unnamed: the Monte Carlo
+/// samples' scatter is the fix's covariance.
+fn unsigned_angle_samples_scatter(pairs: &[(usize, usize)], anonymous: Option<usize>) {
     let p = problem(0.05f64.to_radians(), 0.0);
     let SampleSource::Resolve(signed) = &p.source else {
         unreachable!()
@@ -265,12 +284,12 @@ fn unsigned_angle_samples_scatter_like_the_fix_covariance() {
         d.sin().atan2(d.cos()).abs()
     };
     let id = |i: usize| match b[i].source {
-        Source::Known(id) => Source::Known(id),
+        _ if Some(i) == anonymous => Source::Unknown(0),
         s => s,
     };
     let mut unsigned = signed.clone();
     unsigned.observation = Observation::Angles(
-        [(0, 1), (0, 2), (1, 2)]
+        pairs
             .iter()
             .map(|&(i, j)| formation_keeping::fix::Angle {
                 a: id(i),
@@ -297,7 +316,7 @@ fn unsigned_angle_samples_scatter_like_the_fix_covariance() {
     let ratio = cov.trace() / fix.covariance_m2.trace();
     assert!(
         (0.9..1.1).contains(&ratio),
-        "sample trace / reported trace = {ratio}"
+        "{pairs:?}: sample trace / reported trace = {ratio}"
     );
 }
 
