@@ -771,7 +771,9 @@ fn a_relayed_move_dropped_on_the_way_is_counted_and_the_round_answered() {
 /// Test idea: one assignment numbered far ahead (crafted, or a corrupted
 /// sample) was taken as the current one, and every real round after it was
 /// refused as stale: the follower never answered again. It is refused as
-/// far-future bearings are, and the rounds go on.
+/// far-future bearings are, and the rounds go on; only a follower that heard
+/// no assignment for as long as the formation takes to number that many
+/// rounds believes it.
 #[test]
 fn an_assignment_far_ahead_is_refused_and_the_rounds_go_on() {
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
@@ -796,6 +798,21 @@ fn an_assignment_far_ahead_is_refused_and_the_rounds_go_on() {
     assert!(f.on_assignment(assignment(2), 1.5).unwrap().is_none());
     let out = f.on_bearings(bearings(2, 0.0), 1.5).unwrap().unwrap();
     assert_eq!((out.fix.round, out.fix.status), (2, PositionFix::STATUS_OK));
+    // A follower cut off for longer than the formation takes to number that
+    // many rounds believes it: it missed them.
+    use formation_keeping::nodes::follower::FAR_ROUND_SILENCE_S;
+    let far = 2 + formation_keeping::nodes::follower::ROUNDS_AHEAD_BELIEVED + 1;
+    assert!(matches!(
+        f.on_assignment(assignment(far), 1.5 + FAR_ROUND_SILENCE_S - 1.0),
+        Err(FollowerError::FarFuture { .. })
+    ));
+    let back_s = 1.5 + FAR_ROUND_SILENCE_S;
+    assert!(f.on_assignment(assignment(far), back_s).unwrap().is_none());
+    let out = f.on_bearings(bearings(far, 0.0), back_s).unwrap().unwrap();
+    assert_eq!(
+        (out.fix.round, out.fix.status),
+        (far, PositionFix::STATUS_OK)
+    );
 }
 
 /// Test idea: in pooled mode the fix is the pooled estimate, and so are its

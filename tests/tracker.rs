@@ -387,7 +387,11 @@ fn a_step_of_the_system_clock_moves_no_setpoint() {
         "moved {moved_m} m in 20 ms at {} m/s",
         before.velocity.x
     );
-    assert!(after.position.x < 20.0, "not at the target: {}", after.position.x);
+    assert!(
+        after.position.x < 20.0,
+        "not at the target: {}",
+        after.position.x
+    );
     // The system clock would have put it there.
     let stepped = t.setpoint(system_s, Time::default()).unwrap();
     assert_eq!(stepped.position.x, 30.0);
@@ -410,4 +414,29 @@ fn a_step_of_the_system_clock_moves_no_setpoint() {
     );
     assert!((next.position.x - after.position.x).abs() < 1e-9);
     assert_eq!(clock.now_s(5.0), system_s);
+}
+
+/// Test idea: targets are taken in round order, so one target of round
+/// u32::MAX made every real target after it stale, and the UAV flew no plan
+/// again. A round that far ahead is believed only after the silence the
+/// formation needs to number as many rounds.
+#[test]
+fn a_target_far_ahead_is_refused_while_targets_come() {
+    use formation_keeping::nodes::follower::{FAR_ROUND_SILENCE_S, ROUNDS_AHEAD_BELIEVED};
+    let mut t = Tracker::new(3, "formation");
+    t.on_target(&target(1, (0.0, 0.0), (3.0, -4.0), 110.0), 100.0)
+        .unwrap();
+    let r = t.on_target(&target(u32::MAX, (0.0, 0.0), (9.0, 9.0), 111.0), 101.0);
+    assert!(
+        matches!(r, Err(TrackerError::FarFuture { running: 1, .. })),
+        "{r:?}"
+    );
+    t.on_target(&target(2, (0.0, 0.0), (3.0, -3.0), 112.0), 101.5)
+        .unwrap();
+    assert_eq!(t.round(), Some(2), "the real rounds go on");
+    let far = 2 + ROUNDS_AHEAD_BELIEVED + 1;
+    let back_s = 101.5 + FAR_ROUND_SILENCE_S;
+    t.on_target(&target(far, (0.0, 0.0), (1.0, 1.0), back_s + 5.0), back_s)
+        .unwrap();
+    assert_eq!(t.round(), Some(far), "after the silence it is believed");
 }

@@ -64,6 +64,15 @@ pub const MAX_ANSWER_DELAY_S: f64 = 3600.0;
 /// [`ROUNDS_AHEAD_KEPT`] + 1 nearest are kept.
 pub const ROUNDS_AHEAD_BELIEVED: u32 = 100_000;
 
+/// How long a follower must have heard no assignment of its cluster before
+/// it believes one more than [`ROUNDS_AHEAD_BELIEVED`] rounds ahead, s: the
+/// formation cannot number that many rounds in less
+/// ([`crate::nodes::leader_node::MIN_ROUND_PERIOD_S`] each), so only a
+/// follower cut off that long can have missed them, and a crafted or
+/// corrupted round far ahead, while the rounds come, is refused.
+pub const FAR_ROUND_SILENCE_S: f64 =
+    ROUNDS_AHEAD_BELIEVED as f64 * crate::nodes::leader_node::MIN_ROUND_PERIOD_S;
+
 /// Combines two independent Gaussian estimates of one position by their
 /// information; falls back to the second when either covariance is singular.
 fn fuse(
@@ -282,6 +291,8 @@ pub struct Follower {
     /// Bearings of rounds not answered yet, per round.
     inbox: BTreeMap<u32, RoundInbox>,
     last_answered: Option<u32>,
+    /// When the current assignment was taken, seconds.
+    assigned_at_s: f64,
     pool: Option<PooledCluster>,
     /// The round of the first assignment taken.
     first_round: Option<u32>,
@@ -358,6 +369,7 @@ impl Follower {
             assignment: None,
             inbox: BTreeMap::new(),
             last_answered: None,
+            assigned_at_s: 0.0,
             pool: None,
             first_round: None,
             estimator_restarts: 0,
@@ -460,9 +472,11 @@ impl Follower {
             }
             // One assignment far ahead (crafted, or corrupted) would make
             // every later real round stale, and the follower would never
-            // answer again: refused, as far-future bearings are.
+            // answer again: refused, as far-future bearings are, unless the
+            // follower has been cut off long enough to have missed as many.
             let now = self.current_round();
-            if assignment.round > now.saturating_add(ROUNDS_AHEAD_BELIEVED) {
+            let long_silent = now_s - self.assigned_at_s >= FAR_ROUND_SILENCE_S;
+            if assignment.round > now.saturating_add(ROUNDS_AHEAD_BELIEVED) && !long_silent {
                 return Err(FollowerError::FarFuture {
                     current: now,
                     got: assignment.round,
@@ -488,6 +502,9 @@ impl Follower {
             self.check_mover(t.uav_id)?;
         }
         self.first_round.get_or_insert(assignment.round);
+        if self.assignment.as_ref().map(|a| a.round) != Some(assignment.round) {
+            self.assigned_at_s = now_s;
+        }
         self.assignment = Some(assignment);
         // Rounds heard before the first assignment could not be told far
         // ahead; those that are now would stay the largest in the set and

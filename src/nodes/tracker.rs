@@ -40,6 +40,23 @@ pub enum TrackerError {
         /// The target's.
         got: u32,
     },
+    /// A target of a round too far past the running plan's to be believed
+    /// (see [`crate::nodes::follower::FAR_ROUND_SILENCE_S`]): taken, it would
+    /// make every real target after it stale.
+    #[error(
+        "target of round {got} is more than {limit} rounds past the running plan's round \
+         {running}, planned {silent_s:.1} s ago"
+    )]
+    FarFuture {
+        /// Running plan's round.
+        running: u32,
+        /// The target's.
+        got: u32,
+        /// The rounds ahead believed.
+        limit: u32,
+        /// Since the running plan was made, seconds.
+        silent_s: f64,
+    },
     /// The arrival time is not after now.
     #[error("arrival time {arrival_s:.3} s is not after now ({now_s:.3} s)")]
     ArrivalInThePast {
@@ -492,6 +509,18 @@ impl Tracker {
             if r.target == *target {
                 return Err(TrackerError::Repeated {
                     round: target.round,
+                });
+            }
+            use crate::nodes::follower::{FAR_ROUND_SILENCE_S, ROUNDS_AHEAD_BELIEVED};
+            let silent_s = now_s - r.planned_at_s;
+            if target.round > r.round.saturating_add(ROUNDS_AHEAD_BELIEVED)
+                && silent_s < FAR_ROUND_SILENCE_S
+            {
+                return Err(TrackerError::FarFuture {
+                    running: r.round,
+                    got: target.round,
+                    limit: ROUNDS_AHEAD_BELIEVED,
+                    silent_s,
                 });
             }
         }
