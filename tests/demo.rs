@@ -145,7 +145,14 @@ fn an_interrupted_demo_stops_its_nodes_and_gives_the_summary() {
     }
     use std::io::BufRead;
     let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
-        .args(["demo", "--no-netns", "--rounds", "1000", "--tolerance-m", "0"])
+        .args([
+            "demo",
+            "--no-netns",
+            "--rounds",
+            "1000",
+            "--tolerance-m",
+            "0",
+        ])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
         .spawn()
