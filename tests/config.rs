@@ -174,7 +174,24 @@ fn two_ring_transmitters_need_a_threshold_of_one() {
     let mut refused = PlanConfig::table_a1().unwrap();
     refused.assignment.max_ring_transmitters = 2;
     let mut leader = Leader::new(refused, 0.0, "formation").unwrap();
+    let bearings_of = |receiver: u16| formation_keeping::wire::BearingMeasurement {
+        receiver_id: receiver,
+        round: 0,
+        bearings: vec![formation_keeping::wire::Bearing {
+            transmitter_id: 0,
+            bearing: 0.5,
+        }],
+        ..Default::default()
+    };
+    assert_eq!(leader.on_bearings(&bearings_of(2)), Ok(()));
     assert!(leader.next_round(0.0).is_err());
+    // Its bearings were pooled: a late one is refused, as it would be once
+    // the next round opened (before, it was taken and pooled on the retry,
+    // after the moves that followed it).
+    assert!(matches!(
+        leader.on_bearings(&bearings_of(3)),
+        Err(formation_keeping::nodes::leader::LeaderError::WrongRound { .. })
+    ));
     // A round not planned keeps its number: the node's error names round 1,
     // and the next try is round 1 again.
     assert_eq!((leader.round(), leader.next_round_number()), (0, 1));

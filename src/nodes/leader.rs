@@ -112,6 +112,9 @@ pub struct Leader {
     frame_id: String,
     clusters: Vec<ClusterState>,
     round: u32,
+    /// Whether the open round's bearings were pooled already (planning the
+    /// next round failed after, and the number is kept for the retry).
+    round_closed: bool,
     noise_free: bool,
     /// The newest round seen in the UAVs' targets before this leader planned
     /// any: a restarted leader goes on from there, never reusing a number.
@@ -151,6 +154,7 @@ impl Leader {
             frame_id: frame_id.to_owned(),
             clusters,
             round: 0,
+            round_closed: false,
             noise_free: bearing_stddev_rad == 0.0,
             resume_after: 0,
             refusals: Vec::new(),
@@ -222,7 +226,10 @@ impl Leader {
     pub fn on_bearings(&mut self, m: &BearingMeasurement) -> Result<(), LeaderError> {
         m.validate()
             .map_err(|e| LeaderError::Invalid(e.to_string()))?;
-        if m.round != self.round {
+        // A round a failed planning closed keeps its number, but its
+        // bearings were pooled (with the moves after them): a late one is
+        // refused, as it would be once the next round opens.
+        if m.round != self.round || self.round_closed {
             return Err(LeaderError::WrongRound {
                 current: self.round,
                 got: m.round,
@@ -335,6 +342,7 @@ impl Leader {
     /// Closes the open round (pooling its bearings, then its moves) and plans the
     /// next; returns one assignment per cluster, stamped `now_s`.
     pub fn next_round(&mut self, now_s: f64) -> Result<Vec<LeaderAssignment>, LeaderError> {
+        self.round_closed = true;
         for state in &mut self.clusters {
             let bearings = std::mem::take(&mut state.bearings);
             match state.pool.pool(self.round, &bearings) {
@@ -447,6 +455,7 @@ impl Leader {
             a.member_targets = std::mem::take(&mut state.relay);
         }
         self.round = round;
+        self.round_closed = false;
         Ok(out)
     }
 
