@@ -513,9 +513,9 @@ impl Tracker {
             }
             use crate::nodes::follower::{FAR_ROUND_SILENCE_S, ROUNDS_AHEAD_BELIEVED};
             let silent_s = now_s - r.planned_at_s;
-            if target.round > r.round.saturating_add(ROUNDS_AHEAD_BELIEVED)
-                && silent_s < FAR_ROUND_SILENCE_S
-            {
+            // NaN is no silence.
+            let long_silent = silent_s >= FAR_ROUND_SILENCE_S;
+            if target.round > r.round.saturating_add(ROUNDS_AHEAD_BELIEVED) && !long_silent {
                 return Err(TrackerError::FarFuture {
                     running: r.round,
                     got: target.round,
