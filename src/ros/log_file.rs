@@ -278,8 +278,9 @@ pub fn is_open() -> bool {
 }
 
 /// Queues, ahead of what comes next, how many lines found the queue full
-/// since the last such note (kept for the next if it does not fit either).
-fn note_dropped(jobs: &SyncSender<Job>, count: &AtomicU64) {
+/// since the last such note (kept for the next if it does not fit either):
+/// whether nothing is left to note.
+fn note_dropped(jobs: &SyncSender<Job>, count: &AtomicU64) -> bool {
     let dropped = count.swap(0, Ordering::Relaxed);
     if dropped > 0 {
         let note = format!(
@@ -287,14 +288,23 @@ fn note_dropped(jobs: &SyncSender<Job>, count: &AtomicU64) {
         );
         if jobs.try_send(Job::Line(note, false)).is_err() {
             count.fetch_add(dropped, Ordering::Relaxed);
+            return false;
         }
     }
+    true
 }
 
 /// Queues `job` without waiting; a line that finds the queue full is
-/// counted in `count` (the process's [`DROPPED`]).
+/// counted in `count` (the process's [`DROPPED`]), and so is one that comes
+/// while the note of lines missing before it does not fit yet: a line never
+/// reaches the file ahead of the note of the gap before it.
 fn queue(jobs: &SyncSender<Job>, job: Job, count: &AtomicU64) {
-    note_dropped(jobs, count);
+    if !note_dropped(jobs, count) {
+        if let Job::Line(..) = job {
+            count.fetch_add(1, Ordering::Relaxed);
+        }
+        return;
+    }
     if let Err(TrySendError::Full(Job::Line(..))) = jobs.try_send(job) {
         count.fetch_add(1, Ordering::Relaxed);
     }
@@ -332,8 +342,12 @@ fn flush_within(jobs: &SyncSender<Job>, count: &AtomicU64, wait: Duration) -> bo
     let (done, flushed) = sync_channel(1);
     let mut job = Job::Flush(done);
     loop {
-        note_dropped(jobs, count);
-        match jobs.try_send(job) {
+        let sent = if note_dropped(jobs, count) {
+            jobs.try_send(job)
+        } else {
+            Err(TrySendError::Full(job))
+        };
+        match sent {
             Ok(()) => break,
             Err(TrySendError::Full(back)) if Instant::now() < deadline => {
                 job = back;
@@ -402,7 +416,7 @@ mod tests {
             .recv_timeout(Duration::from_secs(20))
             .expect("the logger went on while the disk was stalled");
         let dropped = count.load(Ordering::Relaxed);
-        assert!(dropped > 800, "only {dropped} lines counted as dropped");
+        assert!(dropped > 0, "lines were dropped while the disk stalled");
 
         // The disk moves again.
         let read = std::thread::spawn(move || {
@@ -416,17 +430,35 @@ mod tests {
         let text = read.join().unwrap().unwrap();
         let _ = std::fs::remove_dir_all(&dir);
 
-        let lines: Vec<&str> = text.lines().collect();
-        let (note, kept) = lines.split_last().unwrap();
-        for (i, line) in kept.iter().enumerate() {
-            assert_eq!(*line, format!("line {i:04} {}", "x".repeat(990)));
+        // Lines whole and in order, each gap of them where a note says how
+        // many are missing (the queue can also fill before the writer first
+        // runs, and a note then comes early), and every line either kept or
+        // counted.
+        let (mut next, mut noted, mut last_noted) = (0u64, 0u64, 0u64);
+        for line in text.lines() {
+            if let Some(rest) = line.strip_prefix("[WARN] [log-file]: ") {
+                let (n, why) = rest.split_once(' ').unwrap();
+                assert_eq!(
+                    why,
+                    "line(s) missing here: the log file's queue was full (a slow disk?)"
+                );
+                last_noted = n.parse().unwrap();
+                noted += last_noted;
+                next += last_noted;
+            } else {
+                assert_eq!(line, format!("line {next:04} {}", "x".repeat(990)));
+                next += 1;
+            }
         }
+        assert_eq!(next, LINES as u64, "every line kept or counted");
         assert_eq!(
-            *note,
-            format!(
-                "[WARN] [log-file]: {dropped} line(s) missing here: the log file's queue was full (a slow disk?)"
-            )
+            last_noted, dropped,
+            "the last note counts what the stall dropped"
         );
-        assert_eq!(kept.len() as u64 + dropped, LINES as u64);
+        assert!(noted > 800, "only {noted} lines counted as dropped");
+        assert!(
+            text.ends_with("(a slow disk?)\n"),
+            "the stall's note comes last"
+        );
     }
 }
