@@ -801,6 +801,7 @@ fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
     WATCH
         .get_or_init(|| {
             let (tx, rx) = tokio::sync::watch::channel(false);
+            let (ready, installed) = std::sync::mpsc::sync_channel::<()>(1);
             let spawned = std::thread::Builder::new()
                 .name("signals".into())
                 .spawn(move || {
@@ -814,7 +815,7 @@ fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
                             return;
                         }
                     };
-                    runtime.block_on(wait_for_signal());
+                    runtime.block_on(wait_for_signal(ready));
                     SHUTDOWN_DEADLINE.get_or_init(|| {
                         ExitDeadline::arm(SHUTDOWN_GRACE, || {
                             eprintln!(
@@ -833,32 +834,47 @@ fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
                         std::thread::park();
                     }
                 });
-            if let Err(e) = spawned {
-                eprintln!("cannot start the signal thread: {e}");
+            match spawned {
+                // The handlers are in place when this returns (or the thread
+                // could not install them within a second).
+                Ok(_) => {
+                    let _ = installed.recv_timeout(Duration::from_secs(1));
+                }
+                Err(e) => eprintln!("cannot start the signal thread: {e}"),
             }
             rx
         })
         .clone()
 }
 
-async fn wait_for_signal() {
+/// Installs the handlers of SIGINT and SIGTERM, says so on `ready`, then
+/// waits for either.
+async fn wait_for_signal(ready: std::sync::mpsc::SyncSender<()>) {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
+        // `signal` installs its handler when called (`ctrl_c` only when
+        // first polled).
+        match (
+            signal(SignalKind::interrupt()),
+            signal(SignalKind::terminate()),
+        ) {
+            (Ok(mut interrupt), Ok(mut terminate)) => {
+                let _ = ready.try_send(());
                 tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
+                    _ = interrupt.recv() => {}
+                    _ = terminate.recv() => {}
                 }
             }
-            Err(_) => {
+            _ => {
+                let _ = ready.try_send(());
                 let _ = tokio::signal::ctrl_c().await;
             }
         }
     }
     #[cfg(not(unix))]
     {
+        let _ = ready.try_send(());
         let _ = tokio::signal::ctrl_c().await;
     }
 }
