@@ -29,8 +29,9 @@
       # Rounds solved exactly; older ones are folded into the prior.
       window_rounds: 64
       # A round whose bearings contradict the window (the window's RMS
-      # residual above this many bearing sigmas) is refused, and the estimator
-      # starts afresh (0: no check).
+      # residual above this many bearing sigmas, or the round's own rise of
+      # the weighted cost above its square per degree of freedom) is refused,
+      # and the estimator starts afresh (0: no check).
       max_residual_sigmas: 5.0
     simulation:
       rounds: 10

@@ -51,9 +51,12 @@ pub struct EstimatorConfig {
     pub max_iterations: usize,
     /// A round is refused when the window's RMS bearing residual with it
     /// exceeds this many bearing sigmas (the noise level, or
-    /// [`NOISE_FREE_WEIGHTING_RAD`] noise-free): its bearings contradict the
-    /// rounds before and the moves between them, so the solution cannot be
-    /// trusted. `f64::INFINITY` turns the check off.
+    /// [`NOISE_FREE_WEIGHTING_RAD`] noise-free), or when the rise of the
+    /// weighted cost the round brings exceeds the square of this per degree
+    /// of freedom (its own RMS in sigmas, [`SolveReport::round_chi_square`]):
+    /// its bearings contradict the rounds before and the moves between them,
+    /// so the solution cannot be trusted. `f64::INFINITY` turns both checks
+    /// off.
     pub max_residual_sigmas: f64,
 }
 
@@ -128,6 +131,24 @@ pub enum EstimatorError {
     /// The normal equations could not be solved (should not happen with a prior).
     #[error("the pooled normal equations are singular")]
     Singular,
+    /// The round's own bearings contradict the window: the rise of the
+    /// weighted cost they bring is over `sigmas^2` per degree of freedom. The
+    /// round was refused and the estimate is as it was.
+    #[error(
+        "round refused: its bearings raise the window's weighted cost by {chi_square:.3e} \
+         over {dof} degrees of freedom, more than {limit:.3e} ({sigmas} bearing sigmas RMS): \
+         they contradict the rounds before and the moves between them"
+    )]
+    RoundInconsistent {
+        /// The rise (a chi-square on `dof` for consistent bearings).
+        chi_square: f64,
+        /// The round's bearings less one heading per receiver.
+        dof: usize,
+        /// The limit, `sigmas^2 dof`.
+        limit: f64,
+        /// The limit in bearing sigmas RMS.
+        sigmas: f64,
+    },
     /// Gauss-Newton did not settle: the round was refused and the estimate is
     /// as it was before it.
     #[error(
@@ -163,7 +184,10 @@ impl EstimatorError {
     pub fn is_refused_round(&self) -> bool {
         matches!(
             self,
-            Self::NotConverged { .. } | Self::Inconsistent { .. } | Self::Singular
+            Self::NotConverged { .. }
+                | Self::Inconsistent { .. }
+                | Self::RoundInconsistent { .. }
+                | Self::Singular
         )
     }
 }
@@ -210,6 +234,13 @@ pub struct SolveReport {
     pub rms_residual_rad: f64,
     /// Bearings in the window.
     pub bearings: usize,
+    /// The rise of the window's weighted cost (twice its negative
+    /// log-likelihood) that the round brought, from the minimum without it
+    /// to the minimum with it: a chi-square on [`Self::round_dof`] degrees
+    /// of freedom for consistent bearings (0 when it has none).
+    pub round_chi_square: f64,
+    /// The round's bearings less one heading per receiver heard.
+    pub round_dof: usize,
 }
 
 /// The pooled estimator of one cluster.
@@ -390,7 +421,8 @@ impl ClusterEstimator {
     ///
     /// A round whose solve does not converge, or whose bearings contradict the
     /// window ([`EstimatorConfig::max_residual_sigmas`]), is refused with
-    /// [`EstimatorError::NotConverged`] or [`EstimatorError::Inconsistent`]:
+    /// [`EstimatorError::NotConverged`], [`EstimatorError::Inconsistent`] or
+    /// [`EstimatorError::RoundInconsistent`]:
     /// the estimator is left exactly as it was before the call.
     pub fn add_round(&mut self, round: &[ReceiverBearings]) -> Result<SolveReport, EstimatorError> {
         let mut groups = Vec::with_capacity(round.len());
@@ -546,6 +578,8 @@ impl ClusterEstimator {
             iterations: 0,
             last_step_m: 0.0,
             rms_residual_rad: 0.0,
+            round_chi_square: 0.0,
+            round_dof: 0,
             bearings: self
                 .rounds
                 .iter()
@@ -554,6 +588,11 @@ impl ClusterEstimator {
                 .sum(),
         };
         let mut x = self.state_vector();
+        // The new round is the window's last; the cost of the rounds before
+        // it where they were solved, for the round's own test below.
+        let old_rounds = self.rounds.len().saturating_sub(1);
+        let x_before = x.clone();
+        let rss_before = self.rounds_rss(self.rounds.iter().take(old_rounds), &x_before);
         // The information at the last point the equations were formed, when
         // the step from it was below the tolerance: the covariance there
         // differs from the covariance at the final point by the order of
@@ -598,13 +637,10 @@ impl ClusterEstimator {
                     .ok_or(EstimatorError::Singular)?
             }
         };
-        // The window's RMS residual. A round that contradicts a full window
-        // is diluted by it (up to `window_rounds` times); reading the round's
-        // own residuals instead refused every round of the overloaded
-        // 100-UAV demo (session 14, not understood yet), so the window's is
-        // what is checked.
+        // The window's RMS residual: drift that every round adds to.
+        let w = self.weight();
         let sigmas = self.config.max_residual_sigmas;
-        let limit_rad = sigmas / self.weight().sqrt();
+        let limit_rad = sigmas / w.sqrt();
         let consistent = report.rms_residual_rad <= limit_rad;
         if !consistent {
             return Err(EstimatorError::Inconsistent {
@@ -612,6 +648,42 @@ impl ClusterEstimator {
                 limit_rad,
                 sigmas,
             });
+        }
+        // The round's own test. The window's RMS dilutes one round's
+        // contradiction by the rounds around it (a 10 m move never heard of
+        // passed a full window of 64), so the rise of the weighted cost that
+        // the round brings, from the window's minimum without it to the
+        // minimum with it, is checked on its own: for consistent bearings it
+        // is a chi-square on the round's bearings less one heading per
+        // receiver.
+        let dof: usize = self
+            .rounds
+            .iter()
+            .skip(old_rounds)
+            .flat_map(|r| &r.groups)
+            .map(|g| g.bearings.len().saturating_sub(1))
+            .sum();
+        report.round_dof = dof;
+        if dof > 0 {
+            let rss_old = self.rounds_rss(self.rounds.iter().take(old_rounds), &x);
+            let rss_round = self.rounds_rss(self.rounds.iter().skip(old_rounds), &x);
+            // The prior's rise, P(x) = x'Lx/2 - eta'x, from its gradient
+            // at the old point: P's own values are large (1e17 with a
+            // folded noise-free window) and their difference would be lost.
+            let step = &x - &x_before;
+            let gradient = &self.prior_info * &x_before - &self.prior_vec;
+            let prior_rise = step.dot(&gradient) + 0.5 * step.dot(&(&self.prior_info * &step));
+            let chi_square = w * (rss_old - rss_before + rss_round) + 2.0 * prior_rise;
+            report.round_chi_square = chi_square;
+            let limit = sigmas * sigmas * dof as f64;
+            if chi_square.is_nan() || chi_square > limit {
+                return Err(EstimatorError::RoundInconsistent {
+                    chi_square,
+                    dof,
+                    limit,
+                    sigmas,
+                });
+            }
         }
         Ok((x, chol.inverse(), report))
     }
@@ -654,6 +726,29 @@ impl ClusterEstimator {
         )
     }
 
+    /// The sum of squared residuals (radians squared, headings profiled
+    /// out) of `rounds` at `x`: [`Self::normal_equations`]' third value,
+    /// without the information.
+    fn rounds_rss<'a>(
+        &self,
+        rounds: impl Iterator<Item = &'a StoredRound>,
+        x: &DVector<f64>,
+    ) -> f64 {
+        let mut directions: Vec<Direction> = Vec::new();
+        let mut rss = 0.0;
+        for round in rounds {
+            for group in &round.groups {
+                let at = |k: usize| self.position(x, k) - round.shift_m[k];
+                let mean = group_directions(group, at, &mut directions);
+                for &(_, _, _, z) in &directions {
+                    let r = heading_residual_rad(z, mean);
+                    rss += r * r;
+                }
+            }
+        }
+        rss
+    }
+
     fn normal_equations_of(
         &self,
         rounds: &[&StoredRound],
@@ -667,32 +762,12 @@ impl ClusterEstimator {
         // Per group, reused: each bearing's transmitter, direction, squared
         // length and unit vector rotated by minus the bearing; then its
         // transmitter's unknown (if not an anchor), gradient and residual.
-        let mut directions: Vec<(usize, Vector2<f64>, f64, Vector2<f64>)> = Vec::new();
+        let mut directions: Vec<Direction> = Vec::new();
         let mut rows: Vec<(Option<usize>, Vector2<f64>, f64)> = Vec::new();
         for round in rounds {
             for group in &round.groups {
-                let p = at(group.receiver, round);
-                directions.clear();
                 rows.clear();
-                // Heading: the circular mean of (predicted direction - bearing),
-                // summed as unit vectors e^{i(phi - beta)} = (d / |d|) e^{-i beta}
-                // (no trigonometry per bearing).
-                let mut mean = Vector2::zeros();
-                for b in &group.bearings {
-                    let d = at(b.transmitter, round) - p;
-                    let d2 = d.norm_squared().max(1e-18);
-                    let u = d / d2.sqrt();
-                    let z = Vector2::new(
-                        u.x * b.unit.x + u.y * b.unit.y,
-                        u.y * b.unit.x - u.x * b.unit.y,
-                    );
-                    mean += z;
-                    directions.push((b.transmitter, d, d2, z));
-                }
-                if mean == Vector2::zeros() {
-                    // atan2(0, 0) = 0: no heading information, psi = 0.
-                    mean = Vector2::new(1.0, 0.0);
-                }
+                let mean = group_directions(group, |k| at(k, round), &mut directions);
                 // Each bearing's row of J_x touches the receiver's columns with
                 // `a = d phi / d p_receiver = [dy, -dx] / d^2` and its
                 // transmitter's with `-a`; the predicted bearing is phi - psi.
@@ -701,8 +776,7 @@ impl ClusterEstimator {
                 let mut ar_sum = Vector2::zeros();
                 let mut rsum = 0.0;
                 for &(t, d, d2, z) in &directions {
-                    // r = beta - (phi - psi): minus the angle of z e^{-i psi}.
-                    let r = -atan2_fast(z.y * mean.x - z.x * mean.y, z.x * mean.x + z.y * mean.y);
+                    let r = heading_residual_rad(z, mean);
                     rss += r * r;
                     let a = Vector2::new(d.y, -d.x) / d2;
                     a_sum += a;
@@ -799,6 +873,48 @@ impl ClusterEstimator {
     pub fn is_anchor(&self, id: UavId) -> bool {
         self.index(id).map(|k| self.is_anchor[k]).unwrap_or(false)
     }
+}
+
+/// A bearing as the residuals read it: its transmitter, the predicted
+/// direction `d` from the receiver, `|d|^2`, and `d / |d|` rotated by minus
+/// the bearing.
+type Direction = (usize, Vector2<f64>, f64, Vector2<f64>);
+
+/// Fills `directions` with `group`'s bearings at the positions `at` gives
+/// (by member index) and returns the receiver's heading as the circular mean
+/// of (predicted direction - bearing), summed as unit vectors
+/// e^{i(phi - beta)} = (d / |d|) e^{-i beta} (no trigonometry per bearing).
+fn group_directions(
+    group: &Group,
+    at: impl Fn(usize) -> Vector2<f64>,
+    directions: &mut Vec<Direction>,
+) -> Vector2<f64> {
+    directions.clear();
+    let p = at(group.receiver);
+    let mut mean = Vector2::zeros();
+    for b in &group.bearings {
+        let d = at(b.transmitter) - p;
+        let d2 = d.norm_squared().max(1e-18);
+        let u = d / d2.sqrt();
+        let z = Vector2::new(
+            u.x * b.unit.x + u.y * b.unit.y,
+            u.y * b.unit.x - u.x * b.unit.y,
+        );
+        mean += z;
+        directions.push((b.transmitter, d, d2, z));
+    }
+    if mean == Vector2::zeros() {
+        // atan2(0, 0) = 0: no heading information, psi = 0.
+        mean = Vector2::new(1.0, 0.0);
+    }
+    mean
+}
+
+/// A bearing's residual `beta - (phi - psi)`, radians: minus the angle of
+/// `z e^{-i psi}`, with `mean` the heading's (unnormalised) unit vector.
+#[inline]
+fn heading_residual_rad(z: Vector2<f64>, mean: Vector2<f64>) -> f64 {
+    -atan2_fast(z.y * mean.x - z.x * mean.y, z.x * mean.x + z.y * mean.y)
 }
 
 /// RMS of `bearings` residuals whose squares sum to `rss` (0 for none).

@@ -352,6 +352,135 @@ fn consistent_noisy_rounds_are_never_refused() {
 }
 
 #[test]
+fn each_rounds_rise_of_the_cost_is_a_chi_square_on_its_degrees_of_freedom() {
+    // Consistent rounds through a window that fills and folds: the rise each
+    // round brings averages its degrees of freedom (a wrong prior term, or a
+    // cost before the round read at the wrong point, moves the mean off 1),
+    // and no round comes near the 25 per degree of freedom that refuses one.
+    let sigma_rad = 1e-3;
+    let mut truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        bearing_stddev_rad: sigma_rad,
+        window_rounds: 16,
+        ..EstimatorConfig::default()
+    };
+    let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    let (mut chi_sum, mut dof_sum, mut worst) = (0.0, 0usize, 0.0f64);
+    for k in 0..300 {
+        let report = est
+            .add_round(&round(&truth, sets[k % 3], sigma_rad, &mut rng))
+            .unwrap();
+        assert_eq!(report.round_dof, 18, "six receivers, four bearings each");
+        chi_sum += report.round_chi_square;
+        dof_sum += report.round_dof;
+        worst = worst.max(report.round_chi_square / report.round_dof as f64);
+        // Told moves keep it consistent.
+        let id: UavId = 2 + (k % 8) as u16;
+        let delta = Vector2::new(0.3, -0.2);
+        truth[id as usize] += delta;
+        est.apply_motion(id, delta).unwrap();
+    }
+    let mean = chi_sum / dof_sum as f64;
+    println!("round rise per degree of freedom: mean {mean:.3}, worst {worst:.3}");
+    assert!((0.85..1.15).contains(&mean), "mean {mean}");
+    assert!(worst < 4.0, "worst {worst}");
+    // First rounds, the UAVs drawn from the prior about their slots: most of
+    // the rise is then the prior's (16 unknowns), the rest the bearings'.
+    let slots = table_a1_positions_m();
+    let c = cluster();
+    let (mut chi_sum, mut dof_sum) = (0.0, 0usize);
+    for _ in 0..200 {
+        let mut truth = slots.clone();
+        for (k, p) in truth.iter_mut().enumerate().skip(2) {
+            let slot = c.slot(k as UavId).unwrap().position_m;
+            let n: [f64; 2] = [rng.sample(StandardNormal), rng.sample(StandardNormal)];
+            *p = slot + Vector2::new(n[0], n[1]) * config.initial_stddev_m;
+        }
+        let mut fresh = ClusterEstimator::new(&c, config).unwrap();
+        let report = fresh
+            .add_round(&round(&truth, sets[0], sigma_rad, &mut rng))
+            .unwrap();
+        chi_sum += report.round_chi_square;
+        dof_sum += report.round_dof;
+    }
+    let mean = chi_sum / dof_sum as f64;
+    println!("first round's rise per degree of freedom: mean {mean:.3}");
+    assert!((0.85..1.15).contains(&mean), "first rounds: mean {mean}");
+}
+
+#[test]
+fn a_move_never_heard_of_is_refused_by_the_rounds_own_test_through_a_full_window() {
+    // 64 rounds fill the window; then FY04 flies 10 m unannounced. The
+    // window's RMS, diluted by the 64 rounds before, stays under its limit;
+    // the round's own rise of the cost does not.
+    let sigma_rad = 1e-3;
+    let mut truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        bearing_stddev_rad: sigma_rad,
+        ..EstimatorConfig::default()
+    };
+    let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    for k in 0..64 {
+        est.add_round(&round(&truth, sets[k % 3], sigma_rad, &mut rng))
+            .unwrap();
+    }
+    let before = snapshot(&est);
+    truth[4] += Vector2::new(10.0, 0.0);
+    let refused = est
+        .add_round(&round(&truth, sets[1], sigma_rad, &mut rng))
+        .unwrap_err();
+    match &refused {
+        EstimatorError::RoundInconsistent {
+            chi_square,
+            dof,
+            limit,
+            sigmas,
+        } => {
+            assert_eq!(*dof, 18);
+            assert_eq!(*sigmas, 5.0);
+            assert_eq!(*limit, 25.0 * 18.0);
+            assert!(chi_square > limit, "{refused}");
+        }
+        other => panic!("expected RoundInconsistent, got {other:?}"),
+    }
+    assert!(refused.is_refused_round());
+    assert!(refused.to_string().contains("contradict"), "{refused}");
+    assert_eq!(snapshot(&est), before);
+    // The same round with the check off is taken, and the estimate is
+    // pulled off by metres while the window's RMS still passes: what the
+    // round's own test stops.
+    let mut off = ClusterEstimator::new(
+        &cluster(),
+        EstimatorConfig {
+            max_residual_sigmas: f64::INFINITY,
+            ..config
+        },
+    )
+    .unwrap();
+    let mut truth = table_a1_positions_m();
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    for k in 0..64 {
+        off.add_round(&round(&truth, sets[k % 3], sigma_rad, &mut rng))
+            .unwrap();
+    }
+    truth[4] += Vector2::new(10.0, 0.0);
+    let report = off
+        .add_round(&round(&truth, sets[1], sigma_rad, &mut rng))
+        .unwrap();
+    println!(
+        "taken unchecked: window RMS {:.2} sigmas, round rise {:.0} on {} dof",
+        report.rms_residual_rad / sigma_rad,
+        report.round_chi_square,
+        report.round_dof
+    );
+    assert!(report.rms_residual_rad < 5.0 * sigma_rad, "{report:?}");
+}
+
+#[test]
 fn a_solve_that_does_not_converge_is_refused_and_changes_nothing() {
     // One Gauss-Newton iteration cannot reach a 12 m offset from the slots.
     let truth = table_a1_positions_m();
