@@ -771,44 +771,71 @@ fn a_relayed_move_dropped_on_the_way_is_counted_and_the_round_answered() {
 /// Test idea: one assignment numbered far ahead (crafted, or a corrupted
 /// sample) was taken as the current one, and every real round after it was
 /// refused as stale: the follower never answered again. It is refused as
-/// far-future bearings are, and the rounds go on; only a follower that heard
-/// no assignment for as long as the formation takes to number that many
-/// rounds believes it.
+/// far-future bearings are, and the rounds go on. A follower that heard no
+/// assignment for a while believes as many more rounds as the formation can
+/// have numbered meanwhile, and no more: u32::MAX stays refused after a
+/// silence (session 26 believed anything after 5,000 s), and a step of the
+/// system clock is no silence.
 #[test]
 fn an_assignment_far_ahead_is_refused_and_the_rounds_go_on() {
+    use formation_keeping::nodes::follower::{rounds_believed_ahead, ROUNDS_AHEAD_BELIEVED};
     let c = Cluster::circle(0, 0, 9, 100.0).unwrap();
     let mut f = Follower::new(settings(), &c).unwrap();
     f.on_assignment(assignment(1), 0.0).unwrap();
     assert!(f.on_bearings(bearings(1, 0.0), 0.0).unwrap().is_some());
     for round in [u32::MAX, 100_002] {
         assert_eq!(
-            f.on_assignment(assignment(round), 0.1),
+            f.on_assignment(assignment(round), 0.0),
             Err(FollowerError::FarFuture {
                 current: 1,
                 got: round,
-                limit: formation_keeping::nodes::follower::ROUNDS_AHEAD_BELIEVED
+                limit: ROUNDS_AHEAD_BELIEVED
             })
         );
     }
     // The furthest believed is taken.
     let mut g = Follower::new(settings(), &c).unwrap();
     g.on_assignment(assignment(1), 0.0).unwrap();
-    assert_eq!(g.on_assignment(assignment(100_001), 0.1), Ok(None));
+    assert_eq!(g.on_assignment(assignment(100_001), 0.0), Ok(None));
     // The real next round is answered.
     assert!(f.on_assignment(assignment(2), 1.5).unwrap().is_none());
     let out = f.on_bearings(bearings(2, 0.0), 1.5).unwrap().unwrap();
     assert_eq!((out.fix.round, out.fix.status), (2, PositionFix::STATUS_OK));
-    // A follower cut off for longer than the formation takes to number that
-    // many rounds believes it: it missed them.
-    use formation_keeping::nodes::follower::FAR_ROUND_SILENCE_S;
-    let far = 2 + formation_keeping::nodes::follower::ROUNDS_AHEAD_BELIEVED + 1;
+    // 5,000 s cut off: the formation numbered at most 100,000 rounds more.
+    let silent_s = 5000.0;
+    let limit = rounds_believed_ahead(silent_s);
+    assert_eq!(limit, ROUNDS_AHEAD_BELIEVED + 100_000);
+    assert_eq!(rounds_believed_ahead(f64::NAN), ROUNDS_AHEAD_BELIEVED);
+    assert_eq!(rounds_believed_ahead(-1e9), ROUNDS_AHEAD_BELIEVED);
+    assert_eq!(rounds_believed_ahead(1e300), u32::MAX);
+    let back_s = 1.5 + silent_s;
+    for round in [u32::MAX, 2 + limit + 1] {
+        assert_eq!(
+            f.on_assignment(assignment(round), back_s),
+            Err(FollowerError::FarFuture {
+                current: 2,
+                got: round,
+                limit
+            })
+        );
+    }
+    let far = 2 + limit;
+    // The system clock stepped 1e9 s in the 1 s the monotonic clock ran.
     assert!(matches!(
-        f.on_assignment(assignment(far), 1.5 + FAR_ROUND_SILENCE_S - 1.0),
+        f.on_assignment_at(assignment(far), 1.5 + 1e9, 2.5),
         Err(FollowerError::FarFuture { .. })
     ));
-    let back_s = 1.5 + FAR_ROUND_SILENCE_S;
-    assert!(f.on_assignment(assignment(far), back_s).unwrap().is_none());
-    let out = f.on_bearings(bearings(far, 0.0), back_s).unwrap().unwrap();
+    assert!(matches!(
+        f.on_bearings_at(bearings(far, 0.0), 1.5 + 1e9, 2.5),
+        Err(FollowerError::FarFuture { .. })
+    ));
+    // Back after the silence, the round's bearings come first and wait for
+    // its assignment (kept, as a follower says), which answers them.
+    assert_eq!(
+        f.on_bearings(bearings(far, 0.0), back_s),
+        Err(FollowerError::NoAssignment(far))
+    );
+    let out = f.on_assignment(assignment(far), back_s).unwrap().unwrap();
     assert_eq!(
         (out.fix.round, out.fix.status),
         (far, PositionFix::STATUS_OK)

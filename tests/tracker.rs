@@ -422,7 +422,8 @@ fn a_step_of_the_system_clock_moves_no_setpoint() {
 /// formation needs to number as many rounds.
 #[test]
 fn a_target_far_ahead_is_refused_while_targets_come() {
-    use formation_keeping::nodes::follower::{FAR_ROUND_SILENCE_S, ROUNDS_AHEAD_BELIEVED};
+    use formation_keeping::nodes::follower::{rounds_believed_ahead, ROUNDS_AHEAD_BELIEVED};
+    use formation_keeping::nodes::tracker::ANSWER_SLACK_S;
     let mut t = Tracker::new(3, "formation");
     t.on_target(&target(1, (0.0, 0.0), (3.0, -4.0), 110.0), 100.0)
         .unwrap();
@@ -434,8 +435,27 @@ fn a_target_far_ahead_is_refused_while_targets_come() {
     t.on_target(&target(2, (0.0, 0.0), (3.0, -3.0), 112.0), 101.5)
         .unwrap();
     assert_eq!(t.round(), Some(2), "the real rounds go on");
-    let far = 2 + ROUNDS_AHEAD_BELIEVED + 1;
-    let back_s = 101.5 + FAR_ROUND_SILENCE_S;
+    // 5,000 s later: as many more rounds as a follower believes after its
+    // own silence, which began up to ANSWER_SLACK_S before the plan.
+    let back_s = 101.5 + 5000.0;
+    let limit = rounds_believed_ahead(5000.0 + ANSWER_SLACK_S);
+    assert!(limit > ROUNDS_AHEAD_BELIEVED + 100_000, "{limit}");
+    for round in [u32::MAX, 2 + limit + 1] {
+        let r = t.on_target(&target(round, (0.0, 0.0), (1.0, 1.0), back_s + 5.0), back_s);
+        assert!(
+            matches!(r, Err(TrackerError::FarFuture { running: 2, limit: l, .. }) if l == limit),
+            "{round}: {r:?}"
+        );
+    }
+    // A step of the system clock is no silence: the flight's clock ran 1 s.
+    let far = 2 + limit;
+    let stepped_s = 101.5 + 1e9;
+    let r = t.on_target_at(
+        &target(far, (0.0, 0.0), (1.0, 1.0), stepped_s + 5.0),
+        stepped_s,
+        102.5,
+    );
+    assert!(matches!(r, Err(TrackerError::FarFuture { .. })), "{r:?}");
     t.on_target(&target(far, (0.0, 0.0), (1.0, 1.0), back_s + 5.0), back_s)
         .unwrap();
     assert_eq!(t.round(), Some(far), "after the silence it is believed");

@@ -64,14 +64,21 @@ pub const MAX_ANSWER_DELAY_S: f64 = 3600.0;
 /// [`ROUNDS_AHEAD_KEPT`] + 1 nearest are kept.
 pub const ROUNDS_AHEAD_BELIEVED: u32 = 100_000;
 
-/// How long a follower must have heard no assignment of its cluster before
-/// it believes one more than [`ROUNDS_AHEAD_BELIEVED`] rounds ahead, s: the
-/// formation cannot number that many rounds in less
-/// ([`crate::nodes::leader_node::MIN_ROUND_PERIOD_S`] each), so only a
-/// follower cut off that long can have missed them, and a crafted or
-/// corrupted round far ahead, while the rounds come, is refused.
-pub const FAR_ROUND_SILENCE_S: f64 =
-    ROUNDS_AHEAD_BELIEVED as f64 * crate::nodes::leader_node::MIN_ROUND_PERIOD_S;
+/// How many rounds past the current one a follower believes `silent_s`
+/// after it took its last assignment (on the monotonic clock, which no step
+/// of the system clock moves): [`ROUNDS_AHEAD_BELIEVED`], plus as many as the
+/// formation can number in the silence (one every
+/// [`crate::nodes::leader_node::MIN_ROUND_PERIOD_S`] at most), since a
+/// follower cut off that long may have missed them. A crafted or corrupted
+/// round beyond is refused however long the silence (taken, it would make
+/// every real round after it stale for good). A NaN or negative silence is
+/// none.
+pub fn rounds_believed_ahead(silent_s: f64) -> u32 {
+    let numbered = silent_s / crate::nodes::leader_node::MIN_ROUND_PERIOD_S;
+    // NaN fails the comparison; the cast saturates at u32::MAX.
+    let missed = if numbered >= 1.0 { numbered as u32 } else { 0 };
+    ROUNDS_AHEAD_BELIEVED.saturating_add(missed)
+}
 
 /// Combines two independent Gaussian estimates of one position by their
 /// information; falls back to the second when either covariance is singular.
@@ -292,7 +299,7 @@ pub struct Follower {
     inbox: BTreeMap<u32, RoundInbox>,
     last_answered: Option<u32>,
     /// When the current assignment was taken, seconds.
-    assigned_at_s: f64,
+    assigned_at_monotonic_s: f64,
     pool: Option<PooledCluster>,
     /// The round of the first assignment taken.
     first_round: Option<u32>,
@@ -369,7 +376,7 @@ impl Follower {
             assignment: None,
             inbox: BTreeMap::new(),
             last_answered: None,
-            assigned_at_s: 0.0,
+            assigned_at_monotonic_s: 0.0,
             pool: None,
             first_round: None,
             estimator_restarts: 0,
@@ -450,11 +457,32 @@ impl Follower {
         a.max(self.last_answered.unwrap_or(0))
     }
 
-    /// Takes a round's assignment; answers bearings of that round that arrived first.
+    /// Rounds past the current one believed at `monotonic_s`
+    /// ([`rounds_believed_ahead`] of the silence since the last assignment).
+    fn rounds_believed_ahead(&self, monotonic_s: f64) -> u32 {
+        rounds_believed_ahead(monotonic_s - self.assigned_at_monotonic_s)
+    }
+
+    /// Takes a round's assignment; answers bearings of that round that arrived
+    /// first. `now_s` is on the ROS clock; the silence before a round far
+    /// ahead is timed on it too (see [`Self::on_assignment_at`]).
     pub fn on_assignment(
         &mut self,
         assignment: LeaderAssignment,
         now_s: f64,
+    ) -> Result<Option<FollowerOutput>, FollowerError> {
+        self.on_assignment_at(assignment, now_s, now_s)
+    }
+
+    /// As [`Self::on_assignment`], the silence before a round far ahead
+    /// ([`rounds_believed_ahead`]) timed on `monotonic_s`, a clock that the
+    /// steps of the system clock leave alone (a flight computer without a
+    /// real-time clock boots near 1970, then steps by decades).
+    pub fn on_assignment_at(
+        &mut self,
+        assignment: LeaderAssignment,
+        now_s: f64,
+        monotonic_s: f64,
     ) -> Result<Option<FollowerOutput>, FollowerError> {
         assignment
             .validate()
@@ -475,12 +503,12 @@ impl Follower {
             // answer again: refused, as far-future bearings are, unless the
             // follower has been cut off long enough to have missed as many.
             let now = self.current_round();
-            let long_silent = now_s - self.assigned_at_s >= FAR_ROUND_SILENCE_S;
-            if assignment.round > now.saturating_add(ROUNDS_AHEAD_BELIEVED) && !long_silent {
+            let limit = self.rounds_believed_ahead(monotonic_s);
+            if assignment.round > now.saturating_add(limit) {
                 return Err(FollowerError::FarFuture {
                     current: now,
                     got: assignment.round,
-                    limit: ROUNDS_AHEAD_BELIEVED,
+                    limit,
                 });
             }
         }
@@ -503,7 +531,7 @@ impl Follower {
         }
         self.first_round.get_or_insert(assignment.round);
         if self.assignment.as_ref().map(|a| a.round) != Some(assignment.round) {
-            self.assigned_at_s = now_s;
+            self.assigned_at_monotonic_s = monotonic_s;
         }
         self.assignment = Some(assignment);
         // Rounds heard before the first assignment could not be told far
@@ -531,6 +559,17 @@ impl Follower {
         &mut self,
         m: BearingMeasurement,
         now_s: f64,
+    ) -> Result<Option<FollowerOutput>, FollowerError> {
+        self.on_bearings_at(m, now_s, now_s)
+    }
+
+    /// As [`Self::on_bearings`], the silence timed on `monotonic_s` (see
+    /// [`Self::on_assignment_at`]).
+    pub fn on_bearings_at(
+        &mut self,
+        m: BearingMeasurement,
+        now_s: f64,
+        monotonic_s: f64,
     ) -> Result<Option<FollowerOutput>, FollowerError> {
         m.validate()
             .map_err(|e| FollowerError::Invalid(e.to_string()))?;
@@ -560,11 +599,14 @@ impl Follower {
                 got: m.round,
             });
         }
-        if self.assignment.is_some() && m.round > current.saturating_add(ROUNDS_AHEAD_BELIEVED) {
+        // The same rule as for assignments: bearings of the round a follower
+        // cut off comes back to can arrive before its assignment.
+        let limit = self.rounds_believed_ahead(monotonic_s);
+        if self.assignment.is_some() && m.round > current.saturating_add(limit) {
             return Err(FollowerError::FarFuture {
                 current,
                 got: m.round,
-                limit: ROUNDS_AHEAD_BELIEVED,
+                limit,
             });
         }
         let round = m.round;
@@ -810,9 +852,10 @@ impl Follower {
     }
 
     /// Notes that a member's message of `round` arrived. A round too far
-    /// ahead to be believed is not noted: the set drops its smallest rounds
-    /// first, so such rounds would stay and push out the real ones, and a
-    /// gap of missed rounds would go unseen.
+    /// ahead to be believed is not noted, and the set drops its largest
+    /// rounds first: the gap check reads the smallest above the last pooled,
+    /// which rounds heard ahead (however many, crafted ones included) never
+    /// push out.
     fn heard_round(&mut self, round: u32) {
         let pooled = self.pool.as_ref().map_or(0, |p| p.pooled_round());
         let believed = self.assignment.is_none()
@@ -821,7 +864,7 @@ impl Follower {
             self.rounds_heard.insert(round);
         }
         while self.rounds_heard.len() > ROUNDS_HEARD_KEPT {
-            self.rounds_heard.pop_first();
+            self.rounds_heard.pop_last();
         }
     }
 

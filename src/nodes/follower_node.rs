@@ -235,6 +235,10 @@ pub async fn run_composed(
     let members = follower.cluster_ids();
     let mut counted_in = SampleCounts::new();
     let mut counted_out = SampleCounts::new();
+    // The silence before a round far ahead is timed on the monotonic clock,
+    // which no step of the system clock moves.
+    let started = std::time::Instant::now();
+    let monotonic_s = move || started.elapsed().as_secs_f64();
     loop {
         let mut received_s = 0.0;
         let outcome = tokio::select! {
@@ -243,7 +247,9 @@ pub async fn run_composed(
                 Some(Ok((a, _))) => {
                     received_s = now_s();
                     counted_in.add(&leaders_topic);
-                    follower.on_assignment(a, received_s).map_err(Refusal::Logic)
+                    follower
+                        .on_assignment_at(a, received_s, monotonic_s())
+                        .map_err(Refusal::Logic)
                 }
                 Some(Err(e)) => Err(Refusal::Decode(format!("{e:?}"))),
                 None => break,
@@ -252,7 +258,9 @@ pub async fn run_composed(
                 UavInput::Bearings(Ok(m)) => {
                     received_s = now_s();
                     counted_in.add(&uav_counted(m.receiver_id, &members, "bearings"));
-                    follower.on_bearings(m, received_s).map_err(Refusal::Logic)
+                    follower
+                        .on_bearings_at(m, received_s, monotonic_s())
+                        .map_err(Refusal::Logic)
                 }
                 UavInput::Target(Ok(t)) => {
                     counted_in.add(&uav_counted(t.uav_id, &members, "target"));

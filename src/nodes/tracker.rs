@@ -41,8 +41,8 @@ pub enum TrackerError {
         got: u32,
     },
     /// A target of a round too far past the running plan's to be believed
-    /// (see [`crate::nodes::follower::FAR_ROUND_SILENCE_S`]): taken, it would
-    /// make every real target after it stale.
+    /// (see [`crate::nodes::follower::rounds_believed_ahead`]): taken, it
+    /// would make every real target after it stale.
     #[error(
         "target of round {got} is more than {limit} rounds past the running plan's round \
          {running}, planned {silent_s:.1} s ago"
@@ -262,6 +262,13 @@ impl FlightClock {
         *self = Self::new(system_s, monotonic_s);
     }
 }
+
+/// The longest a follower takes from an assignment to its target, s
+/// (its pool timeout and answer delay at their bounds): the tracker counts
+/// the silence before a round far ahead from its last plan, this much after
+/// the follower's count began.
+pub const ANSWER_SLACK_S: f64 =
+    crate::nodes::follower::MAX_POOL_TIMEOUT_S + crate::nodes::follower::MAX_ANSWER_DELAY_S;
 
 /// Turns targets into plans and plans into setpoints, for one UAV.
 #[derive(Debug, Clone)]
@@ -511,15 +518,17 @@ impl Tracker {
                     round: target.round,
                 });
             }
-            use crate::nodes::follower::{FAR_ROUND_SILENCE_S, ROUNDS_AHEAD_BELIEVED};
-            let silent_s = now_s - r.planned_at_s;
-            // NaN is no silence.
-            let long_silent = silent_s >= FAR_ROUND_SILENCE_S;
-            if target.round > r.round.saturating_add(ROUNDS_AHEAD_BELIEVED) && !long_silent {
+            // The silence on the flight's clock (the plan's own time, which
+            // steps of the system clock leave alone), and as long again as a
+            // follower may take from its assignment to its target: the
+            // follower counts from the assignment, before the plan.
+            let silent_s = flown_s - r.planned_at_s;
+            let limit = crate::nodes::follower::rounds_believed_ahead(silent_s + ANSWER_SLACK_S);
+            if target.round > r.round.saturating_add(limit) {
                 return Err(TrackerError::FarFuture {
                     running: r.round,
                     got: target.round,
-                    limit: ROUNDS_AHEAD_BELIEVED,
+                    limit,
                     silent_s,
                 });
             }
