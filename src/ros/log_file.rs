@@ -294,11 +294,20 @@ fn note_dropped(jobs: &SyncSender<Job>, count: &AtomicU64) -> bool {
     true
 }
 
+/// Held while the note of a gap and the line after it are queued: between
+/// another thread's taking the count (to note it) and queuing its note, a
+/// line of this one would find the count at 0 and go ahead of that note.
+/// Neither waits on the queue, so it is held for two `try_send`s at most.
+static QUEUING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Queues `job` without waiting; a line that finds the queue full is
 /// counted in `count` (the process's [`DROPPED`]), and so is one that comes
 /// while the note of lines missing before it does not fit yet: a line never
-/// reaches the file ahead of the note of the gap before it.
+/// reaches the file ahead of the note of the gap before it, whichever
+/// threads log them.
 fn queue(jobs: &SyncSender<Job>, job: Job, count: &AtomicU64) {
+    // A thread that panicked holding it left nothing half done.
+    let _queuing = QUEUING.lock().unwrap_or_else(|e| e.into_inner());
     if !note_dropped(jobs, count) {
         if let Job::Line(..) = job {
             count.fetch_add(1, Ordering::Relaxed);
@@ -367,7 +376,8 @@ pub fn write_line_and_flush(line: &str) {
     flush();
 }
 
-#[cfg(test)]
+// `libc` (for the FIFO) is a dependency on Linux only.
+#[cfg(all(test, target_os = "linux"))]
 mod tests {
     use super::*;
     use std::io::Read;
