@@ -170,6 +170,20 @@ impl ParamSections {
         Ok(())
     }
 
+    /// Sets `name` in the section `key` (a `-p` rule: `/**`, or the node
+    /// name it is prefixed with), where it is if set before, as rcl's
+    /// `rcl_parse_yaml_value` does.
+    pub fn set(&mut self, key: &str, name: String, value: ParamValue) {
+        match self.sections.iter_mut().find(|(k, _)| k == key) {
+            Some((_, kept)) => {
+                kept.insert(name, value);
+            }
+            None => self
+                .sections
+                .push((key.to_owned(), std::iter::once((name, value)).collect())),
+        }
+    }
+
     /// Merges into `into` the sections that apply to `node_fqn`, in order.
     pub fn apply(&self, node_fqn: &str, into: &mut ParamMap) {
         for (key, params) in &self.sections {

@@ -24,14 +24,6 @@
 //!
 //! * A bare `from:=to` outside a ROS section is an application argument here;
 //!   rcl still reads it as a remap rule in its deprecated form (with a warning).
-//! * Every `-p` overrides every `--params-file`, whatever their order, and a
-//!   node-prefixed `-p node:name:=v` overrides an unprefixed one. rcl puts both
-//!   into one `rcl_params_t` in argv order, so there a file given after a `-p`
-//!   (or a file section naming the node) can win; a command-line value that
-//!   silently loses to a file is the surprise this avoids.
-//! * A node-prefixed `-p` applies when the prefix equals the node's (remapped)
-//!   name; rclcpp compares `/prefix` with the fully qualified name, so there it
-//!   only reaches nodes in the root namespace.
 //! * `-e` is the short form of `--enclave`, as in rcl (it is not a logging flag).
 
 use crate::params::{self, ParamError, ParamMap, ParamValue};
@@ -299,7 +291,13 @@ pub struct NodeArgs {
     pub node_name: String,
     /// The node's namespace, after `__ns` remapping; `/` by default.
     pub namespace: String,
-    /// Parameters for this node: params files in order, then `-p` overrides.
+    /// Parameters for this node, as rcl and rclcpp merge them: every
+    /// `--params-file` and `-p` goes, in command-line order, into one set of
+    /// node sections (a `-p` into `/**`, or into the section its prefix
+    /// names, `/prefix`), a key set again overwriting it where it was first
+    /// set; then the sections matching the node's name apply in the order they
+    /// first appeared. So a file after a `-p` can win, and so can a section
+    /// naming the node over a later `/**` value.
     pub params: ParamMap,
     /// Every `--params-file`, in order.
     pub param_files: Vec<PathBuf>,
@@ -426,11 +424,17 @@ fn fqn(namespace: &str, node_name: &str) -> String {
     }
 }
 
-/// A `-p` rule, kept until the node's final name is known.
+/// A `-p` rule.
 struct ParamOverride {
     node: Option<String>,
     name: String,
     value: ParamValue,
+}
+
+/// Where a node's parameters come from, in command-line order.
+enum ParamSource {
+    File(PathBuf),
+    Override(ParamOverride),
 }
 
 /// Parses a node's arguments (`argv` without the program name) for a node whose
@@ -461,7 +465,7 @@ pub fn parse_args(argv: &[String], default_node_name: &str) -> Result<NodeArgs, 
         external_lib_logs: true,
         app_args: Vec::new(),
     };
-    let mut overrides: Vec<ParamOverride> = Vec::new();
+    let mut sources: Vec<ParamSource> = Vec::new();
     let mut unknown: Vec<String> = Vec::new();
     let mut in_ros = false;
     let mut i = 0;
@@ -481,7 +485,7 @@ pub fn parse_args(argv: &[String], default_node_name: &str) -> Result<NodeArgs, 
             ROS_ARGS_END => in_ros = false,
             "-p" | "--param" => {
                 let value = take_value(argv, &mut i, arg, "a parameter rule name:=value")?;
-                overrides.push(parse_param_rule(arg, value)?);
+                sources.push(ParamSource::Override(parse_param_rule(arg, value)?));
             }
             "-r" | "--remap" => {
                 let value = take_value(argv, &mut i, arg, "a remap rule from:=to")?;
@@ -490,6 +494,7 @@ pub fn parse_args(argv: &[String], default_node_name: &str) -> Result<NodeArgs, 
             "--params-file" => {
                 let value = take_value(argv, &mut i, arg, "a parameter file path")?;
                 out.param_files.push(PathBuf::from(value));
+                sources.push(ParamSource::File(PathBuf::from(value)));
             }
             "--log-level" => {
                 let value = take_value(argv, &mut i, arg, "a log level or logger:=level")?;
@@ -505,7 +510,7 @@ pub fn parse_args(argv: &[String], default_node_name: &str) -> Result<NodeArgs, 
             }
             "-e" | "--enclave" => {
                 let value = take_value(argv, &mut i, arg, "an enclave name")?;
-                validate_namespace(value).map_err(|reason| ArgsError::BadEnclave {
+                validate_enclave(value).map_err(|reason| ArgsError::BadEnclave {
                     flag: arg.to_owned(),
                     argument: value.to_owned(),
                     reason,
@@ -539,21 +544,19 @@ pub fn parse_args(argv: &[String], default_node_name: &str) -> Result<NodeArgs, 
     }
 
     let node_fqn = out.fqn();
+    // One `rcl_params_t`, in argv order (rcl's `arguments.c`), then
+    // rclcpp's `parameter_map_from` for this node's name.
     let mut sections = params::ParamSections::default();
-    for path in &out.param_files {
-        read_params_file(path, &mut sections)?;
-    }
-    sections.apply(&node_fqn, &mut out.params);
-    // Unprefixed overrides first, then those naming this node, so the more
-    // specific one wins (the ROS 2 convention for parameter precedence).
-    for o in overrides.iter().filter(|o| o.node.is_none()) {
-        out.params.insert(o.name.clone(), o.value.clone());
-    }
-    for o in &overrides {
-        if o.node.as_deref() == Some(out.node_name.as_str()) {
-            out.params.insert(o.name.clone(), o.value.clone());
+    for source in sources {
+        match source {
+            ParamSource::File(path) => read_params_file(&path, &mut sections)?,
+            ParamSource::Override(o) => {
+                let key = o.node.as_deref().unwrap_or("/**");
+                sections.set(key, o.name, o.value);
+            }
         }
     }
+    sections.apply(&node_fqn, &mut out.params);
     Ok(out)
 }
 
@@ -1133,6 +1136,20 @@ fn validate_node_name(name: &str) -> Result<(), String> {
 
 /// `rmw_validate_namespace`: `/` or `/seg(/seg)*`, segments `[A-Za-z_][A-Za-z0-9_]*`.
 fn validate_namespace(ns: &str) -> Result<(), String> {
+    validate_namespace_within(ns, NAMESPACE_MAX_BYTES)
+}
+
+/// `rcl_validate_enclave_name`: a namespace's rules, but rcl ignores rmw's
+/// verdict on its length and allows `RCL_ENCLAVE_NAME_MAX_LENGTH` (255).
+fn validate_enclave(name: &str) -> Result<(), String> {
+    validate_namespace_within(name, ENCLAVE_MAX_BYTES)
+}
+
+/// `RCL_ENCLAVE_NAME_MAX_LENGTH`.
+const ENCLAVE_MAX_BYTES: usize = 255;
+
+/// A namespace of at most `max_bytes`.
+fn validate_namespace_within(ns: &str, max_bytes: usize) -> Result<(), String> {
     if !ns.starts_with('/') {
         return Err("a namespace must be absolute (start with '/')".into());
     }
@@ -1142,9 +1159,9 @@ fn validate_namespace(ns: &str) -> Result<(), String> {
     if ns.ends_with('/') {
         return Err("a namespace may not end with '/'".into());
     }
-    if ns.len() > NAMESPACE_MAX_BYTES {
+    if ns.len() > max_bytes {
         return Err(format!(
-            "a namespace is at most {NAMESPACE_MAX_BYTES} characters (it has {})",
+            "a namespace is at most {max_bytes} characters (it has {})",
             ns.len()
         ));
     }

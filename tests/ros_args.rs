@@ -331,23 +331,71 @@ fn parameter_files_merge_by_node_section_as_rcl_merges_them() {
     parse_args(&argv(&["--ros-args", "--params-file", &bad.arg()]), NODE).unwrap_err();
 }
 
+/// Test idea: rcl reads every `--params-file` and `-p` into one set of node
+/// sections in command-line order (a `-p` into `/**`), and rclcpp applies the
+/// sections matching the node in the order they first appeared. Session 26
+/// applied every `-p` after every file: a file after a `-p`, or a file's
+/// section naming the node, lost to it where a Jazzy node takes it.
 #[test]
-fn param_override_beats_params_file_given_later() {
+fn param_overrides_and_files_merge_in_command_line_order_as_rcl() {
     let f = TempFile::new(
         "later",
         "/**:\n  ros__parameters:\n    a: 1\n/follower_node:\n  ros__parameters:\n    b: 1\n",
     );
+    // The file after the `-p`s overwrites `a` in `/**`; its node section
+    // comes after `/**` and wins for `b`.
     let a = parse_owned(argv(&[
         "--ros-args",
         "-p",
         "a:=5",
         "-p",
         "b:=6",
+        "-p",
+        "c:=7",
         "--params-file",
         &f.arg(),
     ]));
-    assert_eq!(a.params["a"], ParamValue::Integer(5));
-    assert_eq!(a.params["b"], ParamValue::Integer(6));
+    assert_eq!(a.params["a"], ParamValue::Integer(1));
+    assert_eq!(a.params["b"], ParamValue::Integer(1));
+    assert_eq!(a.params["c"], ParamValue::Integer(7));
+    // A `-p` after the file overwrites `/**`'s value where it stands: the
+    // node's own section still comes after it.
+    let g = TempFile::new(
+        "earlier",
+        "/**:\n  ros__parameters:\n    a: 1\n/follower_node:\n  ros__parameters:\n    a: 2\n    d: 3\n",
+    );
+    let b = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &g.arg(),
+        "-p",
+        "a:=9",
+        "-p",
+        "d:=9",
+        "-p",
+        "e:=9",
+    ]));
+    assert_eq!(b.params["a"], ParamValue::Integer(2));
+    assert_eq!(b.params["d"], ParamValue::Integer(3));
+    assert_eq!(b.params["e"], ParamValue::Integer(9));
+    // With the node's section only, a later `-p` overwrites nothing of it.
+    let c = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &f.arg(),
+        "-p",
+        "a:=9",
+    ]));
+    assert_eq!(c.params["a"], ParamValue::Integer(9));
+    // A `-p node:name:=v` is a section `/node`, as the file's `/follower_node`.
+    let d = parse_owned(argv(&[
+        "--ros-args",
+        "--params-file",
+        &f.arg(),
+        "-p",
+        "follower_node:b:=8",
+    ]));
+    assert_eq!(d.params["b"], ParamValue::Integer(8));
 }
 
 #[test]
@@ -549,10 +597,23 @@ fn node_prefixed_params_match_the_remapped_name() {
     assert!(!a.params.contains_key("b"));
 }
 
+/// rclcpp applies the sections in the order they first appeared, so a
+/// node-prefixed `-p` wins over an unprefixed one only when it comes after;
+/// and its prefix is `/prefix`, which names a node in the root namespace.
 #[test]
-fn node_prefixed_param_beats_unprefixed_whatever_the_order() {
+fn node_prefixed_params_apply_in_the_order_their_sections_first_appear() {
     let a = ok(&["--ros-args", "-p", "follower_node:a:=1", "-p", "a:=2"]);
-    assert_eq!(a.params["a"], ParamValue::Integer(1));
+    assert_eq!(a.params["a"], ParamValue::Integer(2));
+    let b = ok(&["--ros-args", "-p", "a:=2", "-p", "follower_node:a:=1"]);
+    assert_eq!(b.params["a"], ParamValue::Integer(1));
+    let c = ok(&[
+        "--ros-args",
+        "-r",
+        "__ns:=/fy03",
+        "-p",
+        "follower_node:a:=1",
+    ]);
+    assert!(!c.params.contains_key("a"), "{:?}", c.params);
 }
 
 // --- topic remaps and resolution ------------------------------------------
@@ -791,6 +852,21 @@ fn bad_enclave_is_refused_naming_it() {
         assert!(matches!(e, ArgsError::BadEnclave { .. }), "{bad}: {e:?}");
         assert!(e.to_string().contains(bad), "{e}");
     }
+    // rcl allows an enclave 255 characters long, beyond a namespace's 245.
+    let long = format!("/{}", "e".repeat(254));
+    assert_eq!(
+        ok(&["--ros-args", "--enclave", &long]).enclave,
+        Some(long.clone())
+    );
+    let too_long = format!("{long}e");
+    let e = err(&["--ros-args", "--enclave", &too_long]);
+    assert!(matches!(e, ArgsError::BadEnclave { .. }), "{e:?}");
+    assert!(e.to_string().contains("at most 255"), "{e}");
+    let ns = format!("__ns:={long}");
+    assert!(matches!(
+        err(&["--ros-args", "-r", &ns]),
+        ArgsError::BadRemap { .. }
+    ));
 }
 
 // --- unknown and missing ---------------------------------------------------
