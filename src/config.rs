@@ -504,8 +504,8 @@ pub const PACKAGE_PARAMETERS: &[&str] = &[
 /// uncertainty-driven rounds, the default) and `paper` (the paper run faithfully).
 pub const SCHEMES: &[&str] = &["cooperative", "paper"];
 
-/// Listen-set searches one exact assignment of a cluster may take at most,
-/// as bounded by [`assignment_searches`]: about 0.4 s of one core on the
+/// Listen-set searches the exact assignments of a round (every cluster's)
+/// may take at most, as bounded by [`assignment_searches`]: about 0.4 s of one core on the
 /// benchmark machine (a ring of 100 with K = 3, 1.6e7, took 34 ms). The
 /// leader solves a round between two of its messages, so a larger program
 /// would hold the node (and `formation plan`) for minutes a round.
@@ -523,8 +523,13 @@ pub fn assignment_searches(ring_uavs: usize, k: usize) -> f64 {
 
 /// Refuses an assignment program no round can solve (too few transmitters
 /// for a strongly deviated receiver) or that would take too long to solve
-/// exactly ([`MAX_ASSIGNMENT_SEARCHES`]).
-fn check_assignment_is_solvable(a: &AssignmentConfig, ring_uavs: usize) -> Result<(), ConfigError> {
+/// exactly: the leader solves every cluster's in turn in a round, so the
+/// clusters' searches together are held to [`MAX_ASSIGNMENT_SEARCHES`].
+fn check_assignment_is_solvable(
+    a: &AssignmentConfig,
+    ring_uavs: usize,
+    clusters: usize,
+) -> Result<(), ConfigError> {
     let k = a.max_ring_transmitters;
     if k < 3 && a.strong_deviation_threshold < 1.0 {
         // Deviation factors are at most 1: with a threshold of 1 no receiver
@@ -538,13 +543,14 @@ fn check_assignment_is_solvable(a: &AssignmentConfig, ring_uavs: usize) -> Resul
             a.strong_deviation_threshold
         )));
     }
-    let searches = assignment_searches(ring_uavs, k);
+    let searches = assignment_searches(ring_uavs, k) * clusters as f64;
     if searches > MAX_ASSIGNMENT_SEARCHES {
         return Err(ConfigError::Inconsistent(format!(
-            "a ring of {ring_uavs} with assignment.max_ring_transmitters = {k}: the exact \
-             assignment may search C({ring_uavs}, {k}) x {ring_uavs} = {searches:.2e} listen sets a \
-             round, more than {MAX_ASSIGNMENT_SEARCHES:e} (about 0.4 s of one core): lower \
-             formation.ring_size or assignment.max_ring_transmitters"
+            "{clusters} cluster(s), each a ring of {ring_uavs} with \
+             assignment.max_ring_transmitters = {k}: the exact assignments may search \
+             {clusters} x C({ring_uavs}, {k}) x {ring_uavs} = {searches:.2e} listen sets a round, \
+             more than {MAX_ASSIGNMENT_SEARCHES:e} (about 0.4 s of one core): lower \
+             formation.ring_size, formation.clusters or assignment.max_ring_transmitters"
         )));
     }
     Ok(())
@@ -682,7 +688,7 @@ impl PlanConfig {
                 allowed: format!("[2, {ring_uavs}]: no more transmitters than ring UAVs"),
             });
         }
-        check_assignment_is_solvable(&assignment, ring_uavs)?;
+        check_assignment_is_solvable(&assignment, ring_uavs, formation.clusters)?;
         let config = Self {
             formation,
             assignment,

@@ -225,7 +225,7 @@ fn an_assignment_too_large_to_solve_exactly_in_time_is_refused() {
     for (n, k) in [(1000, 3), (187, 3), (100, 10), (88, 4)] {
         let e = ring(n, k).unwrap_err().to_string();
         assert!(
-            e.contains(&format!("a ring of {n}"))
+            e.contains(&format!("1 cluster(s), each a ring of {n}"))
                 && e.contains("formation.ring_size")
                 && e.contains("assignment.max_ring_transmitters"),
             "{e}"
@@ -238,6 +238,28 @@ fn an_assignment_too_large_to_solve_exactly_in_time_is_refused() {
     assert_eq!(assignment_searches(100, 3), 161_700.0 * 100.0);
     assert!(assignment_searches(186, 3) <= MAX_ASSIGNMENT_SEARCHES);
     assert!(assignment_searches(187, 3) > MAX_ASSIGNMENT_SEARCHES);
+    // The leader solves the clusters in turn: 12 rings of 100 pass, 13 do
+    // not (session 26 bounded one cluster's, whatever the clusters).
+    let clusters = |c: usize, n: usize| {
+        PlanConfig::from_yaml(
+            &yaml(&format!(
+                "    formation:
+      clusters: {c}
+      ring_size: {n}
+    assignment:
+      max_ring_transmitters: 3
+"
+            )),
+            "t.yaml",
+        )
+    };
+    clusters(12, 100).unwrap();
+    let e = clusters(13, 100).unwrap_err().to_string();
+    assert!(
+        e.contains("13 cluster(s)") && e.contains("formation.clusters"),
+        "{e}"
+    );
+    clusters(4096, 9).unwrap();
 }
 
 /// Test idea: an explicit initial position of 1e200 m overflowed the
