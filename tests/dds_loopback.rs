@@ -569,6 +569,7 @@ fn the_acknowledgements_of_several_readers_leave_in_one_datagram() {
 struct AssemblyRefusals {
     over_cap: std::sync::atomic::AtomicUsize,
     over_budget: std::sync::atomic::AtomicUsize,
+    unmatched: std::sync::atomic::AtomicUsize,
 }
 
 impl log::Log for AssemblyRefusals {
@@ -585,6 +586,10 @@ impl log::Log for AssemblyRefusals {
             self.over_budget
                 .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         }
+        if text.contains("a writer this reader is not matched with: dropped") {
+            self.unmatched
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
     }
     fn flush(&self) {}
 }
@@ -592,20 +597,36 @@ impl log::Log for AssemblyRefusals {
 static ASSEMBLY_REFUSALS: AssemblyRefusals = AssemblyRefusals {
     over_cap: std::sync::atomic::AtomicUsize::new(0),
     over_budget: std::sync::atomic::AtomicUsize::new(0),
+    unmatched: std::sync::atomic::AtomicUsize::new(0),
 };
 
-/// One RTPS datagram holding one DATA_FRAG to the SPDP reader (which takes
-/// fragments from any participant, matched or not): fragment 1 of a sample
-/// that claims `sample_bytes`, carrying 4 bytes.
+/// The SPDP built-in reader and writer (which take fragments from any
+/// participant, matched or not).
+const SPDP: ([u8; 4], [u8; 4]) = ([0x00, 0x01, 0x00, 0xc7], [0x00, 0x01, 0x00, 0xc2]);
+
+/// One RTPS datagram holding one DATA_FRAG to the SPDP reader: fragment 1 of
+/// a sample that claims `sample_bytes`, carrying 4 bytes.
 fn forged_data_frag(prefix: [u8; 12], sn: u32, fragment_bytes: u16, sample_bytes: u32) -> Vec<u8> {
+    forged_data_frag_to(SPDP, prefix, sn, fragment_bytes, sample_bytes)
+}
+
+/// As [`forged_data_frag`], from writer `ids.1` (of the participant
+/// `prefix`) to reader `ids.0`.
+fn forged_data_frag_to(
+    ids: ([u8; 4], [u8; 4]),
+    prefix: [u8; 12],
+    sn: u32,
+    fragment_bytes: u16,
+    sample_bytes: u32,
+) -> Vec<u8> {
     let mut m = b"RTPS".to_vec();
     m.extend([2, 4, 0x01, 0x0f]);
     m.extend(prefix);
     let mut body = Vec::new();
     body.extend(0u16.to_le_bytes()); // extraFlags
     body.extend(28u16.to_le_bytes()); // octetsToInlineQos
-    body.extend([0x00, 0x01, 0x00, 0xc7]); // readerId: SPDP built-in reader
-    body.extend([0x00, 0x01, 0x00, 0xc2]); // writerId: SPDP built-in writer
+    body.extend(ids.0); // readerId
+    body.extend(ids.1); // writerId
     body.extend(0i32.to_le_bytes()); // writerSN high
     body.extend(sn.to_le_bytes()); // writerSN low
     body.extend(1u32.to_le_bytes()); // fragmentStartingNum
@@ -635,15 +656,19 @@ fn resident_bytes() -> u64 {
 /// size a DATA_FRAG claims before any data arrived: one datagram of 60 bytes
 /// to any participant's SPDP reader, claiming 4 GiB, took 4.5 GiB (the bitmap
 /// included), and 128 more per made-up writer. The vendored copy refuses a
-/// sample over 64 MiB and holds at most 256 MiB of reassembly per reader; a
-/// participant under such datagrams stays small and goes on working.
+/// sample over 64 MiB, holds at most 256 MiB of reassembly per reader, and
+/// 4 MiB of it for writers the reader is not matched with; a user reader
+/// takes no fragments of an unmatched writer (any reader took them, by its
+/// entity id, until session 27). A participant under such datagrams stays
+/// small and goes on working.
 #[test]
 fn forged_fragment_claims_allocate_nothing_past_the_reassembly_budget() {
     if !netns::enter("forged_fragment_claims_allocate_nothing_past_the_reassembly_budget") {
         return;
     }
     log::set_logger(&ASSEMBLY_REFUSALS).unwrap();
-    log::set_max_level(log::LevelFilter::Warn);
+    // Debug: the drops of unmatched writers' fragments are counted too.
+    log::set_max_level(log::LevelFilter::Debug);
     const DOMAIN: u16 = 23;
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
@@ -673,6 +698,24 @@ fn forged_fragment_claims_allocate_nothing_past_the_reassembly_budget() {
             prefix[0] = k;
             send(&forged_data_frag(prefix, 1, 60_000, 60 * 1024 * 1024));
         }
+        // As many to the SEDP publications reader, and to the user reader
+        // (at its participant's ports: unicast metatraffic and user).
+        let reader = subscription.guid().to_bytes();
+        let mut user_ports = ports.clone();
+        user_ports.extend((0..4).map(|pid| base + 11 + 2 * pid));
+        let sedp = ([0x00, 0x00, 0x03, 0xc7], [0x00, 0x00, 0x03, 0xc2]);
+        let user_reader: [u8; 4] = reader[12..16].try_into().unwrap();
+        let user = (user_reader, [0x00, 0x00, 0x01, 0x02]);
+        for ids in [sedp, user] {
+            for k in 0..40u8 {
+                let mut prefix = [11; 12];
+                prefix[0] = k;
+                let datagram = forged_data_frag_to(ids, prefix, 1, 60_000, 60 * 1024 * 1024);
+                for &port in &user_ports {
+                    let _ = socket.send_to(&datagram, ("127.0.0.1", port));
+                }
+            }
+        }
         tokio::time::sleep(Duration::from_millis(500)).await;
         let grown = resident_bytes().saturating_sub(before);
         let over_cap = ASSEMBLY_REFUSALS
@@ -681,22 +724,39 @@ fn forged_fragment_claims_allocate_nothing_past_the_reassembly_budget() {
         let over_budget = ASSEMBLY_REFUSALS
             .over_budget
             .load(std::sync::atomic::Ordering::Relaxed);
+        let unmatched = ASSEMBLY_REFUSALS
+            .unmatched
+            .load(std::sync::atomic::Ordering::Relaxed);
         println!(
-            "resident memory grew {} MiB; refused {over_cap} over the cap, {over_budget} over the budget",
+            "resident memory grew {} MiB; refused {over_cap} over the cap, {over_budget} over the \
+             budget; dropped {unmatched} from unmatched user writers",
             grown >> 20
         );
-        assert!(over_cap >= 1, "the 4 GiB claim reached the reader and was refused");
-        assert!(over_budget >= 30, "claims past 256 MiB were refused: {over_budget}");
         assert!(
-            grown < 400 << 20,
-            "resident memory grew {} MiB",
-            grown >> 20
+            unmatched >= 40,
+            "the user reader's were dropped: {unmatched}"
         );
+        assert!(
+            over_cap >= 1,
+            "the 4 GiB claim reached the reader and was refused"
+        );
+        // The SPDP and SEDP claims: each reader's 4 MiB for unmatched
+        // writers takes none of 60 MiB.
+        assert!(
+            over_budget >= 70,
+            "claims past the budget were refused: {over_budget}"
+        );
+        assert!(grown < 64 << 20, "resident memory grew {} MiB", grown >> 20);
         // And the participant works on.
         let mut talker = DdsPeer::with(DOMAIN, &localhost_discovery(), "/fy02", "talker");
         let publisher = talker.publisher::<Probe>("/formation", "after_frags", &qos::LEADERS);
         talker.spin();
-        publisher.publish(Probe { round: 3, value: 0.5 }).unwrap();
+        publisher
+            .publish(Probe {
+                round: 3,
+                value: 0.5,
+            })
+            .unwrap();
         assert_eq!(first_sample(&subscription).await.round, 3);
     });
 }
