@@ -236,8 +236,10 @@ pub struct SolveReport {
     pub bearings: usize,
     /// The rise of the window's weighted cost (twice its negative
     /// log-likelihood) that the round brought, from the minimum without it
-    /// to the minimum with it: a chi-square on [`Self::round_dof`] degrees
-    /// of freedom for consistent bearings (0 when it has none).
+    /// to the minimum with it, the prior on the slots left out: for
+    /// consistent bearings a chi-square on [`Self::round_dof`] degrees of
+    /// freedom less the unknowns the round is the first to fix (0 when it
+    /// has none).
     pub round_chi_square: f64,
     /// The round's bearings less one heading per receiver heard.
     pub round_dof: usize,
@@ -255,6 +257,10 @@ pub struct ClusterEstimator {
     estimate_m: Vec<Vector2<f64>>,
     prior_info: DMatrix<f64>,
     prior_vec: DVector<f64>,
+    /// The mean of the prior on the slots alone (their part of `prior_info`
+    /// and `prior_vec`, information `1 / initial_stddev_m^2` each), moved with
+    /// the members: its rise is left out of a round's own test.
+    slot_prior_mean: DVector<f64>,
     rounds: VecDeque<StoredRound>,
     covariance: DMatrix<f64>,
 }
@@ -314,13 +320,14 @@ impl ClusterEstimator {
         let n = 2 * next;
         let info = 1.0 / (s0 * s0);
         let prior_info = DMatrix::identity(n, n) * info;
-        let mut prior_vec = DVector::zeros(n);
+        let mut slot_prior_mean = DVector::zeros(n);
         for (k, s) in members.iter().enumerate() {
             if let Some(v) = var[k] {
-                prior_vec[2 * v] = info * s.position_m.x;
-                prior_vec[2 * v + 1] = info * s.position_m.y;
+                slot_prior_mean[2 * v] = s.position_m.x;
+                slot_prior_mean[2 * v + 1] = s.position_m.y;
             }
         }
+        let prior_vec = &slot_prior_mean * info;
         Ok(Self {
             config,
             cluster_id: cluster.cluster_id,
@@ -330,6 +337,7 @@ impl ClusterEstimator {
             estimate_m: members.iter().map(|s| s.position_m).collect(),
             covariance: DMatrix::identity(n, n) * (s0 * s0),
             prior_info,
+            slot_prior_mean,
             prior_vec,
             rounds: VecDeque::new(),
         })
@@ -410,7 +418,8 @@ impl ClusterEstimator {
         let mut d = DVector::zeros(self.prior_vec.len());
         d[2 * v] = delta_m.x;
         d[2 * v + 1] = delta_m.y;
-        self.prior_vec += &self.prior_info * d;
+        self.prior_vec += &self.prior_info * &d;
+        self.slot_prior_mean += d;
         for r in &mut self.rounds {
             r.shift_m[k] += delta_m;
         }
@@ -503,6 +512,7 @@ impl ClusterEstimator {
             estimate_m,
             prior_info,
             prior_vec,
+            slot_prior_mean,
             rounds,
             covariance,
         } = self;
@@ -535,6 +545,7 @@ impl ClusterEstimator {
         }
         floats(out, prior_info.as_slice());
         floats(out, prior_vec.as_slice());
+        floats(out, slot_prior_mean.as_slice());
         floats(out, covariance.as_slice());
         out.push(rounds.len() as u64);
         for StoredRound { groups, shift_m } in rounds {
@@ -670,10 +681,18 @@ impl ClusterEstimator {
             // The prior's rise, P(x) = x'Lx/2 - eta'x, from its gradient
             // at the old point: P's own values are large (1e17 with a
             // folded noise-free window) and their difference would be lost.
+            // The slots' share is left out: a prior that is wrong (UAVs
+            // 24 sigmas off their slots) would refuse every round, the
+            // first after each fresh start too; the test is of the
+            // bearings and the moves against the rounds before.
             let step = &x - &x_before;
             let gradient = &self.prior_info * &x_before - &self.prior_vec;
             let prior_rise = step.dot(&gradient) + 0.5 * step.dot(&(&self.prior_info * &step));
-            let chi_square = w * (rss_old - rss_before + rss_round) + 2.0 * prior_rise;
+            let s0 = self.config.initial_stddev_m;
+            let slot_gradient = (&x_before - &self.slot_prior_mean) / (s0 * s0);
+            let slot_rise = step.dot(&slot_gradient) + 0.5 * step.norm_squared() / (s0 * s0);
+            let chi_square =
+                w * (rss_old - rss_before + rss_round) + 2.0 * (prior_rise - slot_rise);
             report.round_chi_square = chi_square;
             let limit = sigmas * sigmas * dof as f64;
             if chi_square.is_nan() || chi_square > limit {
@@ -1097,12 +1116,17 @@ pub const MOVES_REMEMBERED_ROUNDS: u32 = 8;
 /// contradict the window mean that the window, or the moves chaining it, no
 /// longer describe the formation (a move flown late, a round pooled while
 /// UAVs were still flying), and every later round would contradict it too.
+/// A round refused by its own test alone
+/// ([`EstimatorError::RoundInconsistent`], the window's RMS still within its
+/// limit) is first only left out, the estimator kept as it was: one round
+/// measured in flight says nothing of the rounds after it. A second refusal
+/// in a row starts afresh ([`Self::last_refusal_restarted`]).
 #[derive(Debug, Clone)]
 pub struct PooledCluster {
     estimator: ClusterEstimator,
     /// The estimator as it started, for a fresh start.
     fresh: ClusterEstimator,
-    /// Rounds refused, each followed by a fresh start.
+    /// Rounds refused, most followed by a fresh start.
     refused_rounds: u32,
     /// The last refused round: displacements of it and before are ignored,
     /// since the fresh start knows nothing of where they started.
@@ -1122,6 +1146,11 @@ pub struct PooledCluster {
     /// The RMS bearing residual of the window at the last solve, radians
     /// (NaN before the first and after a fresh start).
     last_rms_residual_rad: f64,
+    /// The last round pooled was refused by its own test and left out, the
+    /// estimator kept: another refusal next starts afresh.
+    held_refusal: bool,
+    /// The last refusal started the estimator afresh.
+    last_refusal_restarted: bool,
 }
 
 impl PooledCluster {
@@ -1139,7 +1168,15 @@ impl PooledCluster {
             shared: None,
             rounds_shared: 0,
             last_rms_residual_rad: f64::NAN,
+            held_refusal: false,
+            last_refusal_restarted: false,
         }
+    }
+
+    /// Whether the last refused round started the estimator afresh from the
+    /// slots (else it was only left out, the estimator as it was).
+    pub fn last_refusal_restarted(&self) -> bool {
+        self.last_refusal_restarted
     }
 
     /// Pools each round through `shared`: a round this estimator is asked to
@@ -1180,7 +1217,7 @@ impl PooledCluster {
         }
     }
 
-    /// Rounds refused so far (each followed by a fresh start).
+    /// Rounds refused so far (see [`Self::last_refusal_restarted`]).
     pub fn refused_rounds(&self) -> u32 {
         self.refused_rounds
     }
@@ -1238,7 +1275,8 @@ impl PooledCluster {
     /// When the estimator refuses the bearings, the round is taken all the
     /// same, the estimator starts afresh from the slots, the round's
     /// displacements (waiting, or arriving later) are dropped, and the refusal
-    /// is returned.
+    /// is returned; a first refusal by the round's own test alone leaves the
+    /// estimator and the displacements as they were (see [`PooledCluster`]).
     pub fn pool(
         &mut self,
         round: u32,
@@ -1258,8 +1296,21 @@ impl PooledCluster {
                 None => self.estimator.add_round(bearings),
             };
             match added {
-                Ok(report) => self.last_rms_residual_rad = report.rms_residual_rad,
+                Ok(report) => {
+                    self.last_rms_residual_rad = report.rms_residual_rad;
+                    self.held_refusal = false;
+                }
+                Err(e @ EstimatorError::RoundInconsistent { .. }) if !self.held_refusal => {
+                    // Left out, the estimator as it was; its moves (none
+                    // from a refused round's answers) chain on as usual.
+                    self.held_refusal = true;
+                    self.last_refusal_restarted = false;
+                    self.refused_rounds = self.refused_rounds.saturating_add(1);
+                    refused = Some(e);
+                }
                 Err(e) if e.is_refused_round() => {
+                    self.held_refusal = false;
+                    self.last_refusal_restarted = true;
                     self.last_rms_residual_rad = f64::NAN;
                     // Afresh from the slots, where the moves of this round
                     // head: they are dropped, as are their late copies.

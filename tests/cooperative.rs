@@ -386,11 +386,13 @@ fn each_rounds_rise_of_the_cost_is_a_chi_square_on_its_degrees_of_freedom() {
     println!("round rise per degree of freedom: mean {mean:.3}, worst {worst:.3}");
     assert!((0.85..1.15).contains(&mean), "mean {mean}");
     assert!(worst < 4.0, "worst {worst}");
-    // First rounds, the UAVs drawn from the prior about their slots: most of
-    // the rise is then the prior's (16 unknowns), the rest the bearings'.
+    // First rounds, the UAVs drawn from the prior about their slots: the
+    // slots' prior is left out of the rise, so what remains is the bearings'
+    // own misfit, a chi-square on the 18 degrees of freedom less the 16
+    // unknowns the round is the first to fix.
     let slots = table_a1_positions_m();
     let c = cluster();
-    let (mut chi_sum, mut dof_sum) = (0.0, 0usize);
+    let mut chi_sum = 0.0;
     for _ in 0..200 {
         let mut truth = slots.clone();
         for (k, p) in truth.iter_mut().enumerate().skip(2) {
@@ -403,11 +405,91 @@ fn each_rounds_rise_of_the_cost_is_a_chi_square_on_its_degrees_of_freedom() {
             .add_round(&round(&truth, sets[0], sigma_rad, &mut rng))
             .unwrap();
         chi_sum += report.round_chi_square;
-        dof_sum += report.round_dof;
     }
-    let mean = chi_sum / dof_sum as f64;
-    println!("first round's rise per degree of freedom: mean {mean:.3}");
-    assert!((0.85..1.15).contains(&mean), "first rounds: mean {mean}");
+    let mean = chi_sum / 200.0;
+    // The slots' prior, still in the solve, pulls a little: about 2.4.
+    println!("first round's rise: mean {mean:.3} (2 expected)");
+    assert!((1.5..3.0).contains(&mean), "first rounds: mean {mean}");
+}
+
+/// Test idea: the round's own test counted the rise of the prior on the
+/// slots, so a prior that was wrong (the UAVs 24 sigmas off their slots)
+/// refused the first round, and every first round after each fresh start:
+/// the estimator never took a round. The slots' prior is left out.
+#[test]
+fn a_prior_that_is_wrong_refuses_no_round() {
+    let truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        initial_stddev_m: 0.5,
+        bearing_stddev_rad: 1e-3,
+        ..EstimatorConfig::default()
+    };
+    let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    for k in 0..10 {
+        let report = est
+            .add_round(&round(&truth, sets[k % 3], 1e-3, &mut rng))
+            .unwrap_or_else(|e| panic!("round {k}: {e}"));
+        assert!(
+            report.round_chi_square < 25.0 * report.round_dof as f64,
+            "{report:?}"
+        );
+    }
+}
+
+/// Test idea: a round measured while a member was still flying contradicts
+/// the window once; restarting from the slots for it threw away the window
+/// (the 10-cluster demo with noise ended 7 m off where it ended 2.6 m off
+/// before the round's own test). A first refusal by the round's own test
+/// leaves the round out and keeps the estimator; a second in a row (the
+/// formation is not where the window says) starts afresh.
+#[test]
+fn a_round_refused_by_its_own_test_is_left_out_once_then_the_pool_starts_afresh() {
+    let sigma_rad = 1e-3;
+    let mut truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        bearing_stddev_rad: sigma_rad,
+        ..EstimatorConfig::default()
+    };
+    let fresh = ClusterEstimator::new(&cluster(), config).unwrap();
+    let slots = snapshot(&fresh);
+    let mut pool = PooledCluster::new(fresh);
+    let mut rng = ChaCha8Rng::seed_from_u64(24);
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    let mut r = 0u32;
+    let mut next = |pool: &mut PooledCluster, truth: &[Vector2<f64>], rng: &mut ChaCha8Rng| {
+        r += 1;
+        pool.pool(r, &round(truth, sets[r as usize % 3], sigma_rad, rng))
+    };
+    for _ in 0..64 {
+        next(&mut pool, &truth, &mut rng).unwrap();
+    }
+    // One round measured with FY04 10 m off (in flight), then back.
+    let before = snapshot(pool.estimator());
+    let mut flying = truth.clone();
+    flying[4] += Vector2::new(10.0, 0.0);
+    let refused = next(&mut pool, &flying, &mut rng).unwrap_err();
+    assert!(
+        matches!(refused, EstimatorError::RoundInconsistent { .. }),
+        "{refused:?}"
+    );
+    assert!(!pool.last_refusal_restarted());
+    assert_eq!(pool.refused_rounds(), 1);
+    assert_eq!(snapshot(pool.estimator()), before, "the estimator kept");
+    next(&mut pool, &truth, &mut rng).unwrap();
+    assert!(max_error(pool.estimator(), &truth) < 0.5);
+    // FY04 then moves 10 m unannounced for good: refused, left out, then
+    // refused again and afresh from the slots.
+    truth[4] += Vector2::new(10.0, 0.0);
+    next(&mut pool, &truth, &mut rng).unwrap_err();
+    assert!(!pool.last_refusal_restarted());
+    let again = next(&mut pool, &truth, &mut rng).unwrap_err();
+    assert!(again.is_refused_round(), "{again:?}");
+    assert!(pool.last_refusal_restarted());
+    assert_eq!(pool.refused_rounds(), 3);
+    pool.settle();
+    assert_eq!(snapshot(pool.estimator()), slots, "afresh from the slots");
 }
 
 #[test]
@@ -478,6 +560,9 @@ fn a_move_never_heard_of_is_refused_by_the_rounds_own_test_through_a_full_window
         report.round_dof
     );
     assert!(report.rms_residual_rad < 5.0 * sigma_rad, "{report:?}");
+    let off_m = max_error(&off, &truth);
+    println!("and the estimate is {off_m:.2} m off");
+    assert!(off_m > 1.0, "{off_m}");
 }
 
 #[test]

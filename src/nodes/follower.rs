@@ -300,6 +300,8 @@ pub struct Follower {
     last_answered: Option<u32>,
     /// When the current assignment was taken, seconds.
     assigned_at_monotonic_s: f64,
+    /// The monotonic time of the last assignment or bearings taken in.
+    heard_at_monotonic_s: f64,
     pool: Option<PooledCluster>,
     /// The round of the first assignment taken.
     first_round: Option<u32>,
@@ -377,6 +379,7 @@ impl Follower {
             inbox: BTreeMap::new(),
             last_answered: None,
             assigned_at_monotonic_s: 0.0,
+            heard_at_monotonic_s: 0.0,
             pool: None,
             first_round: None,
             estimator_restarts: 0,
@@ -487,6 +490,7 @@ impl Follower {
         assignment
             .validate()
             .map_err(|e| FollowerError::Invalid(e.to_string()))?;
+        self.heard_at_monotonic_s = monotonic_s;
         if assignment.cluster_id != self.cluster.cluster_id {
             // Another cluster's round: not ours to answer.
             return Ok(None);
@@ -537,7 +541,9 @@ impl Follower {
         // Rounds heard before the first assignment could not be told far
         // ahead; those that are now would stay the largest in the set and
         // push out every real round heard (see `heard_round`).
-        let believed = self.current_round().saturating_add(ROUNDS_AHEAD_BELIEVED);
+        let believed = self
+            .current_round()
+            .saturating_add(self.rounds_believed_ahead(monotonic_s));
         self.rounds_heard.retain(|&r| r <= believed);
         // A move the estimator cannot take (a displacement that overflows) is
         // reported, but neither stops the others nor loses the round's answer.
@@ -573,6 +579,7 @@ impl Follower {
     ) -> Result<Option<FollowerOutput>, FollowerError> {
         m.validate()
             .map_err(|e| FollowerError::Invalid(e.to_string()))?;
+        self.heard_at_monotonic_s = monotonic_s;
         let me = self.settings.uav_id;
         if m.receiver_id != me && !self.settings.pooled {
             return Err(FollowerError::WrongReceiver {
@@ -858,8 +865,9 @@ impl Follower {
     /// push out.
     fn heard_round(&mut self, round: u32) {
         let pooled = self.pool.as_ref().map_or(0, |p| p.pooled_round());
-        let believed = self.assignment.is_none()
-            || round <= self.current_round().saturating_add(ROUNDS_AHEAD_BELIEVED);
+        let ahead = self.rounds_believed_ahead(self.heard_at_monotonic_s);
+        let believed =
+            self.assignment.is_none() || round <= self.current_round().saturating_add(ahead);
         if round > pooled && believed {
             self.rounds_heard.insert(round);
         }
@@ -1117,12 +1125,19 @@ impl Follower {
             if !e.is_refused_round() {
                 return Err(est_err(e));
             }
-            // Refused, and the estimator started afresh from the slots: so
-            // does what this UAV believes, and it does not move this round.
-            self.believed_m = self.slot_m;
-            self.believed_cov_m2 = None;
+            // Refused: the UAV does not move this round. Where the estimator
+            // started afresh from the slots, so does what this UAV believes.
+            let why = if pool.last_refusal_restarted() {
+                self.believed_m = self.slot_m;
+                self.believed_cov_m2 = None;
+                format!("round {round}: {e}; the estimator starts afresh from the slots")
+            } else {
+                format!(
+                    "round {round}: {e}; the round is left out, the estimator kept (a second \
+                     refusal in a row starts it afresh)"
+                )
+            };
             self.refused_rounds += 1;
-            let why = format!("round {round}: {e}; the estimator starts afresh from the slots");
             self.last_refusal = why.clone();
             return Err(FollowerError::Estimator(why));
         }

@@ -347,10 +347,17 @@ impl Leader {
             let bearings = std::mem::take(&mut state.bearings);
             match state.pool.pool(self.round, &bearings) {
                 Ok(()) => {}
-                // The estimator started afresh; the cluster is planned from it.
+                // The estimator started afresh, or left the round out; the
+                // cluster is planned from it.
                 Err(e) if e.is_refused_round() => self.refusals.push(format!(
-                    "cluster {} round {}: {e}; its estimator starts afresh from the slots",
-                    state.cluster.cluster_id, self.round
+                    "cluster {} round {}: {e}; {}",
+                    state.cluster.cluster_id,
+                    self.round,
+                    if state.pool.last_refusal_restarted() {
+                        "its estimator starts afresh from the slots"
+                    } else {
+                        "the round is left out, its estimator kept"
+                    }
                 )),
                 Err(e) => {
                     return Err(LeaderError::Cluster {
