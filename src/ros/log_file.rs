@@ -351,10 +351,15 @@ fn flush_within(jobs: &SyncSender<Job>, count: &AtomicU64, wait: Duration) -> bo
     let (done, flushed) = sync_channel(1);
     let mut job = Job::Flush(done);
     loop {
-        let sent = if note_dropped(jobs, count) {
-            jobs.try_send(job)
-        } else {
-            Err(TrySendError::Full(job))
+        // Under the lock as in `queue`: another thread's line must not pass
+        // the note taken here. Released before the sleep.
+        let sent = {
+            let _queuing = QUEUING.lock().unwrap_or_else(|e| e.into_inner());
+            if note_dropped(jobs, count) {
+                jobs.try_send(job)
+            } else {
+                Err(TrySendError::Full(job))
+            }
         };
         match sent {
             Ok(()) => break,
