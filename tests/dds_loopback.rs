@@ -706,7 +706,17 @@ fn forged_fragment_claims_allocate_nothing_past_the_reassembly_budget() {
         let sedp = ([0x00, 0x00, 0x03, 0xc7], [0x00, 0x00, 0x03, 0xc2]);
         let user_reader: [u8; 4] = reader[12..16].try_into().unwrap();
         let user = (user_reader, [0x00, 0x00, 0x01, 0x02]);
-        for ids in [sedp, user] {
+        // A user reader takes no unmatched writer's, of a built-in kind too.
+        let built_in_to_user = (user_reader, sedp.1);
+        let dropped = || {
+            ASSEMBLY_REFUSALS
+                .unmatched
+                .load(std::sync::atomic::Ordering::Relaxed)
+        };
+        // The drops of each kind, counted apart.
+        let mut drops = Vec::new();
+        for ids in [sedp, user, built_in_to_user] {
+            let before = dropped();
             for k in 0..40u8 {
                 let mut prefix = [11; 12];
                 prefix[0] = k;
@@ -715,7 +725,12 @@ fn forged_fragment_claims_allocate_nothing_past_the_reassembly_budget() {
                     let _ = socket.send_to(&datagram, ("127.0.0.1", port));
                 }
             }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            drops.push(dropped() - before);
         }
+        println!("dropped from unmatched writers: SEDP's {}, a user writer's {}, a built-in kind's to the user reader {}", drops[0], drops[1], drops[2]);
+        assert_eq!(drops[0], 0, "discovery's are assembled, within the budget");
+        assert!(drops[1] >= 40 && drops[2] >= 40, "{drops:?}");
         tokio::time::sleep(Duration::from_millis(500)).await;
         let grown = resident_bytes().saturating_sub(before);
         let over_cap = ASSEMBLY_REFUSALS
@@ -729,11 +744,11 @@ fn forged_fragment_claims_allocate_nothing_past_the_reassembly_budget() {
             .load(std::sync::atomic::Ordering::Relaxed);
         println!(
             "resident memory grew {} MiB; refused {over_cap} over the cap, {over_budget} over the \
-             budget; dropped {unmatched} from unmatched user writers",
+             budget; dropped {unmatched} from unmatched writers",
             grown >> 20
         );
         assert!(
-            unmatched >= 40,
+            unmatched >= 80,
             "the user reader's were dropped: {unmatched}"
         );
         assert!(
