@@ -241,7 +241,8 @@ pub struct SolveReport {
     /// freedom less the unknowns the round is the first to fix (0 when it
     /// has none).
     pub round_chi_square: f64,
-    /// The round's bearings less one heading per receiver heard.
+    /// The round's bearings less one heading per receiver heard (0, and
+    /// the round not tested on its own, when no bearings came before it).
     pub round_dof: usize,
 }
 
@@ -261,6 +262,8 @@ pub struct ClusterEstimator {
     /// and `prior_vec`, information `1 / initial_stddev_m^2` each), moved with
     /// the members: its rise is left out of a round's own test.
     slot_prior_mean: DVector<f64>,
+    /// Whether a round was ever folded into the prior.
+    folded: bool,
     rounds: VecDeque<StoredRound>,
     covariance: DMatrix<f64>,
 }
@@ -338,6 +341,7 @@ impl ClusterEstimator {
             covariance: DMatrix::identity(n, n) * (s0 * s0),
             prior_info,
             slot_prior_mean,
+            folded: false,
             prior_vec,
             rounds: VecDeque::new(),
         })
@@ -513,6 +517,7 @@ impl ClusterEstimator {
             prior_info,
             prior_vec,
             slot_prior_mean,
+            folded,
             rounds,
             covariance,
         } = self;
@@ -546,6 +551,7 @@ impl ClusterEstimator {
         floats(out, prior_info.as_slice());
         floats(out, prior_vec.as_slice());
         floats(out, slot_prior_mean.as_slice());
+        out.push(u64::from(*folded));
         floats(out, covariance.as_slice());
         out.push(rounds.len() as u64);
         for StoredRound { groups, shift_m } in rounds {
@@ -666,14 +672,21 @@ impl ClusterEstimator {
         // the round brings, from the window's minimum without it to the
         // minimum with it, is checked on its own: for consistent bearings it
         // is a chi-square on the round's bearings less one heading per
-        // receiver.
-        let dof: usize = self
-            .rounds
-            .iter()
-            .skip(old_rounds)
-            .flat_map(|r| &r.groups)
-            .map(|g| g.bearings.len().saturating_sub(1))
-            .sum();
+        // receiver. A round with no bearings before it (a fresh start) has
+        // nothing to contradict but the slots' prior, which can be wrong:
+        // the window's test alone holds for it.
+        let dof_of = |rounds: &mut dyn Iterator<Item = &StoredRound>| -> usize {
+            rounds
+                .flat_map(|r| &r.groups)
+                .map(|g| g.bearings.len().saturating_sub(1))
+                .sum()
+        };
+        let history = self.folded || dof_of(&mut self.rounds.iter().take(old_rounds)) > 0;
+        let dof = if history {
+            dof_of(&mut self.rounds.iter().skip(old_rounds))
+        } else {
+            0
+        };
         report.round_dof = dof;
         if dof > 0 {
             let rss_old = self.rounds_rss(self.rounds.iter().take(old_rounds), &x);
@@ -852,6 +865,7 @@ impl ClusterEstimator {
         // cost(x') ~ c - g'(x' - x) + 1/2 (x' - x)' H (x' - x)  =>  L += H, eta += H x + g.
         self.prior_vec += &h * &x + g;
         self.prior_info += h;
+        self.folded = true;
     }
 
     /// The bound on the current positions' covariance that the window's bearings
@@ -1143,11 +1157,13 @@ pub struct PooledCluster {
     shared: Option<SharedRounds>,
     /// Rounds taken from `shared` rather than solved here.
     rounds_shared: u32,
-    /// The RMS bearing residual of the window at the last solve, radians
-    /// (NaN before the first and after a fresh start).
+    /// The RMS bearing residual of the window at the last solve taken,
+    /// radians (NaN before the first and after a fresh start; a round only
+    /// left out keeps it).
     last_rms_residual_rad: f64,
-    /// The last round pooled was refused by its own test and left out, the
-    /// estimator kept: another refusal next starts afresh.
+    /// The last round pooled with bearings was refused by its own test and
+    /// left out, the estimator kept: another refusal next (rounds without
+    /// bearings in between do not count) starts afresh.
     held_refusal: bool,
     /// The last refusal started the estimator afresh.
     last_refusal_restarted: bool,
@@ -1201,9 +1217,9 @@ impl PooledCluster {
         self.pooled_round
     }
 
-    /// The RMS bearing residual of the window at the last solve, radians:
-    /// NaN before the first round and after a refused one (the estimator
-    /// started afresh).
+    /// The RMS bearing residual of the window at the last solve taken,
+    /// radians: NaN before the first round and after a refusal that started
+    /// the estimator afresh (one that only left a round out keeps it).
     pub fn last_rms_residual_rad(&self) -> f64 {
         self.last_rms_residual_rad
     }

@@ -372,7 +372,9 @@ fn each_rounds_rise_of_the_cost_is_a_chi_square_on_its_degrees_of_freedom() {
         let report = est
             .add_round(&round(&truth, sets[k % 3], sigma_rad, &mut rng))
             .unwrap();
-        assert_eq!(report.round_dof, 18, "six receivers, four bearings each");
+        // The first has nothing before it to contradict: not tested alone.
+        let dof = if k == 0 { 0 } else { 18 };
+        assert_eq!(report.round_dof, dof, "six receivers, four bearings each");
         chi_sum += report.round_chi_square;
         dof_sum += report.round_dof;
         worst = worst.max(report.round_chi_square / report.round_dof as f64);
@@ -386,13 +388,13 @@ fn each_rounds_rise_of_the_cost_is_a_chi_square_on_its_degrees_of_freedom() {
     println!("round rise per degree of freedom: mean {mean:.3}, worst {worst:.3}");
     assert!((0.85..1.15).contains(&mean), "mean {mean}");
     assert!(worst < 4.0, "worst {worst}");
-    // First rounds, the UAVs drawn from the prior about their slots: the
-    // slots' prior is left out of the rise, so what remains is the bearings'
-    // own misfit, a chi-square on the 18 degrees of freedom less the 16
-    // unknowns the round is the first to fix.
+    // Second rounds, the UAVs drawn from the prior about their slots (the
+    // first is not tested alone): the slots' prior, left out of the rise,
+    // would add about its 16 unknowns' share of the step (0.13 of the
+    // bearings' information here) if it were counted.
     let slots = table_a1_positions_m();
     let c = cluster();
-    let mut chi_sum = 0.0;
+    let (mut chi_sum, mut dof_sum) = (0.0, 0usize);
     for _ in 0..200 {
         let mut truth = slots.clone();
         for (k, p) in truth.iter_mut().enumerate().skip(2) {
@@ -401,15 +403,19 @@ fn each_rounds_rise_of_the_cost_is_a_chi_square_on_its_degrees_of_freedom() {
             *p = slot + Vector2::new(n[0], n[1]) * config.initial_stddev_m;
         }
         let mut fresh = ClusterEstimator::new(&c, config).unwrap();
-        let report = fresh
+        let first = fresh
             .add_round(&round(&truth, sets[0], sigma_rad, &mut rng))
             .unwrap();
+        assert_eq!((first.round_dof, first.round_chi_square), (0, 0.0));
+        let report = fresh
+            .add_round(&round(&truth, sets[1], sigma_rad, &mut rng))
+            .unwrap();
         chi_sum += report.round_chi_square;
+        dof_sum += report.round_dof;
     }
-    let mean = chi_sum / 200.0;
-    // The slots' prior, still in the solve, pulls a little: about 2.4.
-    println!("first round's rise: mean {mean:.3} (2 expected)");
-    assert!((1.5..3.0).contains(&mean), "first rounds: mean {mean}");
+    let mean = chi_sum / dof_sum as f64;
+    println!("second round's rise per degree of freedom: mean {mean:.3}");
+    assert!((0.8..1.2).contains(&mean), "second rounds: mean {mean}");
 }
 
 /// Test idea: the round's own test counted the rise of the prior on the
@@ -419,22 +425,40 @@ fn each_rounds_rise_of_the_cost_is_a_chi_square_on_its_degrees_of_freedom() {
 #[test]
 fn a_prior_that_is_wrong_refuses_no_round() {
     let truth = table_a1_positions_m();
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    for sigma_rad in [1e-3, 2e-3] {
+        let config = EstimatorConfig {
+            initial_stddev_m: 0.5,
+            bearing_stddev_rad: sigma_rad,
+            ..EstimatorConfig::default()
+        };
+        let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        for k in 0..10 {
+            let report = est
+                .add_round(&round(&truth, sets[k % 3], sigma_rad, &mut rng))
+                .unwrap_or_else(|e| panic!("{sigma_rad} rad, round {k}: {e}"));
+            assert!(
+                report.round_chi_square <= 25.0 * report.round_dof as f64,
+                "{report:?}"
+            );
+        }
+    }
+    // A weak first round (two receivers): the second moves the estimate far
+    // against the tight prior, whose rise alone would pass the limit.
     let config = EstimatorConfig {
         initial_stddev_m: 0.5,
         bearing_stddev_rad: 1e-3,
         ..EstimatorConfig::default()
     };
     let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(23);
-    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
-    for k in 0..10 {
-        let report = est
-            .add_round(&round(&truth, sets[k % 3], 1e-3, &mut rng))
-            .unwrap_or_else(|e| panic!("round {k}: {e}"));
-        assert!(
-            report.round_chi_square < 25.0 * report.round_dof as f64,
-            "{report:?}"
-        );
+    let mut rng = ChaCha8Rng::seed_from_u64(25);
+    let mut weak = round(&truth, sets[0], 1e-3, &mut rng);
+    weak.truncate(2);
+    est.add_round(&weak).unwrap();
+    for k in 1..10 {
+        est.add_round(&round(&truth, sets[k % 3], 1e-3, &mut rng))
+            .unwrap_or_else(|e| panic!("after a weak first round, round {k}: {e}"));
     }
 }
 
