@@ -25,6 +25,12 @@
 //! * A bare `from:=to` outside a ROS section is an application argument here;
 //!   rcl still reads it as a remap rule in its deprecated form (with a warning).
 //! * `-e` is the short form of `--enclave`, as in rcl (it is not a logging flag).
+//! * A node-prefixed `-p node:name:=v` applies to a node of that (remapped)
+//!   name in any namespace. rclcpp matches `/node` against the fully
+//!   qualified name, so there it reaches only a node in the root namespace,
+//!   and the nodes `uav_nodes` composes under `/fy03` could not be told apart
+//!   on the command line. Otherwise `-p` and `--params-file` merge as rcl
+//!   merges them, in command-line order.
 
 use crate::params::{self, ParamError, ParamMap, ParamValue};
 use std::collections::BTreeMap;
@@ -297,7 +303,8 @@ pub struct NodeArgs {
     /// names, `/prefix`), a key set again overwriting it where it was first
     /// set; then the sections matching the node's name apply in the order they
     /// first appeared. So a file after a `-p` can win, and so can a section
-    /// naming the node over a later `/**` value.
+    /// naming the node over a later `/**` value. (A prefixed `-p` names the
+    /// node in any namespace, where rclcpp reaches only the root's.)
     pub params: ParamMap,
     /// Every `--params-file`, in order.
     pub param_files: Vec<PathBuf>,
@@ -551,8 +558,12 @@ pub fn parse_args(argv: &[String], default_node_name: &str) -> Result<NodeArgs, 
         match source {
             ParamSource::File(path) => read_params_file(&path, &mut sections)?,
             ParamSource::Override(o) => {
-                let key = o.node.as_deref().unwrap_or("/**");
-                sections.set(key, o.name, o.value);
+                // `node:` names the node in any namespace (see the notes
+                // at the top); a section of its own, as rcl makes one.
+                let key = o
+                    .node
+                    .map_or_else(|| "/**".to_owned(), |n| format!("/**/{n}"));
+                sections.set(&key, o.name, o.value);
             }
         }
     }

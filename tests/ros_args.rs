@@ -598,8 +598,10 @@ fn node_prefixed_params_match_the_remapped_name() {
 }
 
 /// rclcpp applies the sections in the order they first appeared, so a
-/// node-prefixed `-p` wins over an unprefixed one only when it comes after;
-/// and its prefix is `/prefix`, which names a node in the root namespace.
+/// node-prefixed `-p` wins over an unprefixed one only when it comes after.
+/// Its prefix names the node in any namespace here (rclcpp's `/prefix`
+/// reaches only the root namespace's: a deliberate difference, so that the
+/// nodes `uav_nodes` composes under `/fy03` can be told apart).
 #[test]
 fn node_prefixed_params_apply_in_the_order_their_sections_first_appear() {
     let a = ok(&["--ros-args", "-p", "follower_node:a:=1", "-p", "a:=2"]);
@@ -612,8 +614,11 @@ fn node_prefixed_params_apply_in_the_order_their_sections_first_appear() {
         "__ns:=/fy03",
         "-p",
         "follower_node:a:=1",
+        "-p",
+        "leader:b:=1",
     ]);
-    assert!(!c.params.contains_key("a"), "{:?}", c.params);
+    assert_eq!(c.params["a"], ParamValue::Integer(1));
+    assert!(!c.params.contains_key("b"), "{:?}", c.params);
 }
 
 // --- topic remaps and resolution ------------------------------------------
