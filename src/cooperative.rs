@@ -605,11 +605,10 @@ impl ClusterEstimator {
                 .sum(),
         };
         let mut x = self.state_vector();
-        // The new round is the window's last; the cost of the rounds before
-        // it where they were solved, for the round's own test below.
+        // The new round is the window's last; the rounds before it and where
+        // they were solved, for the round's own test below.
         let old_rounds = self.rounds.len().saturating_sub(1);
         let x_before = x.clone();
-        let rss_before = self.rounds_rss(self.rounds.iter().take(old_rounds), &x_before);
         // The information at the last point the equations were formed, when
         // the step from it was below the tolerance: the covariance there
         // differs from the covariance at the final point by the order of
@@ -675,20 +674,25 @@ impl ClusterEstimator {
         // receiver. A round with no bearings before it (a fresh start) has
         // nothing to contradict but the slots' prior, which can be wrong:
         // the window's test alone holds for it.
-        let dof_of = |rounds: &mut dyn Iterator<Item = &StoredRound>| -> usize {
-            rounds
+        let history = self.folded
+            || self
+                .rounds
+                .iter()
+                .take(old_rounds)
+                .any(|r| !r.groups.is_empty());
+        let dof = if history {
+            self.rounds
+                .iter()
+                .skip(old_rounds)
                 .flat_map(|r| &r.groups)
                 .map(|g| g.bearings.len().saturating_sub(1))
                 .sum()
-        };
-        let history = self.folded || dof_of(&mut self.rounds.iter().take(old_rounds)) > 0;
-        let dof = if history {
-            dof_of(&mut self.rounds.iter().skip(old_rounds))
         } else {
             0
         };
         report.round_dof = dof;
         if dof > 0 {
+            let rss_before = self.rounds_rss(self.rounds.iter().take(old_rounds), &x_before);
             let rss_old = self.rounds_rss(self.rounds.iter().take(old_rounds), &x);
             let rss_round = self.rounds_rss(self.rounds.iter().skip(old_rounds), &x);
             // The prior's rise, P(x) = x'Lx/2 - eta'x, from its gradient

@@ -162,26 +162,29 @@ impl ParamSections {
         let mut read = Vec::new();
         read_params_sections(text, source_name, &mut read)?;
         for (key, params) in read {
-            match self.sections.iter_mut().find(|(k, _)| *k == key) {
-                Some((_, kept)) => kept.extend(params),
-                None => self.sections.push((key, params)),
-            }
+            self.section(&key).extend(params);
         }
         Ok(())
+    }
+
+    /// The section `key`, made last (empty) if there is none: rcl's
+    /// `find_node`, a key set again overwritten where it was first set.
+    fn section(&mut self, key: &str) -> &mut ParamMap {
+        let at = match self.sections.iter().position(|(k, _)| k == key) {
+            Some(at) => at,
+            None => {
+                self.sections.push((key.to_owned(), ParamMap::new()));
+                self.sections.len() - 1
+            }
+        };
+        &mut self.sections[at].1
     }
 
     /// Sets `name` in the section `key` (a `-p` rule: `/**`, or the node
     /// name it is prefixed with), where it is if set before, as rcl's
     /// `rcl_parse_yaml_value` does.
     pub fn set(&mut self, key: &str, name: String, value: ParamValue) {
-        match self.sections.iter_mut().find(|(k, _)| k == key) {
-            Some((_, kept)) => {
-                kept.insert(name, value);
-            }
-            None => self
-                .sections
-                .push((key.to_owned(), std::iter::once((name, value)).collect())),
-        }
+        self.section(key).insert(name, value);
     }
 
     /// Merges into `into` the sections that apply to `node_fqn`, in order.

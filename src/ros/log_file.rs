@@ -300,14 +300,19 @@ fn note_dropped(jobs: &SyncSender<Job>, count: &AtomicU64) -> bool {
 /// Neither waits on the queue, so it is held for two `try_send`s at most.
 static QUEUING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// [`QUEUING`], held (a thread that panicked holding it left nothing half
+/// done).
+fn queuing() -> std::sync::MutexGuard<'static, ()> {
+    QUEUING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// Queues `job` without waiting; a line that finds the queue full is
 /// counted in `count` (the process's [`DROPPED`]), and so is one that comes
 /// while the note of lines missing before it does not fit yet: a line never
 /// reaches the file ahead of the note of the gap before it, whichever
 /// threads log them.
 fn queue(jobs: &SyncSender<Job>, job: Job, count: &AtomicU64) {
-    // A thread that panicked holding it left nothing half done.
-    let _queuing = QUEUING.lock().unwrap_or_else(|e| e.into_inner());
+    let _queuing = queuing();
     if !note_dropped(jobs, count) {
         if let Job::Line(..) = job {
             count.fetch_add(1, Ordering::Relaxed);
@@ -354,7 +359,7 @@ fn flush_within(jobs: &SyncSender<Job>, count: &AtomicU64, wait: Duration) -> bo
         // Under the lock as in `queue`: another thread's line must not pass
         // the note taken here. Released before the sleep.
         let sent = {
-            let _queuing = QUEUING.lock().unwrap_or_else(|e| e.into_inner());
+            let _queuing = queuing();
             if note_dropped(jobs, count) {
                 jobs.try_send(job)
             } else {
