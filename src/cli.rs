@@ -1115,6 +1115,9 @@ pub fn run_demo(
         let mut last_heard = BTreeMap::new();
         // Ctrl-C or SIGTERM stops the nodes and still gives the summary (the
         // signal arms SHUTDOWN_GRACE for what follows).
+        // Until the formation converges, a stop cut short by the shutdown
+        // deadline exits 1, as a demo that did not converge does.
+        crate::ros::node::set_deadline_exit_status(1);
         let interrupted = crate::ros::node::shutdown_signal();
         tokio::pin!(interrupted);
         let mut was_interrupted = false;
@@ -1162,6 +1165,7 @@ pub fn run_demo(
             last = Some(e);
             if e.max_position_error_m <= o.tolerance_m {
                 converged = true;
+                crate::ros::node::set_deadline_exit_status(0);
                 break;
             }
             if let Some(n) = flown.get_mut(&r.cluster_id) {

@@ -186,4 +186,6 @@ fn an_interrupted_demo_stops_its_nodes_and_gives_the_summary() {
     assert!(text.contains("interrupted: stopping the nodes"), "{text}");
     assert!(text.contains("summary: NOT converged"), "{text}");
     assert!(!text.contains("did not stop"), "{text}");
+    // Not converged, so not success, however the stop ended.
+    assert_eq!(status.code(), Some(1), "{status:?}");
 }

@@ -744,8 +744,8 @@ pub fn to_ros(value: &ParamValue) -> ParameterValue {
 /// at once and logs its last lines; what can take longer is dropping the DDS
 /// participant, which joins RustDDS's discovery and event-loop threads, and
 /// those can wait on each other (seen rarely, with a process left running
-/// minutes after SIGTERM). After this the process exits anyway, status 0, with
-/// a line on stderr: a flight computer's supervisor must be able to count on a
+/// minutes after SIGTERM). After this the process exits anyway, status 0 (or
+/// what [`set_deadline_exit_status`] set), with a line on stderr: a flight computer's supervisor must be able to count on a
 /// node that stops when told to, before `ros2 launch` escalates to SIGTERM
 /// (5 s after SIGINT).
 pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(3);
@@ -773,6 +773,24 @@ impl ExitDeadline {
         }
         ExitDeadline { _disarm: tx }
     }
+}
+
+/// The status the process exits with when [`SHUTDOWN_GRACE`] runs out: 0
+/// for a node (it stopped because it was told to), what the command's own
+/// outcome would have been for a tool such as `formation demo`.
+static DEADLINE_EXIT_STATUS: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// Sets the status the process exits with if, after a stop signal, it has not
+/// exited by itself within [`SHUTDOWN_GRACE`]. A command whose exit status
+/// carries a result (the demo: 0 only when the formation converged) keeps it
+/// here, so that a stop cut short by the deadline does not report success.
+pub fn set_deadline_exit_status(status: u8) {
+    DEADLINE_EXIT_STATUS.store(status, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// The status [`set_deadline_exit_status`] last set (0 unless set).
+pub fn deadline_exit_status() -> u8 {
+    DEADLINE_EXIT_STATUS.load(std::sync::atomic::Ordering::SeqCst)
 }
 
 /// The deadline [`shutdown_signal`] arms; never dropped.
@@ -825,7 +843,7 @@ fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
                                 SHUTDOWN_GRACE.as_secs_f64()
                             );
                             crate::ros::log_file::flush();
-                            std::process::exit(0);
+                            std::process::exit(i32::from(deadline_exit_status()));
                         })
                     });
                     let _ = tx.send(true);
