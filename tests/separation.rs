@@ -308,3 +308,38 @@ fn a_peer_path_ending_hours_later_does_not_coarsen_the_check() {
     assert!((a.distance_m - 9.0).abs() < 1e-9, "{a:?}");
     assert!((a.time_s - 100.0).abs() < 1e-9, "{a:?}");
 }
+
+/// Test idea: a stop for separation is a new plan, and the silence before a
+/// round far ahead was counted from the latest plan, so a stop shortened it
+/// (the trajectory node then refused a round its follower believed, and the
+/// follower's target was lost). It now counts from the last target's plan.
+#[test]
+fn a_separation_stop_does_not_shorten_the_silence_before_a_far_round() {
+    use formation_keeping::nodes::follower::rounds_believed_ahead;
+    use formation_keeping::nodes::tracker::ANSWER_SLACK_S;
+    let mut t = guarded(1, SeparationPolicy::Hold);
+    // A slow flight across x, planned at 0.1 s.
+    t.on_target(&target(1, 1, (-20.0, 0.0), (20.0, 0.0), 20_000.1), 0.1)
+        .unwrap();
+    // 10,000 s later, near x = 0, a path planned earlier (0 s) hovers 1 m off:
+    // the UAV gives way.
+    let stop_s = 10_000.1;
+    let hover = path_of(&[(0.0, 0.0, 1.0)], "formation", 0.0);
+    let out = t.on_peer_path(2, &hover, stop_s).unwrap();
+    assert!(matches!(out, PeerOutcome::Stopping(_)), "{out:?}");
+    // The round the follower believes after that silence is taken.
+    let far = 1 + rounds_believed_ahead(stop_s - 0.1 - 1.0 + ANSWER_SLACK_S);
+    assert!(
+        far > 1 + rounds_believed_ahead(ANSWER_SLACK_S),
+        "the test tells the two counts apart"
+    );
+    // FY02 has moved off since.
+    let away = path_of(&[(0.0, 100.0, 100.0)], "formation", stop_s);
+    t.on_peer_path(2, &away, stop_s).unwrap();
+    t.on_target(
+        &target(1, far, (0.0, 0.0), (0.0, -10.0), stop_s + 10.0),
+        stop_s,
+    )
+    .unwrap();
+    assert_eq!(t.round(), Some(far));
+}

@@ -215,6 +215,10 @@ struct Running {
     status: u8,
     /// When it was planned, seconds.
     planned_at_s: f64,
+    /// When the last target was planned, seconds: `planned_at_s`, except
+    /// that a separation stop keeps its plan's. The silence before a round
+    /// far ahead counts from here, so a stop does not shorten it.
+    target_planned_at_s: f64,
     /// The target it flies to (or was given up for a stop).
     target: EndpointTarget,
 }
@@ -440,11 +444,13 @@ impl Tracker {
             .map_err(|e| TrackerError::Plan(e.to_string()))?;
         let round = r.round;
         let target = r.target.clone();
+        let target_planned_at_s = r.target_planned_at_s;
         self.running = Some(Running {
             trajectory,
             round,
             status: TrajectorySetpoint::STATUS_SEPARATION_HOLD,
             planned_at_s: now_s,
+            target_planned_at_s,
             target,
         });
         self.hold_m = Some(rest);
@@ -522,7 +528,7 @@ impl Tracker {
             // steps of the system clock leave alone), and as long again as a
             // follower may take from its assignment to its target: the
             // follower counts from the assignment, before the plan.
-            let silent_s = flown_s - r.planned_at_s;
+            let silent_s = flown_s - r.target_planned_at_s;
             let limit = crate::nodes::follower::rounds_believed_ahead(silent_s + ANSWER_SLACK_S);
             if target.round > r.round.saturating_add(limit) {
                 return Err(TrackerError::FarFuture {
@@ -633,6 +639,7 @@ impl Tracker {
             round: target.round,
             status,
             planned_at_s: now_s,
+            target_planned_at_s: now_s,
             target: target.clone(),
         });
         self.hold_m = Some([target.target.x, target.target.y]);
