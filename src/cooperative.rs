@@ -575,6 +575,11 @@ impl ClusterEstimator {
         1.0 / (s * s)
     }
 
+    /// The configuration it was made with.
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.config
+    }
+
     /// The bearing noise the bearings are weighted by, radians: the
     /// configured one, or [`NOISE_FREE_WEIGHTING_RAD`] when that is zero.
     /// The covariances are of that noise.
@@ -1171,6 +1176,8 @@ pub struct PooledCluster {
     held_refusal: bool,
     /// The last refusal started the estimator afresh.
     last_refusal_restarted: bool,
+    /// No bearings pooled and no move applied yet.
+    untouched: bool,
 }
 
 impl PooledCluster {
@@ -1190,6 +1197,7 @@ impl PooledCluster {
             last_rms_residual_rad: f64::NAN,
             held_refusal: false,
             last_refusal_restarted: false,
+            untouched: true,
         }
     }
 
@@ -1228,13 +1236,21 @@ impl PooledCluster {
         self.last_rms_residual_rad
     }
 
-    /// Replaces the estimator before the first round is pooled (to weight the
-    /// bearings by a noise level learnt from the first measurement).
-    pub fn restart(&mut self, estimator: ClusterEstimator) {
-        if self.pooled_round == 0 {
+    /// Replaces the estimator while it has taken no bearings and no move yet
+    /// (to weight the bearings by a noise level learnt from the first
+    /// measurement); returns whether it did.
+    pub fn restart(&mut self, estimator: ClusterEstimator) -> bool {
+        if self.untouched {
             self.fresh = estimator.clone();
             self.estimator = estimator;
         }
+        self.untouched
+    }
+
+    /// Whether the estimator has taken no bearings and no move yet (see
+    /// [`Self::restart`]).
+    pub fn is_untouched(&self) -> bool {
+        self.untouched
     }
 
     /// Rounds refused so far (see [`Self::last_refusal_restarted`]).
@@ -1305,6 +1321,7 @@ impl PooledCluster {
         self.apply_pending_before(round);
         let mut refused = None;
         if !bearings.is_empty() {
+            self.untouched = false;
             let added = match &self.shared {
                 Some(shared) => {
                     let (added, reused) = shared.add_round(&mut self.estimator, bearings);
@@ -1355,6 +1372,7 @@ impl PooledCluster {
                 break;
             }
             self.pending.remove(&(r, uav));
+            self.untouched = false;
             // Each move passed `on_move`'s check with the moves waiting then;
             // applied in round order, crafted ones can still pass the bound on
             // the way (or a round pooled since moved the estimate). Such a

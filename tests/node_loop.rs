@@ -764,3 +764,43 @@ fn the_fake_formation_refuses_rounds_too_far_ahead() {
     let mut resumed = FakeFormation::new(&config, "formation").unwrap();
     assert_eq!(resumed.admit_round(0, MAX_RESUMED_ROUND + 2), Ok(true));
 }
+
+/// Test idea: the leader weighted the pooled bearings by its own
+/// `bearing_noise_deg` alone, 0 unless set, while the followers weight them
+/// by the noise the bearings state: with noisy bearings and the parameter
+/// left out, it took them as noise-free, refused every round as
+/// inconsistent and sent no transmitter covariances. It now weights them as
+/// the followers do, and plans as a leader told the noise would.
+#[test]
+fn a_leader_weights_the_bearings_by_the_noise_they_state() {
+    let config = config(0.5, 3);
+    let noise_rad = 0.5f64.to_radians();
+    let mut told = Leader::new(config.clone(), noise_rad, "formation").unwrap();
+    let mut untold = Leader::new(config.clone(), 0.0, "formation").unwrap();
+    let mut fake = FakeFormation::new(&config, "formation").unwrap();
+    let mut now = 1000.0;
+    let mut a_told = told.next_round(now).unwrap();
+    let mut a_untold = untold.next_round(now).unwrap();
+    for round in 1..=6 {
+        // Before any bearings it knows no noise: the first assignment
+        // carries no covariances; the rest are the same.
+        if round > 1 {
+            assert_eq!(a_told, a_untold, "round {round}");
+        }
+        let measured = fake.measure(&a_told[0], now);
+        assert!(measured.iter().all(|m| m.bearing_stddev == noise_rad));
+        for m in &measured {
+            told.on_bearings(m).unwrap();
+            untold.on_bearings(m).unwrap();
+        }
+        now += 1.5;
+        a_told = told.next_round(now).unwrap();
+        a_untold = untold.next_round(now).unwrap();
+        assert_eq!(untold.take_refusals(), Vec::<String>::new());
+    }
+    assert_eq!(a_told, a_untold);
+    assert_eq!(
+        a_untold[0].transmitter_covariances.len(),
+        4 * a_untold[0].transmitter_ids.len()
+    );
+}

@@ -1100,7 +1100,7 @@ impl Follower {
         let cluster = self.cluster.clone();
         let settings = self.settings.clone();
         let pool = self.pool_mut()?;
-        if pool.pooled_round() == 0 {
+        if pool.is_untouched() {
             // The estimator weights bearings by the sensor's stated noise.
             pool.restart(
                 ClusterEstimator::new(&cluster, settings.estimator_config(bearing_stddev_rad))

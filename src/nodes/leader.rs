@@ -9,7 +9,9 @@
 //! the order they happened. Time is an argument.
 
 use crate::config::PlanConfig;
-use crate::cooperative::{plan_round, ClusterEstimator, PooledCluster, ReceiverBearings};
+use crate::cooperative::{
+    plan_round, ClusterEstimator, EstimatorConfig, PooledCluster, ReceiverBearings,
+};
 use crate::geometry::{Cluster, UavId};
 use crate::nodes::follower::MAX_TRAJECTORY_DURATION_S as MAX_FLIGHT_S;
 use crate::wire::{
@@ -86,6 +88,8 @@ struct ClusterState {
     /// The estimator's dropped moves ([`PooledCluster::dropped_moves`])
     /// already reported.
     dropped_reported: u64,
+    /// The largest bearing noise the open round's bearings state, radians.
+    stated_stddev_rad: f64,
 }
 
 /// An assignment held back because its cluster is still flying.
@@ -115,7 +119,8 @@ pub struct Leader {
     /// Whether the open round's bearings were pooled already (planning the
     /// next round failed after, and the number is kept for the retry).
     round_closed: bool,
-    noise_free: bool,
+    /// The bearing noise assumed when the bearings state none, radians.
+    assumed_stddev_rad: f64,
     /// The newest round seen in the UAVs' targets before this leader planned
     /// any: a restarted leader goes on from there, never reusing a number.
     resume_after: u32,
@@ -124,8 +129,10 @@ pub struct Leader {
 }
 
 impl Leader {
-    /// A leader for every cluster of the configured formation; `bearing_stddev_rad`
-    /// weights the pooled bearings.
+    /// A leader for every cluster of the configured formation. Each
+    /// cluster's estimator weights the bearings by the noise its first
+    /// round's bearings state (`bearing_stddev`, the largest of them), as a
+    /// follower's does; `bearing_stddev_rad` where they state none (0).
     pub fn new(
         config: PlanConfig,
         bearing_stddev_rad: f64,
@@ -146,6 +153,7 @@ impl Leader {
                     relay: Vec::new(),
                     last_arrival: None,
                     dropped_reported: 0,
+                    stated_stddev_rad: 0.0,
                 })
             })
             .collect::<Result<Vec<_>, String>>()?;
@@ -155,7 +163,7 @@ impl Leader {
             clusters,
             round: 0,
             round_closed: false,
-            noise_free: bearing_stddev_rad == 0.0,
+            assumed_stddev_rad: bearing_stddev_rad,
             resume_after: 0,
             refusals: Vec::new(),
         })
@@ -248,6 +256,7 @@ impl Leader {
                 return Err(LeaderError::UnknownUav(b.transmitter_id));
             }
         }
+        state.stated_stddev_rad = state.stated_stddev_rad.max(m.bearing_stddev);
         state.bearings.push(ReceiverBearings {
             receiver: m.receiver_id,
             bearings: m
@@ -345,6 +354,31 @@ impl Leader {
         self.round_closed = true;
         for state in &mut self.clusters {
             let bearings = std::mem::take(&mut state.bearings);
+            let stated_rad = std::mem::take(&mut state.stated_stddev_rad);
+            if !bearings.is_empty() && state.pool.is_untouched() {
+                // Weighted as the followers weight them: by the noise the
+                // sensors state, else the one configured.
+                let weighting_rad = if stated_rad > 0.0 {
+                    stated_rad
+                } else {
+                    self.assumed_stddev_rad
+                };
+                let config = *state.pool.estimator().config();
+                if config.bearing_stddev_rad != weighting_rad {
+                    let estimator = ClusterEstimator::new(
+                        &state.cluster,
+                        EstimatorConfig {
+                            bearing_stddev_rad: weighting_rad,
+                            ..config
+                        },
+                    )
+                    .map_err(|e| LeaderError::Cluster {
+                        cluster_id: state.cluster.cluster_id,
+                        message: e.to_string(),
+                    })?;
+                    state.pool.restart(estimator);
+                }
+            }
             match state.pool.pool(self.round, &bearings) {
                 Ok(()) => {}
                 // The estimator started afresh, or left the round out; the
@@ -436,7 +470,9 @@ impl Leader {
                 objective: a.objective,
                 // Noise-free, the estimator's covariance only reflects how noise-free
                 // bearings are weighted, not what is known: send none.
-                transmitter_covariances: if self.noise_free {
+                transmitter_covariances: if state.pool.estimator().config().bearing_stddev_rad
+                    == 0.0
+                {
                     Vec::new()
                 } else {
                     a.transmitter_ids

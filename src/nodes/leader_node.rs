@@ -47,7 +47,8 @@ pub struct LeaderParams {
     /// spread: cluster `k` of `n` is published `k / n` of it after the round
     /// starts (0: all at once). See [`publish_offsets_s`].
     pub cluster_stagger_fraction: f64,
-    /// 1-sigma bearing noise the pooled estimator assumes, degrees.
+    /// 1-sigma bearing noise the pooled estimator assumes where the bearings
+    /// state none (`bearing_stddev` 0), degrees.
     pub bearing_noise_deg: f64,
     /// RViz markers and fix poses (`None`: `viz.enabled` is false).
     pub viz: Option<VizConfig>,
