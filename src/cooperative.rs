@@ -38,6 +38,14 @@ use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use thiserror::Error;
 
+/// The fewest sigmas a round's own test allows (see
+/// [`EstimatorConfig::max_residual_sigmas`]): the limit of the rise per
+/// degree of freedom is at least this squared, 4, which a chi-square on 18
+/// degrees of freedom (a Table A1 round) passes with a chance of 1e-8, on 1
+/// with 5 %. At 1 sigma, the lowest setting, the limit would be the mean,
+/// and about half the consistent rounds would be refused.
+pub const MIN_ROUND_TEST_SIGMAS: f64 = 2.0;
+
 /// Parameters of the estimator.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct EstimatorConfig {
@@ -53,7 +61,8 @@ pub struct EstimatorConfig {
     /// exceeds this many bearing sigmas (the noise level, or
     /// [`NOISE_FREE_WEIGHTING_RAD`] noise-free), or when the rise of the
     /// weighted cost the round brings exceeds the square of this per degree
-    /// of freedom (its own RMS in sigmas, [`SolveReport::round_chi_square`]):
+    /// of freedom (its own RMS in sigmas, [`SolveReport::round_chi_square`];
+    /// at least [`MIN_ROUND_TEST_SIGMAS`] there):
     /// its bearings contradict the rounds before and the moves between them,
     /// so the solution cannot be trusted. `f64::INFINITY` turns both checks
     /// off.
@@ -716,6 +725,9 @@ impl ClusterEstimator {
             let chi_square =
                 w * (rss_old - rss_before + rss_round) + 2.0 * (prior_rise - slot_rise);
             report.round_chi_square = chi_square;
+            // At least MIN_ROUND_TEST_SIGMAS: at 1 sigma the limit is the
+            // chi-square's mean, and half of all consistent rounds pass it.
+            let sigmas = sigmas.max(MIN_ROUND_TEST_SIGMAS);
             let limit = sigmas * sigmas * dof as f64;
             if chi_square.is_nan() || chi_square > limit {
                 return Err(EstimatorError::RoundInconsistent {
@@ -1335,7 +1347,12 @@ impl PooledCluster {
             match added {
                 Ok(report) => {
                     self.last_rms_residual_rad = report.rms_residual_rad;
-                    self.held_refusal = false;
+                    // Only a round the own test judged ends a held refusal:
+                    // one of single bearings (no degree of freedom) says
+                    // nothing of whether the window is right.
+                    if report.round_dof > 0 {
+                        self.held_refusal = false;
+                    }
                 }
                 Err(e @ EstimatorError::RoundInconsistent { .. }) if !self.held_refusal => {
                     // Left out, the estimator as it was; its moves (none

@@ -864,3 +864,90 @@ fn a_round_taken_again_stays_kept_while_others_solve_their_own() {
         );
     }
 }
+
+/// Test idea: the round's own test refused a rise above `sigmas`² per degree
+/// of freedom, so at the lowest setting allowed, 1 sigma, the limit was the
+/// chi-square's mean and about half of all consistent rounds were refused
+/// (two in a row restart the estimator). Its limit is now at least
+/// MIN_ROUND_TEST_SIGMAS² per degree of freedom.
+#[test]
+fn at_the_lowest_check_level_consistent_rounds_pass_the_rounds_own_test() {
+    use formation_keeping::cooperative::MIN_ROUND_TEST_SIGMAS;
+    let sigma_rad = 1e-3;
+    let mut truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        bearing_stddev_rad: sigma_rad,
+        window_rounds: 16,
+        max_residual_sigmas: 1.0,
+        ..EstimatorConfig::default()
+    };
+    let mut est = ClusterEstimator::new(&cluster(), config).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    let (mut own, mut above_mean) = (0, 0);
+    for k in 0..100 {
+        match est.add_round(&round(&truth, sets[k % 3], sigma_rad, &mut rng)) {
+            Ok(report) => {
+                if report.round_chi_square > report.round_dof as f64 && report.round_dof > 0 {
+                    above_mean += 1;
+                }
+            }
+            Err(EstimatorError::RoundInconsistent { sigmas, .. }) => {
+                assert_eq!(sigmas, MIN_ROUND_TEST_SIGMAS);
+                own += 1;
+            }
+            Err(_) => {}
+        }
+        let id: UavId = 2 + (k % 8) as u16;
+        let delta = Vector2::new(0.3, -0.2);
+        truth[id as usize] += delta;
+        est.apply_motion(id, delta).unwrap();
+    }
+    println!("rounds above the chi-square's mean: {above_mean}; refused by the own test: {own}");
+    assert!(above_mean > 20, "the limit at 1 sigma would refuse these");
+    assert_eq!(own, 0);
+}
+
+/// Test idea: a held refusal (a round left out by its own test) was ended by
+/// any round taken, also one in which every receiver heard one transmitter:
+/// such a round has no degree of freedom and tests nothing, yet the next
+/// contradicting round was left out again instead of starting afresh. Only
+/// a round the own test judged ends it now.
+#[test]
+fn a_round_that_tests_nothing_does_not_end_a_held_refusal() {
+    let sigma_rad = 1e-3;
+    let mut truth = table_a1_positions_m();
+    let config = EstimatorConfig {
+        bearing_stddev_rad: sigma_rad,
+        ..EstimatorConfig::default()
+    };
+    let mut pool = PooledCluster::new(ClusterEstimator::new(&cluster(), config).unwrap());
+    let mut rng = ChaCha8Rng::seed_from_u64(25);
+    let sets: [&[UavId]; 3] = [&[0, 1, 2, 6], &[0, 1, 4, 8], &[0, 1, 3, 7]];
+    // A full window, which dilutes the contradiction below the window's test.
+    for r in 1..=64u32 {
+        pool.pool(r, &round(&truth, sets[r as usize % 3], sigma_rad, &mut rng))
+            .unwrap();
+    }
+    // FY04 moves 10 m unannounced: left out once.
+    truth[4] += Vector2::new(10.0, 0.0);
+    let first = pool.pool(65, &round(&truth, sets[2], sigma_rad, &mut rng));
+    assert!(
+        matches!(first, Err(EstimatorError::RoundInconsistent { .. })),
+        "{first:?}"
+    );
+    assert!(!pool.last_refusal_restarted());
+    // A round of single bearings: taken, testing nothing.
+    let mut single = round(&truth, sets[0], sigma_rad, &mut rng);
+    for rb in &mut single {
+        rb.bearings.truncate(1);
+    }
+    pool.pool(66, &single).unwrap();
+    // The next contradicting round is the second in a row: afresh.
+    let again = pool.pool(67, &round(&truth, sets[1], sigma_rad, &mut rng));
+    assert!(
+        matches!(again, Err(EstimatorError::RoundInconsistent { .. })),
+        "{again:?}"
+    );
+    assert!(pool.last_refusal_restarted());
+}
