@@ -28,10 +28,11 @@
       initial_stddev_m: 10.0
       # Rounds solved exactly; older ones are folded into the prior.
       window_rounds: 64
-      # A round whose bearings contradict the window (the window's RMS
-      # residual above this many bearing sigmas, or the round's own rise of
-      # the weighted cost above its square per degree of freedom) is refused,
-      # and the estimator starts afresh (0: no check).
+      # A round whose bearings contradict the window is refused (0: no
+      # check): by the window's RMS residual above this many bearing sigmas
+      # (the estimator starts afresh), or by the round's own rise of the
+      # weighted cost above its square, at least 4, per degree of freedom
+      # (the round is left out; a second in a row starts afresh).
       max_residual_sigmas: 5.0
     simulation:
       rounds: 10

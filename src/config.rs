@@ -392,8 +392,9 @@ pub struct EstimatorParams {
     /// Rounds solved exactly; older ones are folded into the prior.
     pub window_rounds: usize,
     /// A round whose bearings leave the window's RMS residual above this many
-    /// bearing sigmas, or raise the window's weighted cost by more than its
-    /// square per degree of freedom, is refused, and the estimator starts
+    /// bearing sigmas is refused and the estimator starts afresh; one that
+    /// raises the window's weighted cost by more than its square (at least
+    /// 4) per degree of freedom is left out, and a second in a row starts
     /// afresh.
     pub max_residual_sigmas: f64,
 }

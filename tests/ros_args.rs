@@ -387,7 +387,8 @@ fn param_overrides_and_files_merge_in_command_line_order_as_rcl() {
         "a:=9",
     ]));
     assert_eq!(c.params["a"], ParamValue::Integer(9));
-    // A `-p node:name:=v` is a section `/node`, as the file's `/follower_node`.
+    // A `-p node:name:=v` is a section `/**/node` (the node in any
+    // namespace), first seen after the file's sections: it applies last.
     let d = parse_owned(argv(&[
         "--ros-args",
         "--params-file",

@@ -309,7 +309,8 @@ pub struct Follower {
     /// this UAV (a lost link).
     estimator_restarts: u32,
     /// Rounds the pooled estimator refused (bearings contradicting the window,
-    /// or no convergence), each followed by a fresh start from the slots.
+    /// or no convergence): most followed by a fresh start from the slots, a
+    /// first by the round's own test only left out.
     refused_rounds: u32,
     /// Why the last of them was refused.
     last_refusal: String,
@@ -424,7 +425,7 @@ impl Follower {
         self.estimator_restarts
     }
 
-    /// Rounds the pooled estimator refused, each followed by a fresh start
+    /// Rounds the pooled estimator refused, most followed by a fresh start
     /// from the slots (see [`PooledCluster::pool`]).
     pub fn refused_rounds(&self) -> u32 {
         self.refused_rounds
