@@ -460,3 +460,43 @@ fn a_target_far_ahead_is_refused_while_targets_come() {
         .unwrap();
     assert_eq!(t.round(), Some(far), "after the silence it is believed");
 }
+
+/// Test idea: a target reaching the trajectory node late (the node started
+/// mid-flight and took the follower's transient-local target, or the link
+/// delayed it) was flown in whatever time was left: a 10 m move planned over
+/// 5 s, with 0.1 s left, commanded about 190 m/s. A target with less than
+/// half its planned flight left (its stamp to its arrival) is refused, by
+/// name; one unstamped (0) cannot tell and is taken.
+#[test]
+fn a_target_with_most_of_its_flight_gone_is_refused() {
+    use formation_keeping::nodes::tracker::MIN_TIME_LEFT_FRACTION;
+    let stamped = |made_s: f64| {
+        let mut t = target(1, (0.0, 0.0), (10.0, 0.0), 105.0);
+        t.header.stamp = Time::from_secs_f64(made_s).unwrap();
+        t
+    };
+    let mut t = Tracker::new(3, "formation");
+    let r = t.on_target(&stamped(100.0), 104.9);
+    match r {
+        Err(TrackerError::TooLate {
+            round: 1,
+            left_s,
+            planned_s,
+        }) => {
+            assert!((left_s - 0.1).abs() < 1e-9 && planned_s == 5.0);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(t.round().is_none(), "nothing flown");
+    // Just over half left: flown, at most twice the planned speed.
+    let at_s = 105.0 - 5.0 * MIN_TIME_LEFT_FRACTION - 1e-6;
+    t.on_target(&stamped(100.0), at_s).unwrap();
+    assert_eq!(t.round(), Some(1));
+    let mid = t.setpoint(0.5 * (at_s + 105.0), Time::default()).unwrap();
+    let planned_peak_mps = 1.875 * 10.0 / 5.0;
+    assert!(mid.velocity.x <= 2.0 * planned_peak_mps + 1e-6, "{mid:?}");
+    // Unstamped: the planned flight is not known.
+    let mut u = Tracker::new(3, "formation");
+    u.on_target(&target(1, (0.0, 0.0), (10.0, 0.0), 105.0), 104.9)
+        .unwrap();
+}

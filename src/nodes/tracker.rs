@@ -82,6 +82,23 @@ pub enum TrackerError {
         /// The shortest plan flown, seconds.
         min_s: f64,
     },
+    /// Less than [`MIN_TIME_LEFT_FRACTION`] of the flight the follower
+    /// planned (from the target's stamp to its arrival) is left: flown in
+    /// what is left, the move would take several times the speed and the
+    /// acceleration planned (a trajectory node started mid-flight, a target
+    /// delayed over the link).
+    #[error(
+        "target of round {round} arrives {left_s:.3} s from now, less than {:.0} % of the          {planned_s:.3} s flight planned from its stamp: too late to fly as planned",
+        MIN_TIME_LEFT_FRACTION * 100.0
+    )]
+    TooLate {
+        /// Its round.
+        round: u32,
+        /// Seconds left until its arrival.
+        left_s: f64,
+        /// Seconds from its stamp to its arrival.
+        planned_s: f64,
+    },
     /// The plan's arrival cannot be written as a ROS time (`int32` seconds),
     /// so neither can the planned path's last poses.
     #[error("arrival time {arrival_s:.3} s is past the last ROS time (2^31 s)")]
@@ -266,6 +283,11 @@ impl FlightClock {
         *self = Self::new(system_s, monotonic_s);
     }
 }
+
+/// The least part of a target's planned flight (its stamp to its arrival)
+/// that must be left when it reaches the trajectory node: a half, flown in
+/// twice the speed and four times the acceleration planned at most.
+pub const MIN_TIME_LEFT_FRACTION: f64 = 0.5;
 
 /// The longest a follower takes from an assignment to its target, s
 /// (its pool timeout and answer delay at their bounds): the tracker counts
@@ -558,6 +580,20 @@ impl Tracker {
                 now_s,
                 min_s: self.min_duration_s,
             });
+        }
+        // A target stamped when it was made (not 0, before its arrival)
+        // says how long its flight was planned to take.
+        let stamp_s = target.header.stamp.as_secs_f64();
+        if stamp_s > 0.0 && stamp_s < arrival_s {
+            let planned_s = arrival_s - stamp_s;
+            let left_s = arrival_s - now_s;
+            if left_s < MIN_TIME_LEFT_FRACTION * planned_s {
+                return Err(TrackerError::TooLate {
+                    round: target.round,
+                    left_s,
+                    planned_s,
+                });
+            }
         }
         let (velocity, acceleration) = match &self.running {
             Some(r) => {
