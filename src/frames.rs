@@ -51,6 +51,11 @@ impl Default for WorldFrame {
     }
 }
 
+/// The farthest `world.origin_m` may be from the world frame's origin on an
+/// axis, m: Earth-centred coordinates (6.4e6 m) and UTM northings (1e7 m)
+/// fit, and a position there keeps 1.5e-8 m of f64's precision.
+pub const MAX_ORIGIN_M: f64 = 1e8;
+
 fn triple(r: &mut ParamReader<'_>, name: &str) -> Result<[f64; 3], ConfigError> {
     let v = r.double_array(name)?;
     match v.as_slice() {
@@ -68,6 +73,16 @@ impl WorldFrame {
     /// Reads the `world.*` parameters (all optional; the identity by default).
     pub fn from_params(r: &mut ParamReader<'_>) -> Result<Self, ConfigError> {
         let origin_m = triple(r, "world.origin_m")?;
+        // Past this, a formation-frame position added to it and taken off
+        // again loses metres (1e300 + x - 1e300 = 0): every setpoint would
+        // collapse onto the origin.
+        if let Some(v) = origin_m.iter().find(|v| v.abs() > MAX_ORIGIN_M) {
+            return Err(ConfigError::OutOfRange {
+                name: "world.origin_m".into(),
+                value: format!("{v:?}"),
+                allowed: format!("[-{MAX_ORIGIN_M:e}, {MAX_ORIGIN_M:e}] m per axis"),
+            });
+        }
         let yaw_rad = r.double("world.yaw_deg", 0.0, -360.0, 360.0)?.to_radians();
         let velocity_mps = triple(r, "world.velocity_mps")?;
         if let Some(v) = velocity_mps.iter().find(|v| v.abs() > 1000.0) {

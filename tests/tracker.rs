@@ -189,6 +189,19 @@ fn world_frame_parameters_are_checked() {
     );
     let e = read(&[("world.yaw_deg", ParamValue::Double(f64::NAN))]).unwrap_err();
     assert!(e.contains("world.yaw_deg"), "{e}");
+    // An origin so far off that positions added to it lose their metres
+    // (1e300 + x - 1e300 = 0) is refused; Earth-centred ones are taken.
+    let e = read(&[(
+        "world.origin_m",
+        ParamValue::DoubleArray(vec![1e300, 0.0, 0.0]),
+    )])
+    .unwrap_err();
+    assert!(e.contains("world.origin_m") && e.contains("1e300"), "{e}");
+    read(&[(
+        "world.origin_m",
+        ParamValue::DoubleArray(vec![-2.7e6, 4.3e6, 3.8e6]),
+    )])
+    .unwrap();
     let ok = read(&[
         (
             "world.velocity_mps",
@@ -498,5 +511,28 @@ fn a_target_with_most_of_its_flight_gone_is_refused() {
     // Unstamped: the planned flight is not known.
     let mut u = Tracker::new(3, "formation");
     u.on_target(&target(1, (0.0, 0.0), (10.0, 0.0), 105.0), 104.9)
+        .unwrap();
+}
+
+/// Test idea: a target only had to be finite, so one at x = 1e40 m was
+/// planned and flown, and PX4's f32 setpoints read infinity. Points beyond
+/// MAX_POSITION_M of the formation's centre, where no estimator puts a UAV,
+/// are refused by name.
+#[test]
+fn a_target_beyond_any_formation_is_refused() {
+    use formation_keeping::cooperative::MAX_POSITION_M;
+    let mut t = Tracker::new(3, "formation");
+    for (start, to, field) in [
+        ((0.0, 0.0), (1e40, 0.0), "target"),
+        ((0.0, -2.0 * MAX_POSITION_M), (0.0, 0.0), "start"),
+    ] {
+        let r = t.on_target(&target(1, start, to, 110.0), 100.0);
+        assert!(
+            matches!(r, Err(TrackerError::TooFar { field: f, .. }) if f == field),
+            "{r:?}"
+        );
+    }
+    assert!(t.round().is_none());
+    t.on_target(&target(1, (0.0, 0.0), (MAX_POSITION_M, 0.0), 110.0), 100.0)
         .unwrap();
 }

@@ -123,6 +123,21 @@ pub enum TrackerError {
         /// y.
         y: f64,
     },
+    /// A coordinate is farther than [`crate::cooperative::MAX_POSITION_M`]
+    /// from the formation's centre, where no estimator puts a UAV (and past
+    /// f32's range, PX4's setpoints would read infinity).
+    #[error(
+        "{field} ({x}, {y}) is beyond {:e} m of the formation's centre on an axis",
+        crate::cooperative::MAX_POSITION_M
+    )]
+    TooFar {
+        /// Which point.
+        field: &'static str,
+        /// x.
+        x: f64,
+        /// y.
+        y: f64,
+    },
     /// The planner refused.
     #[error("planning failed: {0}")]
     Plan(String),
@@ -564,6 +579,14 @@ impl Tracker {
         for (field, p) in [("start", target.start), ("target", target.target)] {
             if !(p.x.is_finite() && p.y.is_finite()) {
                 return Err(TrackerError::NonFinite {
+                    field,
+                    x: p.x,
+                    y: p.y,
+                });
+            }
+            let max_m = crate::cooperative::MAX_POSITION_M;
+            if p.x.abs() > max_m || p.y.abs() > max_m {
+                return Err(TrackerError::TooFar {
                     field,
                     x: p.x,
                     y: p.y,
