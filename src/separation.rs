@@ -43,6 +43,16 @@ pub enum PathError {
         /// The maximum.
         max: usize,
     },
+    /// A stamp's `nanosec` is not below 1e9 (read as up to 4.3 s more).
+    #[error("path of FY{uav:02}: {field}: {why}")]
+    BadStamp {
+        /// The peer.
+        uav: UavId,
+        /// Which stamp (`header.stamp` or `poses[i].header.stamp`).
+        field: String,
+        /// Why.
+        why: String,
+    },
     /// A pose's time is not after the one before it.
     #[error("path of FY{uav:02}: poses[{index}] at {t_s} s is not after the pose before it")]
     NotIncreasing {
@@ -107,6 +117,11 @@ impl PeerPath {
                 got: path.header.frame_id.clone(),
             });
         }
+        path.header.validate().map_err(|e| PathError::BadStamp {
+            uav: uav_id,
+            field: "header".into(),
+            why: e.to_string(),
+        })?;
         let count = path.poses.len();
         if count == 0 {
             return Err(PathError::Empty { uav: uav_id });
@@ -121,6 +136,11 @@ impl PeerPath {
         let mut times_s = Vec::with_capacity(count);
         let mut positions_m = Vec::with_capacity(count);
         for (index, pose) in path.poses.iter().enumerate() {
+            pose.header.validate().map_err(|e| PathError::BadStamp {
+                uav: uav_id,
+                field: format!("poses[{index}].header"),
+                why: e.to_string(),
+            })?;
             let t_s = pose.header.stamp.as_secs_f64();
             if !t_s.is_finite() || times_s.last().is_some_and(|&before| t_s <= before) {
                 return Err(PathError::NotIncreasing {

@@ -225,6 +225,22 @@ fn bad_peer_paths_are_refused_with_the_reason() {
             path_of(&[(0.0, 0.0, 0.0)], "world", 0.0),
             "in frame 'world'",
         ),
+        (
+            {
+                let mut p = path_of(&[(0.0, 0.0, 0.0)], "formation", 0.0);
+                p.header.stamp.nanosec = 1_000_000_000;
+                p
+            },
+            "header: stamp.nanosec",
+        ),
+        (
+            {
+                let mut p = path_of(&[(0.0, 0.0, 0.0), (1.0, 0.0, 0.0)], "formation", 0.0);
+                p.poses[1].header.stamp.nanosec = u32::MAX;
+                p
+            },
+            "poses[1].header: stamp.nanosec",
+        ),
     ];
     for (path, reason) in cases {
         let e = t.on_peer_path(4, &path, 0.0).unwrap_err();
