@@ -101,6 +101,18 @@ pub struct PeerPath {
 }
 
 impl PeerPath {
+    /// A member that never flies (an anchor, at its slot by definition):
+    /// held at `position_m` at all times, and planned before any plan, so
+    /// that a plan conflicting with it gives way.
+    pub fn stationary(uav_id: UavId, position_m: [f64; 2]) -> Self {
+        Self {
+            uav_id,
+            planned_at_s: f64::NEG_INFINITY,
+            times_s: vec![0.0],
+            positions_m: vec![position_m],
+        }
+    }
+
     /// Checks a received path and converts its positions with `to_formation`
     /// (time, world position) -> formation position; `frame_id` is the frame
     /// this node's own paths are in.

@@ -359,3 +359,50 @@ fn a_separation_stop_does_not_shorten_the_silence_before_a_far_round() {
     .unwrap();
     assert_eq!(t.round(), Some(far));
 }
+
+/// Test idea: the separation check knew only the members that publish a
+/// planned path, and the anchors (FY00 at the centre, FY01 the reference)
+/// never fly, so publish none: a plan straight through FY00 was flown. A
+/// trajectory node now keeps clear of the anchors at their slots, until a
+/// path of theirs replaces that.
+#[test]
+fn a_plan_through_an_anchor_is_refused() {
+    use formation_keeping::nodes::trajectory_node::cluster_peers;
+    use formation_keeping::params::{read_params_yaml, ParamMap, ParamValue};
+    let mut map = ParamMap::new();
+    read_params_yaml(
+        formation_keeping::config::TABLE_A1_YAML,
+        "table_a1",
+        "/trajectory_node",
+        &mut map,
+    )
+    .unwrap();
+    map.insert("uav_id".into(), ParamValue::Integer(3));
+    let (peers, anchors) = cluster_peers(&map, 3).unwrap();
+    assert_eq!(peers, [0, 1, 2, 4, 5, 6, 7, 8, 9]);
+    let at: Vec<(u16, [f64; 2])> = anchors
+        .iter()
+        .map(|a| (a.uav_id, a.position_at(1e9)))
+        .collect();
+    assert_eq!(at.len(), 2);
+    assert_eq!(at[0], (0, [0.0, 0.0]));
+    assert_eq!(at[1].0, 1);
+    assert!(
+        (at[1].1[0] - 100.0).abs() < 1e-9 && at[1].1[1].abs() < 1e-9,
+        "{at:?}"
+    );
+    let mut t = guarded(3, SeparationPolicy::Hold);
+    for a in anchors {
+        t = t.with_peer(a);
+    }
+    let r = t.on_target(&target(3, 1, (-10.0, 1.0), (10.0, 1.0), 10.0), 0.0);
+    assert!(
+        matches!(r, Err(TrackerError::SeparationConflict { peer: 0, .. })),
+        "{r:?}"
+    );
+    // A path FY00 publishes (it flies after all) replaces its slot.
+    let away = path_of(&[(0.0, 50.0, 50.0)], "formation", 0.0);
+    t.on_peer_path(0, &away, 0.0).unwrap();
+    t.on_target(&target(3, 1, (-10.0, 1.0), (10.0, 1.0), 10.0), 0.0)
+        .unwrap();
+}

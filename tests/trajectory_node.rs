@@ -256,9 +256,10 @@ where
     seen
 }
 
-/// FY02 hovers at (0, -20) while FY01 flies west to east through the origin;
-/// FY02 is then sent south to north through the origin (crossing FY01's
-/// plan), then to (0, -10), clear of it. FY02's setpoints after each of the
+/// FY02 hovers at (-50, -70) while FY01 flies west to east through (-50,
+/// -50); FY02 is then sent south to north through that point (crossing
+/// FY01's plan), then to (-50, -60), clear of it. All of it 58 m or more
+/// from FY00 at the centre, which never flies and is kept clear of too. FY02's setpoints after each of the
 /// last two targets, read by a peer on `domain`.
 fn cross_fy01s_plan(domain: u16) -> (Vec<TrajectorySetpoint>, Vec<TrajectorySetpoint>) {
     let runtime = tokio::runtime::Runtime::new().unwrap();
@@ -272,18 +273,18 @@ fn cross_fy01s_plan(domain: u16) -> (Vec<TrajectorySetpoint>, Vec<TrajectorySetp
         let mut stream = Box::pin(setpoints.async_stream());
         // Both nodes and their paths' subscriptions discover each other first.
         tokio::time::sleep(Duration::from_millis(1500)).await;
-        to02.publish(target(2, 1, (0.0, -20.0), (0.0, -20.0), now_s() + 0.5))
+        to02.publish(target(2, 1, (-50.0, -70.0), (-50.0, -70.0), now_s() + 0.5))
             .unwrap();
         let t0 = now_s();
-        to01.publish(target(1, 1, (-20.0, 0.0), (20.0, 0.0), t0 + 6.0))
+        to01.publish(target(1, 1, (-70.0, -50.0), (-30.0, -50.0), t0 + 6.0))
             .unwrap();
         tokio::time::sleep(Duration::from_millis(1000)).await;
-        // South to north through the origin while FY01 passes it: refused.
-        to02.publish(target(2, 2, (0.0, -20.0), (0.0, 20.0), t0 + 6.0))
+        // South to north through (-50, -50) while FY01 passes it: refused.
+        to02.publish(target(2, 2, (-50.0, -70.0), (-50.0, -30.0), t0 + 6.0))
             .unwrap();
         let held = collect(&mut stream, now_s() + 1.5).await;
         // Clear of FY01's path (10 m at the closest): taken.
-        to02.publish(target(2, 3, (0.0, -20.0), (0.0, -10.0), now_s() + 1.0))
+        to02.publish(target(2, 3, (-50.0, -70.0), (-50.0, -60.0), now_s() + 1.0))
             .unwrap();
         let moved = collect(&mut stream, now_s() + 2.0).await;
         (held, moved)
@@ -296,7 +297,7 @@ fn assert_fy02_gave_way(held: &[TrajectorySetpoint], moved: &[TrajectorySetpoint
     assert!(held.len() > 20, "FY02 kept streaming: {}", held.len());
     assert!(
         held.iter()
-            .all(|sp| sp.round == 1 && (sp.position.y + 20.0).abs() < 1e-6),
+            .all(|sp| sp.round == 1 && (sp.position.y + 70.0).abs() < 1e-6),
         "FY02 held its running plan: {:?}",
         held.last()
     );
@@ -308,7 +309,7 @@ fn assert_fy02_gave_way(held: &[TrajectorySetpoint], moved: &[TrajectorySetpoint
     );
     let last = moved.last().expect("setpoints after the clear target");
     assert_eq!(last.round, 3);
-    assert!((last.position.y + 10.0).abs() < 1e-6, "{last:?}");
+    assert!((last.position.y + 60.0).abs() < 1e-6, "{last:?}");
 }
 
 /// Two trajectory nodes of one cluster: FY02's target would cross FY01's
@@ -333,7 +334,7 @@ fn a_plan_crossing_another_uavs_plan_is_not_flown() {
 /// read each other's plans in the process, not over DDS: FY02 gives way to
 /// FY01's plan as a node of its own does, its shutdown line counts no
 /// `/fy01/planned_path` received over DDS, and it counts FY01's plans taken
-/// in-process (FY01's first, the one it flies through the origin, and none
+/// in-process (FY01's first, the one it flies through (-50, -50), and none
 /// it did not post). With `use_intra_process_comms:=false` the same comes
 /// over DDS, and nothing in-process.
 #[test]

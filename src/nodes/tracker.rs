@@ -368,6 +368,14 @@ impl Tracker {
         self
     }
 
+    /// Checks the plans against `peer` too before any path of it comes (an
+    /// anchor, which never flies and so publishes none; see
+    /// [`PeerPath::stationary`]). A path it publishes replaces it.
+    pub fn with_peer(mut self, peer: PeerPath) -> Self {
+        self.peers.insert(peer.uav_id, peer);
+        self
+    }
+
     /// The setpoints' status of the running plan.
     pub fn status(&self) -> Option<u8> {
         self.running.as_ref().map(|r| r.status)

@@ -34,6 +34,7 @@ use crate::params::{ParamMap, ParamValue};
 use crate::ros::node::{shutdown_signal, NodeSetup, RosNode, StartError};
 use crate::ros::qos;
 use crate::ros_args::LogLevel;
+use crate::separation::PeerPath;
 use crate::trajectory::Limits;
 use crate::wire::px4::{OffboardControlMode, TrajectorySetpoint as Px4Setpoint};
 use crate::wire::{EndpointTarget, Path, PoseStamped, Time, TrajectorySetpoint};
@@ -210,22 +211,27 @@ impl TrajectoryParams {
 }
 
 /// The other members of `uav_id`'s cluster in the formation the parameters
-/// describe (none when the UAV is not in it: then nothing is checked).
-fn cluster_peers(map: &ParamMap, uav_id: UavId) -> Result<Vec<UavId>, StartError> {
+/// describe (none when the UAV is not in it: then nothing is checked), and
+/// of them the anchors, at their slots (they never fly, so publish no plan).
+pub fn cluster_peers(
+    map: &ParamMap,
+    uav_id: UavId,
+) -> Result<(Vec<UavId>, Vec<PeerPath>), StartError> {
     let config = |e: ConfigError| StartError::Config(e.to_string());
     let mut shared = map.clone();
     shared.retain(|k, _| !k.starts_with("formation.initial_"));
     let plan = PlanConfig::from_params(&shared).map_err(config)?;
     let formation = plan.formation.build().map_err(config)?;
-    Ok(formation
-        .cluster_of(uav_id)
-        .map(|c| {
-            c.members()
-                .map(|s| s.id)
-                .filter(|&id| id != uav_id)
-                .collect()
-        })
-        .unwrap_or_default())
+    let Some(c) = formation.cluster_of(uav_id) else {
+        return Ok((Vec::new(), Vec::new()));
+    };
+    let others: Vec<_> = c.members().filter(|s| s.id != uav_id).collect();
+    let anchors = others
+        .iter()
+        .filter(|s| c.is_anchor(s.id))
+        .map(|s| PeerPath::stationary(s.id, [s.position_m.x, s.position_m.y]))
+        .collect();
+    Ok((others.iter().map(|s| s.id).collect(), anchors))
 }
 
 /// Seconds since the Unix epoch on this machine's clock (the ROS clock without
@@ -352,7 +358,7 @@ pub async fn run_composed(
 ) -> Result<(), StartError> {
     let params = TrajectoryParams::from_params(&setup.args.params)
         .map_err(|e| StartError::Config(e.to_string()))?;
-    let peers = cluster_peers(&setup.args.params, params.uav_id)?;
+    let (peers, anchors) = cluster_peers(&setup.args.params, params.uav_id)?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
     // Its per-plan timing line, apart from the node's other debug lines.
     let timing = ros.child_logger("timing");
@@ -430,6 +436,9 @@ pub async fn run_composed(
     }
     if let Some(s) = params.separation {
         tracker = tracker.with_separation(s);
+        for anchor in anchors {
+            tracker = tracker.with_peer(anchor);
+        }
         ros.log(
             LogLevel::Info,
             &format!(
