@@ -406,3 +406,40 @@ fn a_plan_through_an_anchor_is_refused() {
     t.on_target(&target(3, 1, (-10.0, 1.0), (10.0, 1.0), 10.0), 0.0)
         .unwrap();
 }
+
+/// Test idea: of two conflicting plans the later gave way, but its stop can
+/// still be in the earlier one's way: B, hovering on A's line, plans just
+/// after A and brakes almost where it was; A, the earlier, only flagged the
+/// conflict and flew on through B at rest, and B, holding, did nothing more.
+/// A plan that conflicts with where a peer rests after its path (stopped or
+/// hovering: nothing left to give way with) gives way too.
+#[test]
+fn the_earlier_plan_stops_too_when_the_later_ones_stop_is_in_its_way() {
+    let mut a = guarded(2, SeparationPolicy::Hold);
+    let mut b = guarded(3, SeparationPolicy::Hold);
+    a.on_target(&target(2, 1, (0.0, -20.0), (0.0, 30.0), 10.0), 0.0)
+        .unwrap();
+    b.on_target(&target(3, 1, (0.0, 0.0), (0.0, 20.0), 5.05), 0.05)
+        .unwrap();
+    let path_a = a.path(10.0, Time::from_secs_f64(0.0).unwrap()).unwrap();
+    let out_b = b.on_peer_path(2, &path_a, 0.1).unwrap();
+    assert!(
+        matches!(out_b, PeerOutcome::Stopping(_)),
+        "B gives way: {out_b:?}"
+    );
+    let rest_b = b.setpoint(3.0, Time::default()).unwrap();
+    assert!(
+        rest_b.position.y.abs() < 1.0,
+        "B rests on A's line: {rest_b:?}"
+    );
+    // B's braking path, stamped when it stopped, reaches A.
+    let braking = b.path(10.0, Time::from_secs_f64(0.1).unwrap()).unwrap();
+    let out_a = a.on_peer_path(3, &braking, 0.2).unwrap();
+    assert!(
+        matches!(out_a, PeerOutcome::Stopping(x) if x.peer == 3),
+        "A stops short of B at rest: {out_a:?}"
+    );
+    let rest_a = a.setpoint(5.0, Time::default()).unwrap();
+    let gap_m = (rest_b.position.y - rest_a.position.y).abs();
+    assert!(gap_m > 5.0, "{gap_m} m between them at rest");
+}

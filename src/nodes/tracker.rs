@@ -207,7 +207,9 @@ pub enum PeerOutcome {
     /// No conflict (or none that this UAV has to act on).
     Clear,
     /// The running plan conflicts with the peer's and this UAV gave way: it is
-    /// stopping (policy `hold`).
+    /// stopping (policy `hold`). The later of two plans gives way; the
+    /// earlier too when it conflicts with where the peer rests after its
+    /// path (the peer stopped, or hovers).
     Stopping(Approach),
     /// The running plan conflicts with the peer's and is flown on (policy
     /// `report`, or the peer gives way).
@@ -430,10 +432,14 @@ impl Tracker {
                     [self.scratch.position_m[0], self.scratch.position_m[1]]
                 };
                 let a = closest_approach(own, now_s, r.trajectory.arrival_time_s(), &peer);
+                // Under `hold` the later plan gives way; the earlier too when
+                // the conflict is with where the peer rests after its path
+                // (it stopped for this conflict, or hovers there): it has
+                // nothing left to give way with.
                 if a.distance_m >= settings.min_separation_m {
                     PeerOutcome::Clear
                 } else if settings.policy == SeparationPolicy::Hold
-                    && gives_way(self.uav_id, r.planned_at_s, &peer)
+                    && (gives_way(self.uav_id, r.planned_at_s, &peer) || a.time_s >= peer.end_s())
                 {
                     PeerOutcome::Stopping(a)
                 } else {
