@@ -536,3 +536,33 @@ fn a_target_beyond_any_formation_is_refused() {
     t.on_target(&target(1, (0.0, 0.0), (MAX_POSITION_M, 0.0), 110.0), 100.0)
         .unwrap();
 }
+
+/// Test idea: a new plan started at the target's start (the fix) whatever
+/// the UAV had flown since the fix was made, so a target that came in
+/// flight (a stretched flight, a follower answering again) sent the
+/// setpoint back by the distance flown, its velocity kept. The plan now
+/// starts where the UAV believes it is: the fix moved by what the running
+/// plan flew since the target's stamp.
+#[test]
+fn a_target_made_in_flight_moves_no_setpoint() {
+    let mut t = Tracker::new(3, "formation");
+    t.on_target(&target(1, (0.0, 0.0), (10.0, 0.0), 110.0), 100.0)
+        .unwrap();
+    let at_fix = t.setpoint(104.0, Time::default()).unwrap();
+    // The fix of round 2 is exact, made at 104 s, taken at 106 s.
+    let mut next = target(2, (at_fix.position.x, 0.0), (20.0, 5.0), 114.0);
+    next.header.stamp = Time::from_secs_f64(104.0).unwrap();
+    let before = t.setpoint(106.0, Time::default()).unwrap();
+    t.on_target(&next, 106.0).unwrap();
+    let after = t.setpoint(106.0, Time::default()).unwrap();
+    assert!(before.position.x - at_fix.position.x > 1.0, "it flew on");
+    for (b, a) in [
+        (before.position.x, after.position.x),
+        (before.position.y, after.position.y),
+        (before.velocity.x, after.velocity.x),
+    ] {
+        assert!((a - b).abs() < 1e-9, "{b} then {a}");
+    }
+    let end = t.setpoint(114.0, Time::default()).unwrap();
+    assert!((end.position.x - 20.0).abs() < 1e-9 && (end.position.y - 5.0).abs() < 1e-9);
+}

@@ -632,9 +632,23 @@ impl Tracker {
                 });
             }
         }
+        // The plan starts where the UAV believes it is: the target's start
+        // (its fix), moved by what the running plan flew since the target
+        // was made (its stamp, on the flight's clock). At rest, as between
+        // rounds, that is nothing; a target that comes in flight (a
+        // stretched flight, a follower answering again) would otherwise
+        // send the setpoint back by the distance flown.
+        let mut start = [target.start.x, target.start.y];
         let (velocity, acceleration) = match &self.running {
             Some(r) => {
                 let s = r.trajectory.state_at(flown_s);
+                if stamp_s > 0.0 {
+                    let made_flown_s = (stamp_s - (now_s - flown_s)).min(flown_s);
+                    let then = r.trajectory.state_at(made_flown_s);
+                    for (k, p) in start.iter_mut().enumerate() {
+                        *p += s.position_m[k] - then.position_m[k];
+                    }
+                }
                 (s.velocity_mps, s.acceleration_mps2)
             }
             None => (vec![0.0, 0.0], vec![0.0, 0.0]),
@@ -642,10 +656,7 @@ impl Tracker {
         let plan_to = |arrival: f64| {
             let request = TrajectoryRequest {
                 times_s: vec![now_s, arrival],
-                waypoints_m: vec![
-                    vec![target.start.x, target.start.y],
-                    vec![target.target.x, target.target.y],
-                ],
+                waypoints_m: vec![start.to_vec(), vec![target.target.x, target.target.y]],
                 start_velocity_mps: velocity.clone(),
                 end_velocity_mps: vec![0.0, 0.0],
             };
