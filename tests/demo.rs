@@ -189,3 +189,66 @@ fn an_interrupted_demo_stops_its_nodes_and_gives_the_summary() {
     // Not converged, so not success, however the stop ended.
     assert_eq!(status.code(), Some(1), "{status:?}");
 }
+
+/// Test idea: the demo re-runs itself in a private network namespace, and
+/// the parent waited for it without handling signals: a SIGTERM killed the
+/// parent at once and left the demo flying on, orphaned, its summary and
+/// status lost. The parent now passes the signal on and exits with the
+/// demo's status.
+#[test]
+fn a_signal_to_the_demo_reaches_it_in_its_namespace() {
+    if !netns::enter("a_signal_to_the_demo_reaches_it_in_its_namespace") {
+        return;
+    }
+    use std::io::BufRead;
+    use std::os::unix::process::CommandExt;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["demo", "--rounds", "1000", "--tolerance-m", "0"])
+        .env_remove("FORMATION_DEMO_IN_PRIVATE_NETNS")
+        // Its own process group, which the demo in the namespace inherits.
+        .process_group(0)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut seen = Vec::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        let first_round = line.starts_with("round");
+        seen.push(line);
+        if first_round {
+            break;
+        }
+    }
+    let signalled_at = std::time::Instant::now();
+    Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    // Should the signal not reach the demo, it would fly its 1000 rounds on
+    // (the pipe held open): stopped here after 20 s, and the test fails.
+    let group = format!("-{}", child.id());
+    std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_secs(20));
+        let _ = Command::new("kill").args(["-KILL", "--", &group]).status();
+    });
+    seen.extend(lines.map(Result::unwrap));
+    let status = child.wait().unwrap();
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    let text = seen.join("\n");
+    println!("{text}\n{stderr}");
+    assert!(
+        !stderr.contains("no private network namespace"),
+        "ran in its namespace: {stderr}"
+    );
+    assert!(text.contains("interrupted: stopping the nodes"), "{text}");
+    assert!(text.contains("summary: NOT converged"), "{text}");
+    assert_eq!(status.code(), Some(1), "the demo's own status: {status:?}");
+    assert!(
+        signalled_at.elapsed() < std::time::Duration::from_secs(5),
+        "{:?}",
+        signalled_at.elapsed()
+    );
+}

@@ -300,38 +300,111 @@ where
 }
 
 /// Marks the re-executed demo that already runs in its private namespace.
+#[cfg(target_os = "linux")]
 const DEMO_NETNS_ENV: &str = "FORMATION_DEMO_IN_PRIVATE_NETNS";
 
 /// Re-runs this `formation demo` inside a private network namespace with only a
 /// loopback interface (`unshare -n`, as root), so that not a packet of the
 /// simulation can leave the machine. Returns its exit code, or `None` when already
 /// inside or when no namespace can be made (the demo then runs on 127.0.0.1).
+#[cfg(not(target_os = "linux"))]
+fn demo_in_private_netns() -> Option<ExitCode> {
+    eprintln!("formation demo: no private network namespace here; running on 127.0.0.1 only");
+    None
+}
+
+/// Re-runs this `formation demo` inside a private network namespace with only a
+/// loopback interface (`unshare -n`, as root), so that not a packet of the
+/// simulation can leave the machine. Returns its exit code, or `None` when already
+/// inside or when no namespace can be made (the demo then runs on 127.0.0.1).
+#[cfg(target_os = "linux")]
 fn demo_in_private_netns() -> Option<ExitCode> {
     if std::env::var_os(DEMO_NETNS_ENV).is_some() {
         return None;
     }
     let exe = std::env::current_exe().ok()?;
-    // Can this process make a network namespace (root, unshare present)?
+    // Can this process make a network namespace with a multicast loopback
+    // (root, `unshare` and `ip` present)? Probed with the setup itself, so
+    // that a machine without `ip` runs on 127.0.0.1 rather than failing.
+    let setup = "ip link set lo up && ip link set lo multicast on && \
+                 ip route add 224.0.0.0/4 dev lo";
     let probe = std::process::Command::new("unshare")
-        .args(["-n", "--", "true"])
+        .args(["-n", "--", "sh", "-c", setup])
+        .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .status();
     if !probe.is_ok_and(|s| s.success()) {
         eprintln!("formation demo: no private network namespace here; running on 127.0.0.1 only");
         return None;
     }
-    let script = "ip link set lo up && ip link set lo multicast on && \
-                  ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
-    let status = std::process::Command::new("unshare")
-        .args(["-n", "--", "sh", "-c", script])
+    let script = format!("{setup} && exec \"$0\" \"$@\"");
+    let child = std::process::Command::new("unshare")
+        .args(["-n", "--", "sh", "-c", &script])
         .arg(&exe)
         .args(std::env::args_os().skip(1))
         .env(DEMO_NETNS_ENV, "1")
-        .status()
+        .spawn()
         .ok()?;
-    Some(ExitCode::from(
-        status.code().unwrap_or(1).clamp(0, 255) as u8
-    ))
+    let status = match wait_passing_on_signals(child) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("formation demo: lost the demo in its namespace: {e}");
+            return Some(ExitCode::from(1));
+        }
+    };
+    use std::os::unix::process::ExitStatusExt;
+    let code = status
+        .code()
+        .or_else(|| status.signal().map(|s| 128 + s))
+        .unwrap_or(1);
+    Some(ExitCode::from(code.clamp(0, 255) as u8))
+}
+
+/// Waits for the demo re-run in its namespace, passing SIGINT and SIGTERM on
+/// to it. Without this the parent died of the signal at once: a SIGTERM
+/// (a supervisor, `timeout`) left the demo flying on, orphaned, and after a
+/// Ctrl-C its summary came after the shell's prompt, its status lost.
+/// `unshare` and `sh` exec in place, so the child's pid is the demo's.
+#[cfg(target_os = "linux")]
+fn wait_passing_on_signals(mut child: std::process::Child) -> io::Result<std::process::ExitStatus> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let pid = libc::pid_t::try_from(child.id()).map_err(io::Error::other)?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async move {
+        let mut interrupt = signal(SignalKind::interrupt())?;
+        let mut terminate = signal(SignalKind::terminate())?;
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        std::thread::Builder::new()
+            .name("demo-child".into())
+            .spawn(move || {
+                let _ = tx.send(child.wait());
+            })?;
+        tokio::pin!(rx);
+        let pass_on = |sig: libc::c_int| {
+            // SAFETY: kill(2) takes any pid and signal number; no memory is
+            // involved. The pid is the child's until the waiting thread
+            // reaps it, and the loop below sees that first (`biased`): only
+            // a signal in the instant between could reach a reused pid.
+            unsafe {
+                libc::kill(pid, sig);
+            }
+        };
+        loop {
+            tokio::select! {
+                biased;
+                ended = &mut rx => {
+                    return ended.unwrap_or_else(|_| Err(io::Error::other("the waiting thread ended")));
+                }
+                // Ctrl-C reaches the whole foreground group, the child too;
+                // one sent to this process alone must reach it as well (a
+                // second is harmless: the demo stops once).
+                _ = interrupt.recv() => pass_on(libc::SIGINT),
+                _ = terminate.recv() => pass_on(libc::SIGTERM),
+            }
+        }
+    })
 }
 
 /// The text and name of a `--config` file, if one was given.
