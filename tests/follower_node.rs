@@ -413,3 +413,19 @@ fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
     let log = procs.log(starting);
     assert!(ended.success(), "{ended:?}: {log}");
 }
+
+/// Test idea: the follower refused `frame_id: world`, a trajectory node's
+/// setting, so a shared `/**` section with it, or `uav_nodes -p
+/// frame_id:=world`, stopped the follower from starting. Its fixes and
+/// targets are in the formation frame whatever the setpoints' frame; it
+/// takes the shared name and leaves it to the trajectory node.
+#[test]
+fn a_shared_world_frame_id_leaves_the_follower_in_the_formation_frame() {
+    use formation_keeping::nodes::follower_node::FollowerParams;
+    use formation_keeping::params::{ParamMap, ParamValue};
+    let mut map = ParamMap::new();
+    map.insert("uav_id".into(), ParamValue::Integer(3));
+    map.insert("frame_id".into(), ParamValue::String("world".into()));
+    let p = FollowerParams::from_params(&map, 0).unwrap();
+    assert_eq!(p.uav_id, 3);
+}

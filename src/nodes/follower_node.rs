@@ -39,8 +39,6 @@ pub struct FollowerParams {
     pub trajectory_duration_s: f64,
     /// Seed of the Monte Carlo draws.
     pub seed: u64,
-    /// Frame of published points.
-    pub frame_id: String,
     /// Pool the cluster's bearings (the cooperative scheme) or fix alone.
     pub pooled: bool,
     /// Seconds to wait for the other receivers' bearings of a round.
@@ -64,7 +62,10 @@ impl FollowerParams {
             0,
             i64::MAX,
         )? as u64;
-        let frame_id = r.choice("frame_id", "formation", &["formation"])?;
+        // `frame_id` is the trajectory node's (its setpoints may be in
+        // `world`): fixes and targets are always in the formation frame,
+        // where the cluster is estimated, so a shared `frame_id: world`
+        // leaves the follower as it is.
         let pooled = r.boolean("pooled", true)?;
         let pool_timeout_s = r.double("pool_timeout_s", 0.25, 0.0, MAX_POOL_TIMEOUT_S)?;
         let max_answer_delay_s = r.double("max_answer_delay_s", 1.0, 0.0, MAX_ANSWER_DELAY_S)?;
@@ -73,7 +74,6 @@ impl FollowerParams {
             uav_id,
             trajectory_duration_s,
             seed,
-            frame_id,
             pooled,
             pool_timeout_s,
             max_answer_delay_s,
@@ -91,7 +91,6 @@ impl FollowerParams {
             "seed".into(),
             ParamValue::Integer(self.seed.min(i64::MAX as u64) as i64),
         );
-        m.insert("frame_id".into(), ParamValue::String(self.frame_id.clone()));
         m.insert("pooled".into(), ParamValue::Bool(self.pooled));
         m.insert(
             "pool_timeout_s".into(),
@@ -136,7 +135,7 @@ pub fn follower_from_params(
         constraint_probability: plan.target.constraint_probability,
         samples: plan.target.samples,
         seed: params.seed,
-        frame_id: params.frame_id.clone(),
+        frame_id: "formation".into(),
         pooled: params.pooled,
         pool_timeout_s: params.pool_timeout_s,
         max_answer_delay_s: params.max_answer_delay_s,
