@@ -1171,7 +1171,9 @@ pub fn run_demo(
             if let Some(n) = flown.get_mut(&r.cluster_id) {
                 *n += 1;
             }
-            if flown.values().all(|&n| n >= o.rounds) {
+            // Each report is of the formation before a round: the one after
+            // a cluster's `rounds` rounds is its rounds + 1st.
+            if flown.values().all(|&n| n > o.rounds) {
                 break;
             }
             if let Some((c, _)) = last_heard.iter().find(|(_, &t)| now - t > silent) {

@@ -100,9 +100,11 @@ fn a_bad_demo_parameter_is_refused_before_anything_starts() {
 
 /// Test idea: with rounds every 0.3 s and flights of 0.8 s, the leader holds
 /// the cluster back while it flies, so round numbers go by that the cluster
-/// never flies. `--rounds 4` still runs 4 rounds of the cluster: 4 round
-/// lines, the last numbered past 4 (before, the demo stopped at round number
-/// 4, after 2 rounds flown). Under noise the formation does not reach the
+/// never flies. `--rounds 4` still runs 4 rounds of the cluster: 5 round
+/// lines (each shows the formation before its round: the fifth, after the
+/// fourth flown; before, the demo stopped at the fourth line, after 3 rounds
+/// flown), the last numbered past 5 (before that, the demo stopped at round
+/// number 4, after 2 rounds flown). Under noise the formation does not reach the
 /// 1e-6 m tolerance, so the run is not converged and exits non-zero.
 #[test]
 fn the_demo_counts_the_rounds_a_cluster_flies_not_the_round_numbers() {
@@ -129,8 +131,8 @@ fn the_demo_counts_the_rounds_a_cluster_flies_not_the_round_numbers() {
         .filter_map(|l| l.strip_prefix("round"))
         .filter_map(|l| l.split_whitespace().next()?.parse().ok())
         .collect();
-    assert_eq!(numbers.len(), 4, "{stdout}");
-    assert!(numbers[3] > 4, "no round was held: {stdout}");
+    assert_eq!(numbers.len(), 5, "{stdout}");
+    assert!(numbers[4] > 5, "no round was held: {stdout}");
     assert!(stdout.contains("summary: NOT converged"), "{stdout}");
     assert!(!out.status.success(), "{stdout}");
 }

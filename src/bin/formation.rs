@@ -46,7 +46,9 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// Rounds each cluster flies at most (a round held back while the
-        /// cluster still flies is not one of them).
+        /// cluster still flies is not one of them); the formation is judged
+        /// before each and after the last, so N + 1 round lines (0: the
+        /// initial formation only).
         #[arg(long, value_name = "N", default_value_t = 10)]
         rounds: u32,
         /// Seconds between rounds.
