@@ -876,16 +876,21 @@ fn median(values: &mut [f64]) -> f64 {
 /// Options of `formation demo`.
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
-    /// Rounds each cluster flies at most (held rounds not counted).
-    pub rounds: u32,
-    /// Seconds between rounds.
-    pub round_period_s: f64,
-    /// Seconds each UAV takes to fly to its target.
-    pub trajectory_duration_s: f64,
-    /// Bearing noise, degrees.
-    pub noise_deg: f64,
-    /// Seed.
-    pub seed: u64,
+    /// Rounds each cluster flies at most (held rounds not counted); `None`:
+    /// the configuration's `simulation.rounds`.
+    pub rounds: Option<u32>,
+    /// Seconds between rounds; `None`: the configuration's
+    /// `round_period_s`, else [`DEMO_ROUND_PERIOD_S`].
+    pub round_period_s: Option<f64>,
+    /// Seconds each UAV takes to fly to its target; `None`: the
+    /// configuration's `trajectory_duration_s`, else
+    /// [`DEMO_TRAJECTORY_DURATION_S`].
+    pub trajectory_duration_s: Option<f64>,
+    /// Bearing noise, degrees; `None`: the configuration's
+    /// `simulation.bearing_noise_deg`.
+    pub noise_deg: Option<f64>,
+    /// Seed; `None`: the configuration's `simulation.seed`.
+    pub seed: Option<u64>,
     /// Converged when every UAV is this close to its slot, metres.
     pub tolerance_m: f64,
     /// No line a round (only the start and the summary).
@@ -904,14 +909,22 @@ pub struct DemoOutcome {
     pub plot: Option<PlotData>,
 }
 
+/// The demo's round period where neither the flag nor the configuration
+/// gives one, s: quicker than the nodes' 2 s default.
+pub const DEMO_ROUND_PERIOD_S: f64 = 1.5;
+
+/// The demo's flight time where neither the flag nor the configuration gives
+/// one, s: below the round period (the nodes' 5 s default is above it).
+pub const DEMO_TRAJECTORY_DURATION_S: f64 = 0.8;
+
 impl Default for DemoOptions {
     fn default() -> Self {
         Self {
-            rounds: 10,
-            round_period_s: 1.5,
-            trajectory_duration_s: 0.8,
-            noise_deg: 0.0,
-            seed: 0,
+            rounds: None,
+            round_period_s: None,
+            trajectory_duration_s: None,
+            noise_deg: None,
+            seed: None,
             tolerance_m: 1e-6,
             quiet: false,
             record_plot: false,
@@ -939,38 +952,64 @@ pub fn run_demo(
             o.tolerance_m
         )));
     }
-    // A ROS 2 integer parameter is an i64: a larger seed is refused, as
-    // `formation plan` refuses it, not clamped.
-    let seed = i64::try_from(o.seed).map_err(|_| {
-        CliError::Input(format!(
-            "--seed {}: at most {} (a ROS 2 integer parameter)",
-            o.seed,
-            i64::MAX
-        ))
-    })?;
     let (text, name) =
         config_text.unwrap_or((crate::config::TABLE_A1_YAML, "config/cumcm_table_a1.yaml"));
-    let mut shared = ParamMap::new();
-    read_params_yaml(text, name, "/formation_demo", &mut shared).map_err(ConfigError::from)?;
-    shared.insert(
-        "simulation.bearing_noise_deg".into(),
-        ParamValue::Double(o.noise_deg),
-    );
-    shared.insert("bearing_noise_deg".into(), ParamValue::Double(o.noise_deg));
-    shared.insert("simulation.seed".into(), ParamValue::Integer(seed));
-    shared.insert(
-        "round_period_s".into(),
-        ParamValue::Double(o.round_period_s),
-    );
-    shared.insert(
-        "trajectory_duration_s".into(),
-        ParamValue::Double(o.trajectory_duration_s),
-    );
+    // A flag given overrides the file; the file's value stands otherwise, and
+    // the demo's own defaults where the file gives none.
+    let mut flags: Vec<(&str, ParamValue)> = Vec::new();
+    if let Some(seed) = o.seed {
+        // A ROS 2 integer parameter is an i64: a larger seed is refused, as
+        // `formation plan` refuses it, not clamped.
+        let seed = i64::try_from(seed).map_err(|_| {
+            CliError::Input(format!(
+                "--seed {seed}: at most {} (a ROS 2 integer parameter)",
+                i64::MAX
+            ))
+        })?;
+        flags.push(("simulation.seed", ParamValue::Integer(seed)));
+    }
+    if let Some(noise_deg) = o.noise_deg {
+        flags.push((
+            "simulation.bearing_noise_deg",
+            ParamValue::Double(noise_deg),
+        ));
+        flags.push(("bearing_noise_deg", ParamValue::Double(noise_deg)));
+    }
+    let mut defaults: Vec<(&str, ParamValue)> = Vec::new();
+    for (name, flag, default) in [
+        ("round_period_s", o.round_period_s, DEMO_ROUND_PERIOD_S),
+        (
+            "trajectory_duration_s",
+            o.trajectory_duration_s,
+            DEMO_TRAJECTORY_DURATION_S,
+        ),
+    ] {
+        match flag {
+            Some(v) => flags.push((name, ParamValue::Double(v))),
+            None => defaults.push((name, ParamValue::Double(default))),
+        }
+    }
+    // The file's sections for node `fqn` (`/**`, then its own), as a node
+    // started with `--params-file` reads them, with the flags over them.
+    let params_of = |fqn: &str| -> Result<ParamMap, CliError> {
+        let mut m = ParamMap::new();
+        read_params_yaml(text, name, fqn, &mut m).map_err(ConfigError::from)?;
+        for (k, v) in &defaults {
+            m.entry((*k).to_owned()).or_insert_with(|| v.clone());
+        }
+        for (k, v) in &flags {
+            m.insert((*k).to_owned(), v.clone());
+        }
+        Ok(m)
+    };
+    let shared = params_of("/formation_demo")?;
     let config = PlanConfig::from_params(&shared)?;
     let formation = config.formation.build()?;
     // Validate every node's parameters before any node starts.
-    crate::nodes::leader_node::LeaderParams::from_params(&shared)?;
-    crate::nodes::follower_node::FollowerParams::from_params(
+    let leader_params = crate::nodes::leader_node::LeaderParams::from_params(&params_of(
+        "/leader_assignment_node",
+    )?)?;
+    let follower_params = crate::nodes::follower_node::FollowerParams::from_params(
         &{
             let mut m = shared.clone();
             m.insert("uav_id".into(), ParamValue::Integer(1));
@@ -978,6 +1017,19 @@ pub fn run_demo(
         },
         config.simulation.seed,
     )?;
+    let round_period_s = leader_params.round_period_s;
+    let trajectory_duration_s = follower_params.trajectory_duration_s;
+    let noise_deg = config.simulation.bearing_noise_deg;
+    let seed = config.simulation.seed;
+    let rounds_to_fly = match o.rounds {
+        Some(r) => r,
+        None => u32::try_from(config.simulation.rounds).map_err(|_| {
+            CliError::Input(format!(
+                "simulation.rounds {}: too many for the demo",
+                config.simulation.rounds
+            ))
+        })?,
+    };
     // Self-contained: whatever the environment says, nothing leaves this machine.
     let discovery = Discovery {
         range: DiscoveryRange::Localhost,
@@ -1005,7 +1057,11 @@ pub fn run_demo(
         .map(|s| s.to_string())
         .collect();
         let mut args = parse_args(&argv, node).map_err(|e| CliError::Input(e.to_string()))?;
-        let mut params = shared.clone();
+        let fqn = match namespace {
+            "/" => format!("/{node}"),
+            ns => format!("{ns}/{node}"),
+        };
+        let mut params = params_of(&fqn)?;
         for (k, v) in extra {
             params.insert((*k).to_owned(), v.clone());
         }
@@ -1074,7 +1130,7 @@ pub fn run_demo(
             formation.uav_count(),
             formation.clusters.len(),
             tasks.len(),
-            o.round_period_s
+            round_period_s
         )?;
         let started = std::time::Instant::now();
         let mut converged = false;
@@ -1083,8 +1139,8 @@ pub fn run_demo(
             title: format!(
                 "formation demo over DDS: {} UAVs, bearing noise {} deg, seed {}",
                 formation.uav_count(),
-                o.noise_deg,
-                o.seed
+                noise_deg,
+                seed
             ),
             tracks: formation
                 .clusters
@@ -1102,7 +1158,7 @@ pub fn run_demo(
         // start deadline too: every node's endpoints are created on the one
         // participant, and its discovery takes longer the more nodes there are
         // (about 12 s with 100 UAVs on this 2-core machine).
-        let wait = std::time::Duration::from_secs_f64(o.round_period_s * 4.0 + 5.0);
+        let wait = std::time::Duration::from_secs_f64(round_period_s * 4.0 + 5.0);
         let first_wait = wait + crate::ros::node::start_timeout();
         let mut reported = false;
         // Rounds each cluster flew: a round held back while a cluster still
@@ -1111,7 +1167,7 @@ pub fn run_demo(
             formation.clusters.iter().map(|c| (c.cluster_id, 0)).collect();
         // A cluster that goes silent while the others fly on (held at most
         // one flight) stops the run as the whole formation's silence does.
-        let silent = wait + std::time::Duration::from_secs_f64(o.trajectory_duration_s);
+        let silent = wait + std::time::Duration::from_secs_f64(trajectory_duration_s);
         let mut last_heard = BTreeMap::new();
         // Ctrl-C or SIGTERM stops the nodes and still gives the summary (the
         // signal arms SHUTDOWN_GRACE for what follows).
@@ -1173,7 +1229,7 @@ pub fn run_demo(
             }
             // Each report is of the formation before a round: the one after
             // a cluster's `rounds` rounds is its rounds + 1st.
-            if flown.values().all(|&n| n > o.rounds) {
+            if flown.values().all(|&n| n > rounds_to_fly) {
                 break;
             }
             if let Some((c, _)) = last_heard.iter().find(|(_, &t)| now - t > silent) {

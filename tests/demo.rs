@@ -254,3 +254,48 @@ fn a_signal_to_the_demo_reaches_it_in_its_namespace() {
         signalled_at.elapsed()
     );
 }
+
+/// Test idea: `demo --config` put the flags' defaults over the file (noise 0,
+/// seed 0, a 1.5 s period), and read only the file's `/**` section: a file
+/// asking for noise ran noise-free and "converged", and a node's own section
+/// never applied. A flag now overrides the file only when given, and each
+/// node reads its own section as with `--params-file`.
+#[test]
+fn the_demo_takes_its_configuration_from_the_file_unless_a_flag_says_otherwise() {
+    if !netns::enter("the_demo_takes_its_configuration_from_the_file_unless_a_flag_says_otherwise")
+    {
+        return;
+    }
+    let table = formation_keeping::config::TABLE_A1_YAML;
+    assert!(table.contains("bearing_noise_deg: 0.0"));
+    let text = format!(
+        "{}/leader_assignment_node:\n  ros__parameters:\n    round_period_s: 0.7\n",
+        table.replace("bearing_noise_deg: 0.0", "bearing_noise_deg: 0.2")
+    );
+    let dir = std::env::temp_dir().join(format!("demo-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("noisy.yaml");
+    std::fs::write(&file, text).unwrap();
+    let run = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_formation"))
+            .args(["demo", "--no-netns", "--quiet", "--rounds", "4", "--config"])
+            .arg(&file)
+            .args(extra)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        println!("{stdout}");
+        (out.status.code(), stdout)
+    };
+    // The file's noise and the leader's own period.
+    let (code, stdout) = run(&[]);
+    assert!(stdout.contains("a round every 0.7 s"), "{stdout}");
+    assert!(stdout.contains("summary: NOT converged"), "{stdout}");
+    assert_eq!(code, Some(1));
+    // Flags given win.
+    let (code, stdout) = run(&["--noise-deg", "0", "--round-period-s", "1.2"]);
+    assert!(stdout.contains("a round every 1.2 s"), "{stdout}");
+    assert!(stdout.contains("summary: converged"), "{stdout}");
+    assert_eq!(code, Some(0));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -48,18 +48,22 @@ enum Command {
         /// Rounds each cluster flies at most (a round held back while the
         /// cluster still flies is not one of them); the formation is judged
         /// before each and after the last, so N + 1 round lines (0: the
-        /// initial formation only).
-        #[arg(long, value_name = "N", default_value_t = 10)]
-        rounds: u32,
-        /// Seconds between rounds.
-        #[arg(long, value_name = "S", default_value_t = 1.5)]
-        round_period_s: f64,
-        /// Bearing noise, 1-sigma, degrees.
-        #[arg(long = "noise-deg", value_name = "S", default_value_t = 0.0)]
-        noise_deg: f64,
-        /// Seed of every random draw.
-        #[arg(long, value_name = "K", default_value_t = 0)]
-        seed: u64,
+        /// initial formation only) [default: the configuration's
+        /// `simulation.rounds`, 10].
+        #[arg(long, value_name = "N")]
+        rounds: Option<u32>,
+        /// Seconds between rounds [default: the configuration's
+        /// `round_period_s`, else 1.5].
+        #[arg(long, value_name = "S")]
+        round_period_s: Option<f64>,
+        /// Bearing noise, 1-sigma, degrees [default: the configuration's
+        /// `simulation.bearing_noise_deg`, 0].
+        #[arg(long = "noise-deg", value_name = "S")]
+        noise_deg: Option<f64>,
+        /// Seed of every random draw [default: the configuration's
+        /// `simulation.seed`, 0].
+        #[arg(long, value_name = "K")]
+        seed: Option<u64>,
         /// Converged when every UAV is within this of its slot, metres.
         #[arg(long, value_name = "M", default_value_t = 1e-6)]
         tolerance_m: f64,
