@@ -7,10 +7,10 @@
 //! its last planned position after its path ends.
 //!
 //! The own plan is sampled every [`CHECK_STEP_S`] while it flies (or coarser,
-//! so that a check takes at most [`MAX_CHECK_STEPS`] steps); between samples
-//! both UAVs are taken to move in straight lines and the closest approach on
-//! each interval is solved exactly, so a crossing between two samples is not
-//! missed. A peer's path is interpolated linearly between its poses; after
+//! so that a check takes at most [`MAX_CHECK_STEPS`] steps), and at each of
+//! the peer's poses in that time; between samples both UAVs are taken to
+//! move in straight lines and the closest approach on each interval is
+//! solved exactly, so a crossing between two samples is not missed. A peer's path is interpolated linearly between its poses; after
 //! the own plan ends, each of the peer's pose intervals is checked exactly.
 
 use crate::wire::Path;
@@ -272,12 +272,22 @@ pub fn closest_approach(
             };
         }
     };
+    // The peer's poses inside the own flight split its steps: between two
+    // of them the peer's motion bends, and the relative motion of a step
+    // across one is no straight line (a closer point inside it was missed).
+    let mut next_pose = peer.times_s.partition_point(|&t| t <= from_s);
     for k in 1..=steps {
         let t1 = if k == steps {
             own_to_s
         } else {
             from_s + step_s * k as f64
         };
+        while let Some(&tp) = peer.times_s.get(next_pose).filter(|&&tp| tp < t1) {
+            let rp = relative(own(tp), tp);
+            segment_to(tp, rp, t0, r0);
+            (t0, r0) = (tp, rp);
+            next_pose += 1;
+        }
         held = own(t1);
         let r1 = relative(held, t1);
         segment_to(t1, r1, t0, r0);

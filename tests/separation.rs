@@ -443,3 +443,37 @@ fn the_earlier_plan_stops_too_when_the_later_ones_stop_is_in_its_way() {
     let gap_m = (rest_b.position.y - rest_a.position.y).abs();
     assert!(gap_m > 5.0, "{gap_m} m between them at rest");
 }
+
+proptest! {
+    /// Test idea: the check's own property test could not fail (the closest
+    /// approach was compared with the distance at the start, where the
+    /// search starts), and its peer poses all came after the own flight.
+    /// Here the peer moves during it: the closest approach found is the
+    /// distance at the time it names, and no instant sampled densely over
+    /// the whole span comes closer.
+    #[test]
+    fn no_instant_comes_closer_than_the_closest_approach_found(
+        poses in prop::collection::vec((0f64..30.0, -200f64..200.0, -200f64..200.0), 1..12),
+        own_x in -200f64..200.0,
+    ) {
+        let mut sorted = poses.clone();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        sorted.dedup_by(|a, b| a.0 <= b.0 + 1e-6);
+        let p = PeerPath::from_path(4, &path_of(&sorted, "formation", 0.0), "formation", |_, p| p).unwrap();
+        // The own UAV flies in a straight line to the origin from 1 s to 20 s.
+        let own = |s: f64| [own_x * (1.0 - (s - 1.0) / 19.0).clamp(0.0, 1.0), 0.0];
+        let a = closest_approach(own, 1.0, 20.0, &p);
+        let distance_at = |t: f64| {
+            let (o, q) = (own(t), p.position_at(t));
+            (o[0] - q[0]).hypot(o[1] - q[1])
+        };
+        let tol = 1e-9 * 1e3;
+        prop_assert!((distance_at(a.time_s) - a.distance_m).abs() < tol, "{a:?}");
+        let end = p.end_s().max(20.0) + 1.0;
+        let n = 20_000;
+        for k in 0..=n {
+            let t = 1.0 + (end - 1.0) * k as f64 / n as f64;
+            prop_assert!(a.distance_m <= distance_at(t) + tol, "{} m at {t} s, found {a:?}", distance_at(t));
+        }
+    }
+}
