@@ -64,6 +64,8 @@ pub struct SetpointClock {
     max_slew_ns: u128,
     /// The next deadline, in nanoseconds after [`epoch`].
     next_ns: u128,
+    /// Ticks skipped because a tick woke more than a period late.
+    missed: u64,
 }
 
 impl SetpointClock {
@@ -75,7 +77,14 @@ impl SetpointClock {
             // Whole nanoseconds of a float fraction: exact enough, never negative.
             max_slew_ns: (period_ns as f64 * MAX_SLEW_FRACTION) as u128,
             next_ns: since_epoch_ns(),
+            missed: 0,
         }
+    }
+
+    /// Ticks skipped so far: each tick that woke more than a period after
+    /// it was due skipped the ticks due meanwhile (a setpoint each).
+    pub fn missed_ticks(&self) -> u64 {
+        self.missed
     }
 
     /// Waits for the next tick. Cancel safe: dropped before it completes,
@@ -83,12 +92,11 @@ impl SetpointClock {
     pub async fn tick(&mut self) {
         let due = epoch() + Duration::from_nanos(u64::try_from(self.next_ns).unwrap_or(u64::MAX));
         PreciseSleep::until(due).await;
-        self.next_ns = next_deadline_ns(
-            self.next_ns,
-            since_epoch_ns(),
-            self.period_ns,
-            self.max_slew_ns,
-        );
+        let now_ns = since_epoch_ns();
+        let late_ns = now_ns.saturating_sub(self.next_ns);
+        let skipped = u64::try_from(late_ns / self.period_ns).unwrap_or(u64::MAX);
+        self.missed = self.missed.saturating_add(skipped);
+        self.next_ns = next_deadline_ns(self.next_ns, now_ns, self.period_ns, self.max_slew_ns);
     }
 
     /// The next tick a period from now (a setpoint just went out).
@@ -428,6 +436,24 @@ mod tests {
         let next = next_deadline_ns(3 * P, 5 * P + P / 2, P, S);
         assert_eq!(next, 6 * P);
         assert!(next > 5 * P + P / 2);
+    }
+
+    /// Test idea: ticks skipped by a stream that woke late went uncounted,
+    /// so a UAV could miss setpoints and nobody knew. A tick 4.5 periods
+    /// late skips 4, and the clock says so.
+    #[tokio::test]
+    async fn ticks_skipped_by_a_late_wake_are_counted() {
+        let mut c = SetpointClock::new(Duration::from_millis(10));
+        c.tick().await;
+        c.tick().await;
+        let before = c.missed_ticks();
+        // Held 55 ms (at least) past a tick due within 10 ms of now.
+        let held = Instant::now();
+        std::thread::sleep(Duration::from_millis(55));
+        c.tick().await;
+        let skipped = c.missed_ticks() - before;
+        let most = held.elapsed().as_millis() as u64 / 10 + 1;
+        assert!((4..=most).contains(&skipped), "{skipped}, at most {most}");
     }
 
     #[tokio::test]

@@ -469,6 +469,7 @@ pub async fn run_composed(
     let started = Instant::now();
     let monotonic_s = move || started.elapsed().as_secs_f64();
     let mut clock = FlightClock::new(now_s(), monotonic_s());
+    let (mut missed_said, mut missed_said_at_s) = (0u64, f64::NEG_INFINITY);
     loop {
         // In this order: the stream's ticks (rarely ready, and never starved
         // by a flood of messages), then a target handed over in the process
@@ -478,6 +479,20 @@ pub async fn run_composed(
             biased;
             _ = &mut stop => break,
             _ = tick.tick() => {
+                // Ticks skipped (the stream woke a period late or more):
+                // said at most once a second, and counted at shutdown.
+                if tick.missed_ticks() > missed_said && monotonic_s() >= missed_said_at_s + 1.0 {
+                    ros.log(
+                        LogLevel::Warn,
+                        &format!(
+                            "{} setpoint tick(s) missed so far: the stream woke a period late \
+                             or more (an overloaded core)",
+                            tick.missed_ticks()
+                        ),
+                    );
+                    missed_said = tick.missed_ticks();
+                    missed_said_at_s = monotonic_s();
+                }
                 let now = clock.now_s(monotonic_s());
                 if let Some(sp) = tracker.setpoint(now, stamp(now)) {
                     // Best effort: a setpoint that cannot go out now is superseded
@@ -640,7 +655,8 @@ pub async fn run_composed(
     ros.log(
         LogLevel::Info,
         &format!(
-            "targets taken: {taken_intra} intra-process, {taken_dds} over DDS; {copies} copies of a target already taken dropped"
+            "targets taken: {taken_intra} intra-process, {taken_dds} over DDS; {copies} copies of a target already taken dropped; {} setpoint tick(s) missed",
+            tick.missed_ticks()
         ),
     );
     if composed_peer_count > 0 {
