@@ -193,6 +193,14 @@ fn plan_flags_are_validated_as_the_parameters_they_set() {
     );
     let out = formation(&["plan", "--scheme", "nope"], "");
     assert_eq!(out.status.code(), Some(2));
+    // --compare runs both schemes: a --scheme beside it was silently ignored.
+    let out = formation(&["plan", "--compare", "--scheme", "paper"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("cannot be used with"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = formation(&["plan", "--config", "/nonexistent.yaml"], "");
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.yaml"));
     // Read through a limit, and only a regular file: /dev/zero never ends.

@@ -122,7 +122,8 @@ enum Command {
         /// Seed of every random draw.
         #[arg(long, value_name = "K")]
         seed: Option<u64>,
-        /// Probability that a receiver's bearings of a round are lost (lossy link).
+        /// Probability that a receiver's bearings of a round are lost (lossy
+        /// link), at most 0.9.
         #[arg(long = "drop", value_name = "P")]
         drop_probability: Option<f64>,
         /// Scheme: cooperative (pooled estimation, the default) or paper.
@@ -136,7 +137,7 @@ enum Command {
         #[arg(long, value_name = "N")]
         clusters: Option<usize>,
         /// Run the cooperative and the paper scheme on the same inputs, side by side.
-        #[arg(long, conflicts_with = "seeds")]
+        #[arg(long, conflicts_with_all = ["seeds", "scheme"])]
         compare: bool,
         /// Run N seeds from --seed on and summarise them (median, worst case).
         #[arg(long, value_name = "N")]
