@@ -145,14 +145,19 @@ impl<'a> ParamReader<'a> {
     /// The required `uav_id` parameter: the UAV a per-UAV node serves.
     pub fn uav_id(&mut self) -> Result<crate::UavId, ConfigError> {
         let max = crate::UavId::MAX as i64 - 1;
-        match self.integer("uav_id", -1, -1, max)? {
-            id if id >= 0 => Ok(id as crate::UavId),
-            _ => Err(ConfigError::OutOfRange {
-                name: "uav_id".into(),
-                value: "(not set)".into(),
-                allowed: format!("[0, {max}]: the UAV this node serves must be given"),
-            }),
-        }
+        let value = match self.take("uav_id") {
+            None => "(not set)".to_owned(),
+            Some(ParamValue::Integer(v)) => match crate::UavId::try_from(*v) {
+                Ok(id) if i64::from(id) <= max => return Ok(id),
+                _ => v.to_string(),
+            },
+            Some(other) => return Err(wrong_type("uav_id", other, "integer")),
+        };
+        Err(ConfigError::OutOfRange {
+            name: "uav_id".into(),
+            value,
+            allowed: format!("[0, {max}]: the UAV this node serves must be given"),
+        })
     }
 
     /// The optional `uav_ids` parameter of a container that composes several

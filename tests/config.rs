@@ -276,3 +276,33 @@ fn initial_positions_past_the_estimators_range_are_refused() {
     let body = body.replace("1.0e200", "1.0e7");
     PlanConfig::from_yaml(&yaml(&body), "t.yaml").unwrap();
 }
+
+/// Test idea: `uav_id` read -1 as "(not set)" (its internal default) and
+/// offered -1 in the allowed range of -2's error. Each error now names what
+/// was given, against [0, 65534].
+#[test]
+fn a_bad_uav_id_is_refused_naming_what_was_given() {
+    use formation_keeping::config::ParamReader;
+    use formation_keeping::params::{ParamMap, ParamValue};
+    let read = |v: Option<ParamValue>| {
+        let mut m = ParamMap::new();
+        if let Some(v) = v {
+            m.insert("uav_id".into(), v);
+        }
+        ParamReader::new(&m).uav_id().map_err(|e| e.to_string())
+    };
+    assert_eq!(read(Some(ParamValue::Integer(3))), Ok(3));
+    assert_eq!(read(Some(ParamValue::Integer(65534))), Ok(65534));
+    let missing = read(None).unwrap_err();
+    assert!(
+        missing.contains("(not set)") && missing.contains("[0, 65534]"),
+        "{missing}"
+    );
+    for (v, shown) in [(-1, "= -1 "), (-2, "= -2 "), (65535, "= 65535 ")] {
+        let e = read(Some(ParamValue::Integer(v))).unwrap_err();
+        assert!(e.contains(shown) && e.contains("[0, 65534]"), "{v}: {e}");
+        assert!(!e.contains("not set") && !e.contains("[-1"), "{v}: {e}");
+    }
+    let e = read(Some(ParamValue::Double(3.0))).unwrap_err();
+    assert!(e.contains("uav_id") && e.contains("integer"), "{e}");
+}
