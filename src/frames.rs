@@ -114,6 +114,24 @@ impl WorldFrame {
         Rotation3::from_axis_angle(&Vector3::z_axis(), self.yaw_rad)
     }
 
+    /// Refuses a travelling frame whose origin is, at `now_s`, farther than
+    /// [`MAX_ORIGIN_M`] on an axis (an epoch long ago: 1000 m/s since 1970
+    /// is 1.7e12 m), where positions added to it and taken off lose metres.
+    pub fn check_at(&self, now_s: f64) -> Result<(), ConfigError> {
+        let o = self.origin_at(now_s);
+        match o.iter().find(|v| !(v.abs() <= MAX_ORIGIN_M)) {
+            None => Ok(()),
+            Some(v) => Err(ConfigError::OutOfRange {
+                name: "world.epoch_s".into(),
+                value: self.epoch_s.to_string(),
+                allowed: format!(
+                    "a time at which world.origin_m held: with world.velocity_mps the \
+                     origin is now {v:e} m on an axis, beyond {MAX_ORIGIN_M:e} m"
+                ),
+            }),
+        }
+    }
+
     fn origin_at(&self, t_s: f64) -> Vector3<f64> {
         Vector3::from(self.origin_m) + Vector3::from(self.velocity_mps) * (t_s - self.epoch_s)
     }

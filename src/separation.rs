@@ -7,8 +7,8 @@
 //! its last planned position after its path ends.
 //!
 //! The own plan is sampled every [`CHECK_STEP_S`] while it flies (or coarser,
-//! so that a check takes at most [`MAX_CHECK_STEPS`] steps), and at each of
-//! the peer's poses in that time; between samples both UAVs are taken to
+//! so that a check takes at most [`MAX_CHECK_STEPS`] steps, besides the
+//! splits below), and at each of the peer's poses in that time; between samples both UAVs are taken to
 //! move in straight lines and the closest approach on each interval is
 //! solved exactly, so a crossing between two samples is not missed. A peer's path is interpolated linearly between its poses; after
 //! the own plan ends, each of the peer's pose intervals is checked exactly.
@@ -218,6 +218,18 @@ pub struct Approach {
     pub distance_m: f64,
     /// When, seconds.
     pub time_s: f64,
+    /// Their distance at the start (`from_s`), m.
+    pub start_distance_m: f64,
+}
+
+impl Approach {
+    /// Whether the plan comes within `min_m` of the peer, closer than it
+    /// starts (by more than a micrometre): a plan that only keeps or opens
+    /// the distance it starts at makes no conflict of its own, and two UAVs
+    /// already too close (stopped, or started so) can move apart.
+    pub fn conflicts(&self, min_m: f64) -> bool {
+        self.distance_m < min_m && self.distance_m < self.start_distance_m - 1e-6
+    }
 }
 
 /// The closest approach between the own plan `own` (time -> formation position)
@@ -247,10 +259,12 @@ pub fn closest_approach(
     let mut held = own(from_s);
     let mut t0 = from_s;
     let mut r0 = relative(held, from_s);
+    let start_distance_m = r0[0].hypot(r0[1]);
     let mut best = Approach {
         peer: peer.uav_id,
-        distance_m: r0[0].hypot(r0[1]),
+        distance_m: start_distance_m,
         time_s: from_s,
+        start_distance_m,
     };
     // r(s) = r0 + s (r1 - r0) on s in [0, 1] from t0 to t1: the nearest
     // point in closed form.
@@ -269,6 +283,7 @@ pub fn closest_approach(
                 peer: peer.uav_id,
                 distance_m,
                 time_s: t0 + s * (t1 - t0),
+                start_distance_m,
             };
         }
     };

@@ -337,10 +337,10 @@ fn a_separation_stop_does_not_shorten_the_silence_before_a_far_round() {
     // A slow flight across x, planned at 0.1 s.
     t.on_target(&target(1, 1, (-20.0, 0.0), (20.0, 0.0), 20_000.1), 0.1)
         .unwrap();
-    // 10,000 s later, near x = 0, a path planned earlier (0 s) hovers 1 m off:
-    // the UAV gives way.
+    // 10,000 s later, near x = 0, a path planned earlier (0 s) hovers 0.5 m off
+    // the line 2 m ahead: the UAV gives way.
     let stop_s = 10_000.1;
-    let hover = path_of(&[(0.0, 0.0, 1.0)], "formation", 0.0);
+    let hover = path_of(&[(0.0, 2.0, 0.5)], "formation", 0.0);
     let out = t.on_peer_path(2, &hover, stop_s).unwrap();
     assert!(matches!(out, PeerOutcome::Stopping(_)), "{out:?}");
     // The round the follower believes after that silence is taken.
@@ -476,4 +476,31 @@ proptest! {
             prop_assert!(a.distance_m <= distance_at(t) + tol, "{} m at {t} s, found {a:?}", distance_at(t));
         }
     }
+}
+
+/// Test idea: a plan was refused when it came within the minimum anywhere,
+/// its start too, so a UAV already too close to a peer (both stopped, or
+/// started so) had every plan refused, one moving it away too, for good. A
+/// plan now conflicts only where it comes closer than it starts.
+#[test]
+fn a_uav_too_close_already_may_move_away_but_not_closer() {
+    let mut t = guarded(3, SeparationPolicy::Hold).with_peer(PeerPath::stationary(0, [0.0, 0.0]));
+    // 1 m from FY00 (the minimum is 5 m), moving off along x.
+    t.on_target(&target(3, 1, (1.0, 0.0), (10.0, 0.0), 10.0), 0.0)
+        .unwrap();
+    let rest = t.setpoint(10.0, Time::default()).unwrap();
+    assert_eq!(rest.status, TrajectorySetpoint::STATUS_ON_TIME);
+    // From 10 m, back towards it: refused.
+    let r = t.on_target(&target(3, 2, (10.0, 0.0), (3.0, 0.0), 20.0), 10.0);
+    assert!(
+        matches!(r, Err(TrackerError::SeparationConflict { peer: 0, .. })),
+        "{r:?}"
+    );
+    // From 1 m, past it to the other side (closer on the way): refused.
+    let mut u = guarded(3, SeparationPolicy::Hold).with_peer(PeerPath::stationary(0, [0.0, 0.0]));
+    let r = u.on_target(&target(3, 1, (1.0, 0.0), (-10.0, 0.0), 10.0), 0.0);
+    assert!(
+        matches!(r, Err(TrackerError::SeparationConflict { peer: 0, .. })),
+        "{r:?}"
+    );
 }

@@ -202,6 +202,18 @@ fn world_frame_parameters_are_checked() {
         ParamValue::DoubleArray(vec![-2.7e6, 4.3e6, 3.8e6]),
     )])
     .unwrap();
+    // Travelling at 1000 m/s since an epoch in 1970: 1.7e12 m off now.
+    let old = read(&[
+        (
+            "world.velocity_mps",
+            ParamValue::DoubleArray(vec![1000.0, 0.0, 0.0]),
+        ),
+        ("world.epoch_s", ParamValue::Double(1.0)),
+    ])
+    .unwrap();
+    let e = old.check_at(1.7e9).unwrap_err().to_string();
+    assert!(e.contains("world.epoch_s") && e.contains("e12 m"), "{e}");
+    assert!(old.check_at(1.0 + 9e4).is_ok(), "9e7 m after 90,000 s");
     let ok = read(&[
         (
             "world.velocity_mps",
@@ -508,6 +520,12 @@ fn a_target_with_most_of_its_flight_gone_is_refused() {
     let mid = t.setpoint(0.5 * (at_s + 105.0), Time::default()).unwrap();
     let planned_peak_mps = 1.875 * 10.0 / 5.0;
     assert!(mid.velocity.x <= 2.0 * planned_peak_mps + 1e-6, "{mid:?}");
+    // A short flight keeps LATE_BUDGET_S of margin, not half of itself:
+    // 0.8 s planned, 0.3 s left (0.5 s late, a slow link or clocks apart).
+    let mut short = Tracker::new(3, "formation");
+    let mut quick = target(1, (0.0, 0.0), (1.0, 0.0), 100.8);
+    quick.header.stamp = Time::from_secs_f64(100.0).unwrap();
+    short.on_target(&quick, 100.5).unwrap();
     // Unstamped: the planned flight is not known.
     let mut u = Tracker::new(3, "formation");
     u.on_target(&target(1, (0.0, 0.0), (10.0, 0.0), 105.0), 104.9)
@@ -565,4 +583,43 @@ fn a_target_made_in_flight_moves_no_setpoint() {
     }
     let end = t.setpoint(114.0, Time::default()).unwrap();
     assert!((end.position.x - 20.0).abs() < 1e-9 && (end.position.y - 5.0).abs() < 1e-9);
+}
+
+/// Test idea: the in-flight start moves by what the running plan flew since
+/// the target's stamp, which is on the system clock while the running plan
+/// is on the flight clock: after a step of the system clock the stamp must
+/// be taken back onto the flight clock, or the start moves by the wrong
+/// stretch of the plan. A 1000 s step between two targets moves no
+/// setpoint; a stamp ahead of now (clocks apart) moves the start by nothing
+/// more than now.
+#[test]
+fn a_target_made_in_flight_after_a_clock_step_moves_no_setpoint() {
+    let mut t = Tracker::new(3, "formation");
+    t.on_target_at(&target(1, (0.0, 0.0), (10.0, 0.0), 110.0), 100.0, 100.0)
+        .unwrap();
+    let before = t.setpoint(106.0, Time::default()).unwrap();
+    let at_fix = t.setpoint(104.0, Time::default()).unwrap();
+    // The system clock stepped 1000 s ahead; the target was made 2 s ago.
+    let mut next = target(2, (at_fix.position.x, 0.0), (20.0, 0.0), 1114.0);
+    next.header.stamp = Time::from_secs_f64(1104.0).unwrap();
+    t.on_target_at(&next, 1106.0, 106.0).unwrap();
+    // The trajectory node anchors its flight clock to the system clock here.
+    let after = t.setpoint(1106.0, Time::default()).unwrap();
+    assert!(
+        (after.position.x - before.position.x).abs() < 1e-9,
+        "{before:?} then {after:?}"
+    );
+    // Stamped ahead of now (the follower's clock ahead): as if made now.
+    let mut u = Tracker::new(3, "formation");
+    u.on_target(&target(1, (0.0, 0.0), (10.0, 0.0), 110.0), 100.0)
+        .unwrap();
+    let now = u.setpoint(106.0, Time::default()).unwrap();
+    let mut ahead = target(2, (now.position.x, 0.0), (20.0, 0.0), 114.0);
+    ahead.header.stamp = Time::from_secs_f64(106.5).unwrap();
+    u.on_target(&ahead, 106.0).unwrap();
+    let then = u.setpoint(106.0, Time::default()).unwrap();
+    assert!(
+        (then.position.x - now.position.x).abs() < 1e-9,
+        "{now:?} then {then:?}"
+    );
 }

@@ -100,7 +100,9 @@ fn setpoints_fly_the_target_and_arrive_on_time() {
         // Discovery takes a moment; the target is transient local, so it waits.
         tokio::time::sleep(Duration::from_millis(500)).await;
         let arrival = now_s() + 2.0;
-        let sent = target(3, 1, (1.0, 2.0), (4.0, -2.0), arrival);
+        // 20 m and more from the anchors (FY00 at the centre, FY01 at (100, 0)),
+        // which every plan keeps clear of.
+        let sent = target(3, 1, (21.0, 22.0), (24.0, 18.0), arrival);
         publisher.publish(sent.clone()).unwrap();
         let mut stream = Box::pin(subscription.async_stream());
         let mut samples = Vec::new();
@@ -146,13 +148,13 @@ fn setpoints_fly_the_target_and_arrive_on_time() {
     let first = &samples[0].1;
     assert_eq!((first.uav_id, first.round), (3, 1));
     assert!(
-        (first.position.x - 1.0).abs() < 0.2 && (first.position.y - 2.0).abs() < 0.2,
+        (first.position.x - 21.0).abs() < 0.2 && (first.position.y - 22.0).abs() < 0.2,
         "{first:?}"
     );
     let last = &samples.last().unwrap().1;
     assert!(samples.last().unwrap().0 > arrival);
     assert!(
-        (last.position.x - 4.0).abs() < 1e-9 && (last.position.y + 2.0).abs() < 1e-9,
+        (last.position.x - 24.0).abs() < 1e-9 && (last.position.y - 18.0).abs() < 1e-9,
         "{last:?}"
     );
     assert!(last.velocity.x.abs() < 1e-9 && last.velocity.y.abs() < 1e-9);
@@ -434,7 +436,7 @@ fn px4_and_pose_setpoints_come_out_in_ned_with_nan_where_not_controlled() {
         let started = now_s();
         let arrival = started + 2.0;
         publisher
-            .publish(target(3, 1, (1.0, 2.0), (4.0, -2.0), arrival))
+            .publish(target(3, 1, (21.0, 22.0), (24.0, 18.0), arrival))
             .unwrap();
         let mut px4_stream = Box::pin(px4_sub.async_stream());
         let mut mode_stream = Box::pin(mode_sub.async_stream());
@@ -467,7 +469,7 @@ fn px4_and_pose_setpoints_come_out_in_ned_with_nan_where_not_controlled() {
         assert_eq!(sp.position[2], 0.0, "planar formation frame: z = 0");
         assert!(sp.timestamp >= us(started - 1.0) && sp.timestamp <= us(arrival + 2.0));
     }
-    // Mid-flight: the straight line from (1, 2) to (4, -2) ENU, heading
+    // Mid-flight: the straight line from (21, 22) to (24, 18) ENU, heading
     // atan2(-4, 3) from east, i.e. pi/2 - atan2(-4, 3) from north.
     let mid = px4
         .iter()
@@ -479,8 +481,8 @@ fn px4_and_pose_setpoints_come_out_in_ned_with_nan_where_not_controlled() {
     assert!(mid.velocity[0] < 0.0 && mid.velocity[1] > 0.0, "{mid:?}");
     let last = px4.last().unwrap();
     assert!(
-        (f64::from(last.position[0]) + 2.0).abs() < 1e-5
-            && (f64::from(last.position[1]) - 4.0).abs() < 1e-5,
+        (f64::from(last.position[0]) - 18.0).abs() < 1e-5
+            && (f64::from(last.position[1]) - 24.0).abs() < 1e-5,
         "{last:?}"
     );
     assert!(
@@ -493,7 +495,7 @@ fn px4_and_pose_setpoints_come_out_in_ned_with_nan_where_not_controlled() {
     }
     let p = poses.last().unwrap();
     assert_eq!(p.header.frame_id, "formation");
-    assert!((p.pose.position.x - 4.0).abs() < 1e-9 && (p.pose.position.y + 2.0).abs() < 1e-9);
+    assert!((p.pose.position.x - 24.0).abs() < 1e-9 && (p.pose.position.y - 18.0).abs() < 1e-9);
     let yaw_enu = (-4.0f64).atan2(3.0);
     assert!((p.pose.orientation.z - (0.5 * yaw_enu).sin()).abs() < 1e-9);
 }

@@ -65,6 +65,9 @@ pub async fn run_until(
         .map_err(|e: ConfigError| StartError::Config(e.to_string()))?;
     let world = WorldFrame::from_params(&mut ParamReader::new(&setup.args.params))
         .map_err(|e| StartError::Config(e.to_string()))?;
+    world
+        .check_at(crate::nodes::trajectory_node::now_s())
+        .map_err(|e| StartError::Config(e.to_string()))?;
     let mut fake = FakeFormation::new(&config, "formation")
         .map_err(StartError::Config)?
         .with_world(world);

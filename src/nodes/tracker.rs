@@ -88,8 +88,11 @@ pub enum TrackerError {
     /// acceleration planned (a trajectory node started mid-flight, a target
     /// delayed over the link).
     #[error(
-        "target of round {round} arrives {left_s:.3} s from now, less than {:.0} % of the          {planned_s:.3} s flight planned from its stamp: too late to fly as planned",
-        MIN_TIME_LEFT_FRACTION * 100.0
+        "target of round {round} arrives {left_s:.3} s from now, less than {:.0} % of the \
+         {planned_s:.3} s flight planned from its stamp, {:.3} s of it gone: too late to fly as \
+         planned",
+        MIN_TIME_LEFT_FRACTION * 100.0,
+        planned_s - left_s
     )]
     TooLate {
         /// Its round.
@@ -302,9 +305,15 @@ impl FlightClock {
 }
 
 /// The least part of a target's planned flight (its stamp to its arrival)
-/// that must be left when it reaches the trajectory node: a half, flown in
-/// twice the speed and four times the acceleration planned at most.
+/// that must be left when it reaches the trajectory node, once more than
+/// [`LATE_BUDGET_S`] of it is gone: a half, flown in twice the speed and
+/// four times the acceleration planned at most.
 pub const MIN_TIME_LEFT_FRACTION: f64 = 0.5;
+
+/// How late a target may reach the trajectory node whatever its flight's
+/// length, s: a short flight (the demo's 0.8 s) keeps this much margin for
+/// the link and for clocks apart between computers, not a half of itself.
+pub const LATE_BUDGET_S: f64 = 1.0;
 
 /// The longest a follower takes from an assignment to its target, s
 /// (its pool timeout and answer delay at their bounds): the tracker counts
@@ -383,8 +392,10 @@ impl Tracker {
         self.running.as_ref().map(|r| r.status)
     }
 
-    /// The closest approach of `trajectory` to any peer's path from `from_s` on.
-    fn closest(&self, trajectory: &Trajectory, from_s: f64) -> Option<Approach> {
+    /// The closest approach of `trajectory` to any peer's path from `from_s`
+    /// on, of those that come within `min_m` closer than they start (see
+    /// [`Approach::conflicts`]).
+    fn closest(&self, trajectory: &Trajectory, from_s: f64, min_m: f64) -> Option<Approach> {
         if self.peers.is_empty() {
             return None;
         }
@@ -398,6 +409,7 @@ impl Tracker {
         self.peers
             .values()
             .map(|p| closest_approach(&mut own, from_s, trajectory.arrival_time_s(), p))
+            .filter(|a| a.conflicts(min_m))
             .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
     }
 
@@ -436,7 +448,7 @@ impl Tracker {
                 // the conflict is with where the peer rests after its path
                 // (it stopped for this conflict, or hovers there): it has
                 // nothing left to give way with.
-                if a.distance_m >= settings.min_separation_m {
+                if !a.conflicts(settings.min_separation_m) {
                     PeerOutcome::Clear
                 } else if settings.policy == SeparationPolicy::Hold
                     && (gives_way(self.uav_id, r.planned_at_s, &peer) || a.time_s >= peer.end_s())
@@ -624,7 +636,7 @@ impl Tracker {
         if stamp_s > 0.0 && stamp_s < arrival_s {
             let planned_s = arrival_s - stamp_s;
             let left_s = arrival_s - now_s;
-            if left_s < MIN_TIME_LEFT_FRACTION * planned_s {
+            if left_s < MIN_TIME_LEFT_FRACTION * planned_s && planned_s - left_s > LATE_BUDGET_S {
                 return Err(TrackerError::TooLate {
                     round: target.round,
                     left_s,
@@ -700,8 +712,9 @@ impl Tracker {
                 }
             }
         };
-        let status = match (self.separation, self.closest(&trajectory, now_s)) {
-            (Some(sep), Some(a)) if a.distance_m < sep.min_separation_m => match sep.policy {
+        let min_m = self.separation.map_or(0.0, |s| s.min_separation_m);
+        let status = match (self.separation, self.closest(&trajectory, now_s, min_m)) {
+            (Some(sep), Some(a)) if a.conflicts(sep.min_separation_m) => match sep.policy {
                 SeparationPolicy::Hold => {
                     return Err(TrackerError::SeparationConflict {
                         peer: a.peer,

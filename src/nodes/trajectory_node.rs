@@ -358,6 +358,10 @@ pub async fn run_composed(
 ) -> Result<(), StartError> {
     let params = TrajectoryParams::from_params(&setup.args.params)
         .map_err(|e| StartError::Config(e.to_string()))?;
+    params
+        .world
+        .check_at(now_s())
+        .map_err(|e| StartError::Config(e.to_string()))?;
     let (peers, anchors) = cluster_peers(&setup.args.params, params.uav_id)?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
     // Its per-plan timing line, apart from the node's other debug lines.
