@@ -41,9 +41,10 @@ use thiserror::Error;
 /// The fewest sigmas a round's own test allows (see
 /// [`EstimatorConfig::max_residual_sigmas`]): the limit of the rise per
 /// degree of freedom is at least this squared, 4, which a chi-square on 18
-/// degrees of freedom (a Table A1 round) passes with a chance of 1e-8, on 1
-/// with 5 %. At 1 sigma, the lowest setting, the limit would be the mean,
-/// and about half the consistent rounds would be refused.
+/// degrees of freedom (a Table A1 round) exceeds with a chance of 2e-8, on 1
+/// of 5 %. At 1 sigma, the lowest setting, the limit would be the mean,
+/// which a chi-square on 18 exceeds with a chance of 0.46: about half the
+/// consistent rounds would be refused.
 pub const MIN_ROUND_TEST_SIGMAS: f64 = 2.0;
 
 /// Parameters of the estimator.
@@ -584,9 +585,28 @@ impl ClusterEstimator {
         1.0 / (s * s)
     }
 
-    /// The configuration it was made with.
+    /// The configuration it was made with (its bearing noise as
+    /// [`Self::reweight`] last set it).
     pub fn config(&self) -> &EstimatorConfig {
         &self.config
+    }
+
+    /// Weights the bearings by `bearing_stddev_rad` from now on, while no
+    /// round has been taken (the prior and the moves do not depend on it);
+    /// returns whether it did.
+    pub fn reweight(&mut self, bearing_stddev_rad: f64) -> Result<bool, EstimatorError> {
+        if !(bearing_stddev_rad.is_finite() && bearing_stddev_rad >= 0.0) {
+            return Err(EstimatorError::OutOfRange {
+                name: "bearing_stddev_rad",
+                value: bearing_stddev_rad,
+                allowed: "finite and >= 0",
+            });
+        }
+        if self.folded || !self.rounds.is_empty() {
+            return Ok(false);
+        }
+        self.config.bearing_stddev_rad = bearing_stddev_rad;
+        Ok(true)
     }
 
     /// The bearing noise the bearings are weighted by, radians: the
@@ -1188,8 +1208,8 @@ pub struct PooledCluster {
     held_refusal: bool,
     /// The last refusal started the estimator afresh.
     last_refusal_restarted: bool,
-    /// No bearings pooled and no move applied yet.
-    untouched: bool,
+    /// Bearings were pooled (refused ones too).
+    bearings_pooled: bool,
 }
 
 impl PooledCluster {
@@ -1209,7 +1229,7 @@ impl PooledCluster {
             last_rms_residual_rad: f64::NAN,
             held_refusal: false,
             last_refusal_restarted: false,
-            untouched: true,
+            bearings_pooled: false,
         }
     }
 
@@ -1248,21 +1268,21 @@ impl PooledCluster {
         self.last_rms_residual_rad
     }
 
-    /// Replaces the estimator while it has taken no bearings and no move yet
-    /// (to weight the bearings by a noise level learnt from the first
-    /// measurement); returns whether it did.
-    pub fn restart(&mut self, estimator: ClusterEstimator) -> bool {
-        if self.untouched {
-            self.fresh = estimator.clone();
-            self.estimator = estimator;
+    /// Weights the bearings by `bearing_stddev_rad` (a noise level learnt
+    /// from the first measurement), the estimator's and its fresh start's,
+    /// while no bearings have been pooled; the moves taken meanwhile stay.
+    /// Returns whether it did.
+    pub fn reweight(&mut self, bearing_stddev_rad: f64) -> Result<bool, EstimatorError> {
+        if self.bearings_pooled {
+            return Ok(false);
         }
-        self.untouched
+        self.fresh.reweight(bearing_stddev_rad)?;
+        self.estimator.reweight(bearing_stddev_rad)
     }
 
-    /// Whether the estimator has taken no bearings and no move yet (see
-    /// [`Self::restart`]).
-    pub fn is_untouched(&self) -> bool {
-        self.untouched
+    /// Whether any bearings have been pooled (refused ones too).
+    pub fn has_pooled_bearings(&self) -> bool {
+        self.bearings_pooled
     }
 
     /// Rounds refused so far (see [`Self::last_refusal_restarted`]).
@@ -1333,7 +1353,7 @@ impl PooledCluster {
         self.apply_pending_before(round);
         let mut refused = None;
         if !bearings.is_empty() {
-            self.untouched = false;
+            self.bearings_pooled = true;
             let added = match &self.shared {
                 Some(shared) => {
                     let (added, reused) = shared.add_round(&mut self.estimator, bearings);
@@ -1389,7 +1409,6 @@ impl PooledCluster {
                 break;
             }
             self.pending.remove(&(r, uav));
-            self.untouched = false;
             // Each move passed `on_move`'s check with the moves waiting then;
             // applied in round order, crafted ones can still pass the bound on
             // the way (or a round pooled since moved the estimate). Such a

@@ -951,3 +951,31 @@ fn a_round_that_tests_nothing_does_not_end_a_held_refusal() {
     );
     assert!(pool.last_refusal_restarted());
 }
+
+/// Test idea: the estimator could learn the bearings' noise (from the first
+/// round's stated noise) only while it had taken no move either, so a
+/// cluster whose first bearings were lost but whose moves came kept the
+/// noise-free weighting for good (every round refused). It is reweighted
+/// while no bearings are pooled, the moves kept.
+#[test]
+fn a_move_before_any_bearings_keeps_the_noise_learnable() {
+    let mut pool =
+        PooledCluster::new(ClusterEstimator::new(&cluster(), EstimatorConfig::default()).unwrap());
+    let (slot, _) = pool.estimator().estimate(3).unwrap();
+    pool.on_move(3, 0, Vector2::new(1.5, -0.5)).unwrap();
+    pool.settle();
+    assert_eq!(pool.reweight(2e-3), Ok(true));
+    assert_eq!(pool.estimator().config().bearing_stddev_rad, 2e-3);
+    let (moved, _) = pool.estimator().estimate(3).unwrap();
+    assert_eq!(moved - slot, Vector2::new(1.5, -0.5), "the move kept");
+    // Once bearings are pooled, the weighting stays.
+    let truth = table_a1_positions_m();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let _ = pool.pool(1, &round(&truth, &[0, 1, 2, 6], 2e-3, &mut rng));
+    assert_eq!(pool.reweight(1e-3), Ok(false));
+    assert_eq!(pool.estimator().config().bearing_stddev_rad, 2e-3);
+    assert!(pool.reweight(f64::NAN).is_ok(), "a no-op once pooled");
+    let mut fresh =
+        PooledCluster::new(ClusterEstimator::new(&cluster(), EstimatorConfig::default()).unwrap());
+    assert!(fresh.reweight(f64::NAN).is_err());
+}

@@ -1098,16 +1098,14 @@ impl Follower {
         let me = self.settings.uav_id;
         let est_err =
             |e: crate::cooperative::EstimatorError| FollowerError::Estimator(e.to_string());
-        let cluster = self.cluster.clone();
-        let settings = self.settings.clone();
         let pool = self.pool_mut()?;
-        if pool.is_untouched() {
-            // The estimator weights bearings by the sensor's stated noise.
-            pool.restart(
-                ClusterEstimator::new(&cluster, settings.estimator_config(bearing_stddev_rad))
-                    .map_err(est_err)?,
-            );
-        }
+        // The estimator weights the bearings by the largest noise the
+        // first round's state, as the leader's does.
+        let stated_rad = heard
+            .iter()
+            .map(|m| m.bearing_stddev)
+            .fold(bearing_stddev_rad, f64::max);
+        pool.reweight(stated_rad).map_err(est_err)?;
         let bearings: Vec<ReceiverBearings> = heard
             .iter()
             .map(|m| ReceiverBearings {

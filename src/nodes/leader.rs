@@ -9,9 +9,7 @@
 //! the order they happened. Time is an argument.
 
 use crate::config::PlanConfig;
-use crate::cooperative::{
-    plan_round, ClusterEstimator, EstimatorConfig, PooledCluster, ReceiverBearings,
-};
+use crate::cooperative::{plan_round, ClusterEstimator, PooledCluster, ReceiverBearings};
 use crate::geometry::{Cluster, UavId};
 use crate::nodes::follower::MAX_TRAJECTORY_DURATION_S as MAX_FLIGHT_S;
 use crate::wire::{
@@ -355,29 +353,21 @@ impl Leader {
         for state in &mut self.clusters {
             let bearings = std::mem::take(&mut state.bearings);
             let stated_rad = std::mem::take(&mut state.stated_stddev_rad);
-            if !bearings.is_empty() && state.pool.is_untouched() {
-                // Weighted as the followers weight them: by the noise the
-                // sensors state, else the one configured.
+            if !bearings.is_empty() {
+                // Weighted as the followers weight them: by the largest noise
+                // the first round's bearings state; else the one configured.
                 let weighting_rad = if stated_rad > 0.0 {
                     stated_rad
                 } else {
                     self.assumed_stddev_rad
                 };
-                let config = *state.pool.estimator().config();
-                if config.bearing_stddev_rad != weighting_rad {
-                    let estimator = ClusterEstimator::new(
-                        &state.cluster,
-                        EstimatorConfig {
-                            bearing_stddev_rad: weighting_rad,
-                            ..config
-                        },
-                    )
+                state
+                    .pool
+                    .reweight(weighting_rad)
                     .map_err(|e| LeaderError::Cluster {
                         cluster_id: state.cluster.cluster_id,
                         message: e.to_string(),
                     })?;
-                    state.pool.restart(estimator);
-                }
             }
             match state.pool.pool(self.round, &bearings) {
                 Ok(()) => {}
