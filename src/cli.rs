@@ -946,6 +946,13 @@ pub fn run_demo(
     use crate::params::{read_params_yaml, ParamMap, ParamValue};
     use crate::ros::node::NodeSetup;
     use crate::ros_args::{parse_args, Discovery, DiscoveryRange};
+    // A signal from here on stops the nodes and gives the summary (before,
+    // during the setup of seconds, it killed the demo without one).
+    crate::ros::node::catch_stop_signals();
+    // Until the formation converges, a stop cut short by the shutdown
+    // deadline exits 1, as a demo that did not converge does (and so after
+    // the demo returns, until the process exits with its outcome).
+    crate::ros::node::set_deadline_exit_status(1);
     if !(o.tolerance_m.is_finite() && o.tolerance_m >= 0.0) {
         return Err(CliError::Input(format!(
             "--tolerance-m {}: a finite distance of at least 0 m",
@@ -1009,18 +1016,30 @@ pub fn run_demo(
     let leader_params = crate::nodes::leader_node::LeaderParams::from_params(&params_of(
         "/leader_assignment_node",
     )?)?;
-    let follower_params = crate::nodes::follower_node::FollowerParams::from_params(
-        &{
-            let mut m = shared.clone();
-            m.insert("uav_id".into(), ParamValue::Integer(1));
+    // Each UAV's nodes as they will start, with their own sections; the
+    // longest flight of them bounds a cluster's silence.
+    let mut trajectory_duration_s: f64 = 0.0;
+    for slot in formation.clusters.iter().flat_map(|c| c.ring.iter()) {
+        let ns = format!("/fy{:02}", slot.id);
+        let with_id = |mut m: ParamMap| {
+            m.insert("uav_id".into(), ParamValue::Integer(i64::from(slot.id)));
             m
-        },
-        config.simulation.seed,
-    )?;
+        };
+        let follower_map = with_id(params_of(&format!("{ns}/follower_node"))?);
+        let follower = crate::nodes::follower_node::FollowerParams::from_params(
+            &follower_map,
+            PlanConfig::from_params(&follower_map)?.simulation.seed,
+        )?;
+        trajectory_duration_s = trajectory_duration_s.max(follower.trajectory_duration_s);
+        crate::nodes::trajectory_node::TrajectoryParams::from_params(&with_id(params_of(
+            &format!("{ns}/trajectory_node"),
+        )?))?;
+    }
     let round_period_s = leader_params.round_period_s;
-    let trajectory_duration_s = follower_params.trajectory_duration_s;
-    let noise_deg = config.simulation.bearing_noise_deg;
-    let seed = config.simulation.seed;
+    // The simulated world's noise and seed, as its node reads them.
+    let world = PlanConfig::from_params(&params_of("/fake_formation_node")?)?;
+    let noise_deg = world.simulation.bearing_noise_deg;
+    let seed = world.simulation.seed;
     let rounds_to_fly = match o.rounds {
         Some(r) => r,
         None => u32::try_from(config.simulation.rounds).map_err(|_| {
@@ -1171,9 +1190,6 @@ pub fn run_demo(
         let mut last_heard = BTreeMap::new();
         // Ctrl-C or SIGTERM stops the nodes and still gives the summary (the
         // signal arms SHUTDOWN_GRACE for what follows).
-        // Until the formation converges, a stop cut short by the shutdown
-        // deadline exits 1, as a demo that did not converge does.
-        crate::ros::node::set_deadline_exit_status(1);
         let interrupted = crate::ros::node::shutdown_signal();
         tokio::pin!(interrupted);
         let mut was_interrupted = false;

@@ -96,6 +96,33 @@ fn a_bad_demo_parameter_is_refused_before_anything_starts() {
         "no node started: {}",
         String::from_utf8_lossy(&out.stdout)
     );
+    // A bad value in one UAV's own section of the file, too: that node
+    // would have failed alone, the demo going on without it.
+    let dir = std::env::temp_dir().join(format!("demo-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.yaml");
+    std::fs::write(
+        &file,
+        format!(
+            "{}/fy03/follower_node:\n  ros__parameters:\n    pool_timeout_s: -1.0\n",
+            formation_keeping::config::TABLE_A1_YAML
+        ),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["demo", "--no-netns", "--config"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pool_timeout_s"), "{err}");
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
 }
 
 /// Test idea: with rounds every 0.3 s and flights of 0.8 s, the leader holds
@@ -278,7 +305,7 @@ fn the_demo_takes_its_configuration_from_the_file_unless_a_flag_says_otherwise()
     std::fs::write(&file, text).unwrap();
     let run = |extra: &[&str]| {
         let out = Command::new(env!("CARGO_BIN_EXE_formation"))
-            .args(["demo", "--no-netns", "--quiet", "--rounds", "4", "--config"])
+            .args(["demo", "--no-netns", "--quiet", "--rounds", "6", "--config"])
             .arg(&file)
             .args(extra)
             .output()

@@ -345,14 +345,12 @@ fn demo_in_private_netns() -> Option<ExitCode> {
         return None;
     }
     let script = format!("{setup} && exec \"$0\" \"$@\"");
-    let child = std::process::Command::new("unshare")
-        .args(["-n", "--", "sh", "-c", &script])
+    let mut demo = std::process::Command::new("unshare");
+    demo.args(["-n", "--", "sh", "-c", &script])
         .arg(&exe)
         .args(std::env::args_os().skip(1))
-        .env(DEMO_NETNS_ENV, "1")
-        .spawn()
-        .ok()?;
-    let status = match wait_passing_on_signals(child) {
+        .env(DEMO_NETNS_ENV, "1");
+    let status = match run_passing_on_signals(demo) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("formation demo: lost the demo in its namespace: {e}");
@@ -371,23 +369,41 @@ fn demo_in_private_netns() -> Option<ExitCode> {
 /// to it. Without this the parent died of the signal at once: a SIGTERM
 /// (a supervisor, `timeout`) left the demo flying on, orphaned, and after a
 /// Ctrl-C its summary came after the shell's prompt, its status lost.
-/// `unshare` and `sh` exec in place, so the child's pid is the demo's.
+/// `unshare` and `sh` exec in place, so the child's pid is the demo's. The
+/// handlers are in place before the child starts, and a child this cannot
+/// wait for is killed, never left running.
 #[cfg(target_os = "linux")]
-fn wait_passing_on_signals(mut child: std::process::Child) -> io::Result<std::process::ExitStatus> {
+fn run_passing_on_signals(
+    mut command: std::process::Command,
+) -> io::Result<std::process::ExitStatus> {
     use tokio::signal::unix::{signal, SignalKind};
-    let pid = libc::pid_t::try_from(child.id()).map_err(io::Error::other)?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     runtime.block_on(async move {
         let mut interrupt = signal(SignalKind::interrupt())?;
         let mut terminate = signal(SignalKind::terminate())?;
+        let mut child = command.spawn()?;
+        let Ok(pid) = libc::pid_t::try_from(child.id()) else {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(io::Error::other("a child pid beyond pid_t"));
+        };
         let (tx, rx) = tokio::sync::oneshot::channel();
-        std::thread::Builder::new()
+        let waiting = std::thread::Builder::new()
             .name("demo-child".into())
             .spawn(move || {
                 let _ = tx.send(child.wait());
-            })?;
+            });
+        if let Err(e) = waiting {
+            // No thread to wait on it (the child went with the closure):
+            // the demo is stopped, not orphaned.
+            // SAFETY: kill(2) with the pid of a child not reaped yet.
+            unsafe {
+                libc::kill(pid, libc::SIGKILL);
+            }
+            return Err(e);
+        }
         tokio::pin!(rx);
         let pass_on = |sig: libc::c_int| {
             // SAFETY: kill(2) takes any pid and signal number; no memory is

@@ -784,6 +784,8 @@ static DEADLINE_EXIT_STATUS: std::sync::atomic::AtomicU8 = std::sync::atomic::At
 /// exited by itself within [`SHUTDOWN_GRACE`]. A command whose exit status
 /// carries a result (the demo: 0 only when the formation converged) keeps it
 /// here, so that a stop cut short by the deadline does not report success.
+/// Process-wide: a caller that runs nodes afterwards in the same process
+/// sets it again.
 pub fn set_deadline_exit_status(status: u8) {
     DEADLINE_EXIT_STATUS.store(status, std::sync::atomic::Ordering::SeqCst);
 }
@@ -810,6 +812,13 @@ pub async fn shutdown_signal() {
         // The signal thread could not start (reported); never stop on it.
         std::future::pending::<()>().await;
     }
+}
+
+/// Installs the handlers of SIGINT and SIGTERM now (they are otherwise
+/// installed when [`shutdown_signal`] is first awaited): from here on a stop
+/// signal arms the shutdown deadline instead of killing the process.
+pub fn catch_stop_signals() {
+    let _ = signal_watch();
 }
 
 /// The receiver of the one signal thread, started on first use.
