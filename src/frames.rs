@@ -119,7 +119,7 @@ impl WorldFrame {
     /// is 1.7e12 m), where positions added to it and taken off lose metres.
     pub fn check_at(&self, now_s: f64) -> Result<(), ConfigError> {
         let o = self.origin_at(now_s);
-        match o.iter().find(|v| !(v.abs() <= MAX_ORIGIN_M)) {
+        match o.iter().find(|v| v.is_nan() || v.abs() > MAX_ORIGIN_M) {
             None => Ok(()),
             Some(v) => Err(ConfigError::OutOfRange {
                 name: "world.epoch_s".into(),
