@@ -1013,9 +1013,10 @@ pub fn run_demo(
     let config = PlanConfig::from_params(&shared)?;
     let formation = config.formation.build()?;
     // Validate every node's parameters before any node starts.
-    let leader_params = crate::nodes::leader_node::LeaderParams::from_params(&params_of(
-        "/leader_assignment_node",
-    )?)?;
+    let start = |e: crate::ros::node::StartError| CliError::Input(e.to_string());
+    let (leader_params, _) =
+        crate::nodes::leader_node::leader_from_params(&params_of("/leader_assignment_node")?)
+            .map_err(start)?;
     // Each UAV's nodes as they will start, with their own sections; the
     // longest flight of them bounds a cluster's silence.
     let mut trajectory_duration_s: f64 = 0.0;
@@ -1025,19 +1026,21 @@ pub fn run_demo(
             m.insert("uav_id".into(), ParamValue::Integer(i64::from(slot.id)));
             m
         };
-        let follower_map = with_id(params_of(&format!("{ns}/follower_node"))?);
-        let follower = crate::nodes::follower_node::FollowerParams::from_params(
-            &follower_map,
-            PlanConfig::from_params(&follower_map)?.simulation.seed,
-        )?;
+        let (follower, _, _) = crate::nodes::follower_node::follower_from_params(&with_id(
+            params_of(&format!("{ns}/follower_node"))?,
+        ))
+        .map_err(start)?;
         trajectory_duration_s = trajectory_duration_s.max(follower.trajectory_duration_s);
-        crate::nodes::trajectory_node::TrajectoryParams::from_params(&with_id(params_of(
-            &format!("{ns}/trajectory_node"),
-        )?))?;
+        crate::nodes::trajectory_node::trajectory_from_params(&with_id(params_of(&format!(
+            "{ns}/trajectory_node"
+        ))?))
+        .map_err(start)?;
     }
     let round_period_s = leader_params.round_period_s;
     // The simulated world's noise and seed, as its node reads them.
-    let world = PlanConfig::from_params(&params_of("/fake_formation_node")?)?;
+    let (world, _) =
+        crate::nodes::fake_formation_node::fake_from_params(&params_of("/fake_formation_node")?)
+            .map_err(start)?;
     let noise_deg = world.simulation.bearing_noise_deg;
     let seed = world.simulation.seed;
     let rounds_to_fly = match o.rounds {
@@ -1049,6 +1052,17 @@ pub fn run_demo(
             ))
         })?,
     };
+    // A signal during the checks: stop before any node starts, with the
+    // summary, well inside the shutdown deadline.
+    if crate::ros::node::stop_requested() {
+        writeln!(output, "interrupted: stopping before any node started")?;
+        writeln!(output, "summary: no round was reported (interrupted)")?;
+        output.flush()?;
+        return Ok(DemoOutcome {
+            converged: false,
+            plot: None,
+        });
+    }
     // Self-contained: whatever the environment says, nothing leaves this machine.
     let discovery = Discovery {
         range: DiscoveryRange::Localhost,

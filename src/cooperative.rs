@@ -256,6 +256,19 @@ pub struct SolveReport {
     pub round_dof: usize,
 }
 
+/// Refuses a bearing noise that is not finite and at least 0.
+fn check_bearing_stddev(bearing_stddev_rad: f64) -> Result<(), EstimatorError> {
+    if bearing_stddev_rad.is_finite() && bearing_stddev_rad >= 0.0 {
+        Ok(())
+    } else {
+        Err(EstimatorError::OutOfRange {
+            name: "bearing_stddev_rad",
+            value: bearing_stddev_rad,
+            allowed: "finite and >= 0",
+        })
+    }
+}
+
 /// The pooled estimator of one cluster.
 #[derive(Debug, Clone)]
 pub struct ClusterEstimator {
@@ -595,13 +608,7 @@ impl ClusterEstimator {
     /// round has been taken (the prior and the moves do not depend on it);
     /// returns whether it did.
     pub fn reweight(&mut self, bearing_stddev_rad: f64) -> Result<bool, EstimatorError> {
-        if !(bearing_stddev_rad.is_finite() && bearing_stddev_rad >= 0.0) {
-            return Err(EstimatorError::OutOfRange {
-                name: "bearing_stddev_rad",
-                value: bearing_stddev_rad,
-                allowed: "finite and >= 0",
-            });
-        }
+        check_bearing_stddev(bearing_stddev_rad)?;
         if self.folded || !self.rounds.is_empty() {
             return Ok(false);
         }
@@ -1274,7 +1281,8 @@ impl PooledCluster {
     /// Returns whether it did.
     pub fn reweight(&mut self, bearing_stddev_rad: f64) -> Result<bool, EstimatorError> {
         if self.bearings_pooled {
-            return Ok(false);
+            // Checked all the same: a bad value is refused whenever given.
+            return check_bearing_stddev(bearing_stddev_rad).map(|()| false);
         }
         self.fresh.reweight(bearing_stddev_rad)?;
         self.estimator.reweight(bearing_stddev_rad)

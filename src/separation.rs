@@ -222,15 +222,10 @@ pub struct Approach {
     pub start_distance_m: f64,
 }
 
-impl Approach {
-    /// Whether the plan comes within `min_m` of the peer, closer than it
-    /// starts (by more than a micrometre): a plan that only keeps or opens
-    /// the distance it starts at makes no conflict of its own, and two UAVs
-    /// already too close (stopped, or started so) can move apart.
-    pub fn conflicts(&self, min_m: f64) -> bool {
-        self.distance_m < min_m && self.distance_m < self.start_distance_m - 1e-6
-    }
-}
+/// How much closer than the farthest it has been a plan must come, inside
+/// the minimum, to conflict: 5 mm, above the error of a peer's path read
+/// between its 10 Hz poses (a dt^2 / 8, about 1 mm at 1 m/s^2).
+pub const CLOSING_TOLERANCE_M: f64 = 5e-3;
 
 /// The closest approach between the own plan `own` (time -> formation position)
 /// and `peer` from `from_s` on, until both have ended (`own_end_s` and the
@@ -243,10 +238,57 @@ impl Approach {
 /// ends both UAVs move in straight lines between the peer's poses, which are
 /// each checked exactly.
 pub fn closest_approach(
+    own: impl FnMut(f64) -> [f64; 2],
+    from_s: f64,
+    own_end_s: f64,
+    peer: &PeerPath,
+) -> Approach {
+    let mut best: Option<Approach> = None;
+    let start = scan(own, from_s, own_end_s, peer, |a, _| {
+        if best.is_none_or(|b| a.distance_m < b.distance_m) {
+            best = Some(a);
+        }
+    });
+    best.filter(|b| b.distance_m < start.distance_m)
+        .unwrap_or(start)
+}
+
+/// Of the plan's approaches to `peer` (as [`closest_approach`] finds them),
+/// the closest of those inside `min_m` and closer, by more than
+/// [`CLOSING_TOLERANCE_M`], than the farthest the two have been before it:
+/// the conflict the plan makes. A plan that only keeps or opens the
+/// distance it starts at makes none, so two UAVs already too close
+/// (stopped, or started so) can move apart; one that opens it and comes back
+/// inside the minimum makes one.
+pub fn closing_approach(
+    own: impl FnMut(f64) -> [f64; 2],
+    from_s: f64,
+    own_end_s: f64,
+    peer: &PeerPath,
+    min_m: f64,
+) -> Option<Approach> {
+    let mut best: Option<Approach> = None;
+    scan(own, from_s, own_end_s, peer, |a, farthest_before_m| {
+        if a.distance_m < min_m.min(farthest_before_m) - CLOSING_TOLERANCE_M
+            && best.is_none_or(|b| a.distance_m < b.distance_m)
+        {
+            best = Some(a);
+        }
+    });
+    best
+}
+
+/// Walks the relative motion of the plan and the peer as straight segments
+/// (the own plan sampled every [`CHECK_STEP_S`] and at the peer's poses in
+/// its flight; then the peer's poses while the own UAV holds), calling
+/// `nearest` with each segment's nearest point and the farthest distance at
+/// the segments' ends before it. Returns the approach at the start.
+fn scan(
     mut own: impl FnMut(f64) -> [f64; 2],
     from_s: f64,
     own_end_s: f64,
     peer: &PeerPath,
+    mut nearest: impl FnMut(Approach, f64),
 ) -> Approach {
     let own_to_s = own_end_s.max(from_s);
     let span_s = own_to_s - from_s;
@@ -260,14 +302,16 @@ pub fn closest_approach(
     let mut t0 = from_s;
     let mut r0 = relative(held, from_s);
     let start_distance_m = r0[0].hypot(r0[1]);
-    let mut best = Approach {
+    let start = Approach {
         peer: peer.uav_id,
         distance_m: start_distance_m,
         time_s: from_s,
         start_distance_m,
     };
+    let mut farthest_m = start_distance_m;
     // r(s) = r0 + s (r1 - r0) on s in [0, 1] from t0 to t1: the nearest
-    // point in closed form.
+    // point in closed form. Along a straight segment the distance falls,
+    // then rises: the farthest is at an end.
     let mut segment_to = |t1: f64, r1: [f64; 2], t0: f64, r0: [f64; 2]| {
         let d = [r1[0] - r0[0], r1[1] - r0[1]];
         let dd = d[0] * d[0] + d[1] * d[1];
@@ -277,15 +321,16 @@ pub fn closest_approach(
             0.0
         };
         let r = [r0[0] + s * d[0], r0[1] + s * d[1]];
-        let distance_m = r[0].hypot(r[1]);
-        if distance_m < best.distance_m {
-            best = Approach {
+        farthest_m = farthest_m.max(r0[0].hypot(r0[1]));
+        nearest(
+            Approach {
                 peer: peer.uav_id,
-                distance_m,
+                distance_m: r[0].hypot(r[1]),
                 time_s: t0 + s * (t1 - t0),
                 start_distance_m,
-            };
-        }
+            },
+            farthest_m,
+        );
     };
     // The peer's poses inside the own flight split its steps: between two
     // of them the peer's motion bends, and the relative motion of a step
@@ -315,7 +360,7 @@ pub fn closest_approach(
         segment_to(t1, r1, t0, r0);
         (t0, r0) = (t1, r1);
     }
-    best
+    start
 }
 
 /// Whether this UAV (`own_id`, planned at `own_planned_s`) gives way to a peer

@@ -974,7 +974,7 @@ fn a_move_before_any_bearings_keeps_the_noise_learnable() {
     let _ = pool.pool(1, &round(&truth, &[0, 1, 2, 6], 2e-3, &mut rng));
     assert_eq!(pool.reweight(1e-3), Ok(false));
     assert_eq!(pool.estimator().config().bearing_stddev_rad, 2e-3);
-    assert!(pool.reweight(f64::NAN).is_ok(), "a no-op once pooled");
+    assert!(pool.reweight(f64::NAN).is_err(), "refused, pooled or not");
     let mut fresh =
         PooledCluster::new(ClusterEstimator::new(&cluster(), EstimatorConfig::default()).unwrap());
     assert!(fresh.reweight(f64::NAN).is_err());

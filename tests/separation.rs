@@ -504,3 +504,30 @@ fn a_uav_too_close_already_may_move_away_but_not_closer() {
         "{r:?}"
     );
 }
+
+/// Test idea: a plan conflicted only where it came closer than it started,
+/// so two UAVs 1 m apart (the minimum 5 m) that opened to 10 m and came back
+/// to 2 m passed. A plan now conflicts where it comes inside the minimum
+/// closer than the farthest the two have been before.
+#[test]
+fn opening_the_distance_and_coming_back_inside_the_minimum_conflicts() {
+    let mut t = guarded(3, SeparationPolicy::Hold);
+    // FY02 leaves from 1 m off, to 10 m, and comes back to 2 m.
+    let back = path_of(
+        &[(0.0, 1.0, 0.0), (2.0, 10.0, 0.0), (4.0, 2.0, 0.0)],
+        "formation",
+        0.0,
+    );
+    t.on_peer_path(2, &back, 0.0).unwrap();
+    // FY03 holds at the origin.
+    let r = t.on_target(&target(3, 1, (0.0, 0.0), (0.0, 0.0), 6.0), 0.0);
+    assert!(
+        matches!(r, Err(TrackerError::SeparationConflict { peer: 2, distance_m, .. }) if (distance_m - 2.0).abs() < 1e-9),
+        "{r:?}"
+    );
+    // Leaving for good is no conflict.
+    let away = path_of(&[(0.0, 1.0, 0.0), (2.0, 10.0, 0.0)], "formation", 0.0);
+    t.on_peer_path(2, &away, 0.0).unwrap();
+    t.on_target(&target(3, 1, (0.0, 0.0), (0.0, 0.0), 6.0), 0.0)
+        .unwrap();
+}

@@ -526,6 +526,10 @@ fn a_target_with_most_of_its_flight_gone_is_refused() {
     let mut quick = target(1, (0.0, 0.0), (1.0, 0.0), 100.8);
     quick.header.stamp = Time::from_secs_f64(100.0).unwrap();
     short.on_target(&quick, 100.5).unwrap();
+    // But not down to nothing: 21 ms left of 0.8 s is refused however short.
+    let mut late = Tracker::new(3, "formation");
+    let r = late.on_target(&quick, 100.779);
+    assert!(matches!(r, Err(TrackerError::TooLate { .. })), "{r:?}");
     // Unstamped: the planned flight is not known.
     let mut u = Tracker::new(3, "formation");
     u.on_target(&target(1, (0.0, 0.0), (10.0, 0.0), 105.0), 104.9)

@@ -351,7 +351,13 @@ fn demo_in_private_netns() -> Option<ExitCode> {
         .args(std::env::args_os().skip(1))
         .env(DEMO_NETNS_ENV, "1");
     let status = match run_passing_on_signals(demo) {
-        Ok(s) => s,
+        Ok(Some(s)) => s,
+        Ok(None) => {
+            eprintln!(
+                "formation demo: cannot start the demo in its namespace; running on 127.0.0.1 only"
+            );
+            return None;
+        }
         Err(e) => {
             eprintln!("formation demo: lost the demo in its namespace: {e}");
             return Some(ExitCode::from(1));
@@ -371,11 +377,11 @@ fn demo_in_private_netns() -> Option<ExitCode> {
 /// Ctrl-C its summary came after the shell's prompt, its status lost.
 /// `unshare` and `sh` exec in place, so the child's pid is the demo's. The
 /// handlers are in place before the child starts, and a child this cannot
-/// wait for is killed, never left running.
+/// wait for is killed, never left running; `None` when it cannot start.
 #[cfg(target_os = "linux")]
 fn run_passing_on_signals(
     mut command: std::process::Command,
-) -> io::Result<std::process::ExitStatus> {
+) -> io::Result<Option<std::process::ExitStatus>> {
     use tokio::signal::unix::{signal, SignalKind};
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -383,7 +389,10 @@ fn run_passing_on_signals(
     runtime.block_on(async move {
         let mut interrupt = signal(SignalKind::interrupt())?;
         let mut terminate = signal(SignalKind::terminate())?;
-        let mut child = command.spawn()?;
+        // Not started: the caller runs the demo here instead.
+        let Ok(mut child) = command.spawn() else {
+            return Ok(None);
+        };
         let Ok(pid) = libc::pid_t::try_from(child.id()) else {
             let _ = child.kill();
             let _ = child.wait();
@@ -418,7 +427,9 @@ fn run_passing_on_signals(
             tokio::select! {
                 biased;
                 ended = &mut rx => {
-                    return ended.unwrap_or_else(|_| Err(io::Error::other("the waiting thread ended")));
+                    return ended
+                        .unwrap_or_else(|_| Err(io::Error::other("the waiting thread ended")))
+                        .map(Some);
                 }
                 // Ctrl-C reaches the whole foreground group, the child too;
                 // one sent to this process alone must reach it as well (a

@@ -55,22 +55,29 @@ pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
     run_until(setup, shutdown_signal(), None).await
 }
 
+/// The simulated formation as the node starts with `map` (no DDS): what a
+/// composing process checks before it starts any node.
+pub fn fake_from_params(map: &ParamMap) -> Result<(PlanConfig, FakeFormation), StartError> {
+    let config =
+        PlanConfig::from_params(map).map_err(|e: ConfigError| StartError::Config(e.to_string()))?;
+    let world = WorldFrame::from_params(&mut ParamReader::new(map))
+        .map_err(|e| StartError::Config(e.to_string()))?;
+    world
+        .check_at(crate::nodes::trajectory_node::now_s())
+        .map_err(|e| StartError::Config(e.to_string()))?;
+    let fake = FakeFormation::new(&config, "formation")
+        .map_err(StartError::Config)?
+        .with_world(world);
+    Ok((config, fake))
+}
+
 /// Runs the node until `stop` resolves; sends each round's errors to `report`.
 pub async fn run_until(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
     report: Option<tokio::sync::mpsc::UnboundedSender<RoundErrors>>,
 ) -> Result<(), StartError> {
-    let config = PlanConfig::from_params(&setup.args.params)
-        .map_err(|e: ConfigError| StartError::Config(e.to_string()))?;
-    let world = WorldFrame::from_params(&mut ParamReader::new(&setup.args.params))
-        .map_err(|e| StartError::Config(e.to_string()))?;
-    world
-        .check_at(crate::nodes::trajectory_node::now_s())
-        .map_err(|e| StartError::Config(e.to_string()))?;
-    let mut fake = FakeFormation::new(&config, "formation")
-        .map_err(StartError::Config)?
-        .with_world(world);
+    let (_, mut fake) = fake_from_params(&setup.args.params)?;
     let mut ros = RosNode::start(&setup, &ParamMap::new())?;
     let leaders = ros
         .subscribe::<LeaderAssignment>("/formation/leaders", &qos::leaders(fake.cluster_count()))?;

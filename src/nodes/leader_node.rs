@@ -289,16 +289,23 @@ pub async fn run(setup: NodeSetup) -> Result<(), StartError> {
     run_until(setup, shutdown_signal()).await
 }
 
+/// The node's parameters and its logic, as it starts with `map` (no DDS):
+/// what a composing process checks before it starts any node.
+pub fn leader_from_params(map: &ParamMap) -> Result<(LeaderParams, Leader), StartError> {
+    let config = |e: ConfigError| StartError::Config(e.to_string());
+    let params = LeaderParams::from_params(map).map_err(config)?;
+    let plan = PlanConfig::from_params(map).map_err(config)?;
+    let leader = Leader::new(plan, params.bearing_noise_deg.to_radians(), "formation")
+        .map_err(StartError::Config)?;
+    Ok((params, leader))
+}
+
 /// Runs the node until `stop` resolves.
 pub async fn run_until(
     setup: NodeSetup,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<(), StartError> {
-    let config = |e: ConfigError| StartError::Config(e.to_string());
-    let params = LeaderParams::from_params(&setup.args.params).map_err(config)?;
-    let plan = PlanConfig::from_params(&setup.args.params).map_err(config)?;
-    let mut leader = Leader::new(plan, params.bearing_noise_deg.to_radians(), "formation")
-        .map_err(StartError::Config)?;
+    let (params, mut leader) = leader_from_params(&setup.args.params)?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
     let leaders = ros.publisher::<LeaderAssignment>(
         "/formation/leaders",

@@ -9,7 +9,7 @@
 
 use crate::frames::WorldFrame;
 use crate::separation::{
-    closest_approach, gives_way, Approach, PathError, PeerPath, MAX_PATH_POSES,
+    closing_approach, gives_way, Approach, PathError, PeerPath, MAX_PATH_POSES,
 };
 use crate::trajectory::{
     plan_from_state, LimitReport, Limits, State, Trajectory, TrajectoryRequest,
@@ -83,16 +83,19 @@ pub enum TrackerError {
         min_s: f64,
     },
     /// Less than [`MIN_TIME_LEFT_FRACTION`] of the flight the follower
-    /// planned (from the target's stamp to its arrival) is left: flown in
+    /// planned (from the target's stamp to its arrival) is left, more than
+    /// [`LATE_BUDGET_S`] of it gone, or less than
+    /// [`MIN_TIME_LEFT_ANY_FRACTION`] of it is left: flown in
     /// what is left, the move would take several times the speed and the
     /// acceleration planned (a trajectory node started mid-flight, a target
     /// delayed over the link).
     #[error(
-        "target of round {round} arrives {left_s:.3} s from now, less than {:.0} % of the \
-         {planned_s:.3} s flight planned from its stamp, {:.3} s of it gone: too late to fly as \
-         planned",
+        "target of round {round} arrives {left_s:.3} s from now, of the {planned_s:.3} s \
+         flight planned from its stamp {:.3} s are gone: too late to fly as planned (less \
+         than {:.0} % left once {LATE_BUDGET_S} s are gone, or less than {:.0} %)",
+        planned_s - left_s,
         MIN_TIME_LEFT_FRACTION * 100.0,
-        planned_s - left_s
+        MIN_TIME_LEFT_ANY_FRACTION * 100.0
     )]
     TooLate {
         /// Its round.
@@ -312,8 +315,15 @@ pub const MIN_TIME_LEFT_FRACTION: f64 = 0.5;
 
 /// How late a target may reach the trajectory node whatever its flight's
 /// length, s: a short flight (the demo's 0.8 s) keeps this much margin for
-/// the link and for clocks apart between computers, not a half of itself.
+/// the link and for clocks apart between computers, not a half of itself,
+/// down to [`MIN_TIME_LEFT_ANY_FRACTION`] of it.
 pub const LATE_BUDGET_S: f64 = 1.0;
+
+/// The least part of a target's planned flight that must be left, however
+/// short the flight: a quarter, at most four times the speed and sixteen
+/// times the acceleration planned (with 21 ms left of 0.8 s, a 1 m move
+/// would command 89 m/s).
+pub const MIN_TIME_LEFT_ANY_FRACTION: f64 = 0.25;
 
 /// The longest a follower takes from an assignment to its target, s
 /// (its pool timeout and answer delay at their bounds): the tracker counts
@@ -392,9 +402,8 @@ impl Tracker {
         self.running.as_ref().map(|r| r.status)
     }
 
-    /// The closest approach of `trajectory` to any peer's path from `from_s`
-    /// on, of those that come within `min_m` closer than they start (see
-    /// [`Approach::conflicts`]).
+    /// The closest conflict of `trajectory` with any peer's path from
+    /// `from_s` on (see [`closing_approach`]).
     fn closest(&self, trajectory: &Trajectory, from_s: f64, min_m: f64) -> Option<Approach> {
         if self.peers.is_empty() {
             return None;
@@ -408,8 +417,9 @@ impl Tracker {
         };
         self.peers
             .values()
-            .map(|p| closest_approach(&mut own, from_s, trajectory.arrival_time_s(), p))
-            .filter(|a| a.conflicts(min_m))
+            .filter_map(|p| {
+                closing_approach(&mut own, from_s, trajectory.arrival_time_s(), p, min_m)
+            })
             .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
     }
 
@@ -443,19 +453,27 @@ impl Tracker {
                     r.trajectory.evaluate_into(t, &mut self.scratch);
                     [self.scratch.position_m[0], self.scratch.position_m[1]]
                 };
-                let a = closest_approach(own, now_s, r.trajectory.arrival_time_s(), &peer);
+                let conflict = closing_approach(
+                    own,
+                    now_s,
+                    r.trajectory.arrival_time_s(),
+                    &peer,
+                    settings.min_separation_m,
+                );
                 // Under `hold` the later plan gives way; the earlier too when
                 // the conflict is with where the peer rests after its path
                 // (it stopped for this conflict, or hovers there): it has
                 // nothing left to give way with.
-                if !a.conflicts(settings.min_separation_m) {
-                    PeerOutcome::Clear
-                } else if settings.policy == SeparationPolicy::Hold
-                    && (gives_way(self.uav_id, r.planned_at_s, &peer) || a.time_s >= peer.end_s())
-                {
-                    PeerOutcome::Stopping(a)
-                } else {
-                    PeerOutcome::Conflict(a)
+                match conflict {
+                    None => PeerOutcome::Clear,
+                    Some(a)
+                        if settings.policy == SeparationPolicy::Hold
+                            && (gives_way(self.uav_id, r.planned_at_s, &peer)
+                                || a.time_s >= peer.end_s()) =>
+                    {
+                        PeerOutcome::Stopping(a)
+                    }
+                    Some(a) => PeerOutcome::Conflict(a),
                 }
             }
             _ => PeerOutcome::Clear,
@@ -636,7 +654,9 @@ impl Tracker {
         if stamp_s > 0.0 && stamp_s < arrival_s {
             let planned_s = arrival_s - stamp_s;
             let left_s = arrival_s - now_s;
-            if left_s < MIN_TIME_LEFT_FRACTION * planned_s && planned_s - left_s > LATE_BUDGET_S {
+            let late =
+                left_s < MIN_TIME_LEFT_FRACTION * planned_s && planned_s - left_s > LATE_BUDGET_S;
+            if late || left_s < MIN_TIME_LEFT_ANY_FRACTION * planned_s {
                 return Err(TrackerError::TooLate {
                     round: target.round,
                     left_s,
@@ -714,7 +734,7 @@ impl Tracker {
         };
         let min_m = self.separation.map_or(0.0, |s| s.min_separation_m);
         let status = match (self.separation, self.closest(&trajectory, now_s, min_m)) {
-            (Some(sep), Some(a)) if a.conflicts(sep.min_separation_m) => match sep.policy {
+            (Some(sep), Some(a)) => match sep.policy {
                 SeparationPolicy::Hold => {
                     return Err(TrackerError::SeparationConflict {
                         peer: a.peer,

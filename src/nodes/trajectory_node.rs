@@ -234,6 +234,22 @@ pub fn cluster_peers(
     Ok((others.iter().map(|s| s.id).collect(), anchors))
 }
 
+/// The node's parameters, and its cluster's other members and anchors, as
+/// it starts with `map` (no DDS): what a composing process checks before it
+/// starts any node.
+pub fn trajectory_from_params(
+    map: &ParamMap,
+) -> Result<(TrajectoryParams, Vec<UavId>, Vec<PeerPath>), StartError> {
+    let params =
+        TrajectoryParams::from_params(map).map_err(|e| StartError::Config(e.to_string()))?;
+    params
+        .world
+        .check_at(now_s())
+        .map_err(|e| StartError::Config(e.to_string()))?;
+    let (peers, anchors) = cluster_peers(map, params.uav_id)?;
+    Ok((params, peers, anchors))
+}
+
 /// Seconds since the Unix epoch on this machine's clock (the ROS clock without
 /// simulated time).
 pub fn now_s() -> f64 {
@@ -356,13 +372,7 @@ pub async fn run_composed(
     mut link: Option<TargetReceiver>,
     plans: Option<PlanBoard>,
 ) -> Result<(), StartError> {
-    let params = TrajectoryParams::from_params(&setup.args.params)
-        .map_err(|e| StartError::Config(e.to_string()))?;
-    params
-        .world
-        .check_at(now_s())
-        .map_err(|e| StartError::Config(e.to_string()))?;
-    let (peers, anchors) = cluster_peers(&setup.args.params, params.uav_id)?;
+    let (params, peers, anchors) = trajectory_from_params(&setup.args.params)?;
     let mut ros = RosNode::start(&setup, &params.declared())?;
     // Its per-plan timing line, apart from the node's other debug lines.
     let timing = ros.child_logger("timing");

@@ -821,6 +821,11 @@ pub fn catch_stop_signals() {
     let _ = signal_watch();
 }
 
+/// Whether a stop signal has come (see [`catch_stop_signals`]).
+pub fn stop_requested() -> bool {
+    *signal_watch().borrow()
+}
+
 /// The receiver of the one signal thread, started on first use.
 fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
     static WATCH: std::sync::OnceLock<tokio::sync::watch::Receiver<bool>> =
