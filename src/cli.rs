@@ -1021,6 +1021,9 @@ pub fn run_demo(
     // longest flight of them bounds a cluster's silence.
     let mut trajectory_duration_s: f64 = 0.0;
     for slot in formation.clusters.iter().flat_map(|c| c.ring.iter()) {
+        if crate::ros::node::stop_requested() {
+            break;
+        }
         let ns = format!("/fy{:02}", slot.id);
         let with_id = |mut m: ParamMap| {
             m.insert("uav_id".into(), ParamValue::Integer(i64::from(slot.id)));

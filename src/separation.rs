@@ -222,9 +222,10 @@ pub struct Approach {
     pub start_distance_m: f64,
 }
 
-/// How much closer than the farthest it has been a plan must come, inside
-/// the minimum, to conflict: 5 mm, above the error of a peer's path read
-/// between its 10 Hz poses (a dt^2 / 8, about 1 mm at 1 m/s^2).
+/// How much closer than the farthest it has been since its start a plan
+/// must come, inside the minimum, to conflict: 5 mm, above the error of a
+/// peer's path read between its 10 Hz poses (a dt^2 / 8, about 1 mm at
+/// 1 m/s^2). Closer than its start by a micrometre is a conflict already.
 pub const CLOSING_TOLERANCE_M: f64 = 5e-3;
 
 /// The closest approach between the own plan `own` (time -> formation position)
@@ -245,7 +246,8 @@ pub fn closest_approach(
 ) -> Approach {
     let mut best: Option<Approach> = None;
     let start = scan(own, from_s, own_end_s, peer, |a, _| {
-        if best.is_none_or(|b| a.distance_m < b.distance_m) {
+        // A NaN (a plan evaluated out of range) never hides a real minimum.
+        if !a.distance_m.is_nan() && best.is_none_or(|b| a.distance_m < b.distance_m) {
             best = Some(a);
         }
     });
@@ -254,12 +256,12 @@ pub fn closest_approach(
 }
 
 /// Of the plan's approaches to `peer` (as [`closest_approach`] finds them),
-/// the closest of those inside `min_m` and closer, by more than
-/// [`CLOSING_TOLERANCE_M`], than the farthest the two have been before it:
-/// the conflict the plan makes. A plan that only keeps or opens the
-/// distance it starts at makes none, so two UAVs already too close
-/// (stopped, or started so) can move apart; one that opens it and comes back
-/// inside the minimum makes one.
+/// the closest of those inside `min_m` and closer than it starts (by a
+/// micrometre) or, by more than [`CLOSING_TOLERANCE_M`], than the farthest
+/// the two have been before it: the conflict the plan makes. A plan that
+/// only keeps or opens the distance it starts at makes none, so two UAVs
+/// already too close (stopped, or started so) can move apart; one that
+/// opens it and comes back inside the minimum makes one.
 pub fn closing_approach(
     own: impl FnMut(f64) -> [f64; 2],
     from_s: f64,
@@ -269,9 +271,12 @@ pub fn closing_approach(
 ) -> Option<Approach> {
     let mut best: Option<Approach> = None;
     scan(own, from_s, own_end_s, peer, |a, farthest_before_m| {
-        if a.distance_m < min_m.min(farthest_before_m) - CLOSING_TOLERANCE_M
-            && best.is_none_or(|b| a.distance_m < b.distance_m)
-        {
+        // Inside the minimum, and closer than it starts (by a micrometre:
+        // no creeping in by steps under the tolerance) or than the farthest
+        // the two have been (by the tolerance: a path read between its poses).
+        let closing = a.distance_m < a.start_distance_m - 1e-6
+            || a.distance_m < farthest_before_m - CLOSING_TOLERANCE_M;
+        if a.distance_m < min_m && closing && best.is_none_or(|b| a.distance_m < b.distance_m) {
             best = Some(a);
         }
     });

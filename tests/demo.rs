@@ -114,10 +114,34 @@ fn a_bad_demo_parameter_is_refused_before_anything_starts() {
         .arg(&file)
         .output()
         .unwrap();
-    let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("pool_timeout_s"), "{err}");
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    // One the node checks only as it starts: a travelling world frame whose
+    // epoch is long past, in one trajectory node's section.
+    std::fs::write(
+        &file,
+        format!(
+            "{}/fy04/trajectory_node:\n  ros__parameters:\n    world:\n      \
+             velocity_mps: [1000.0, 0.0, 0.0]\n      epoch_s: 1.0\n",
+            formation_keeping::config::TABLE_A1_YAML
+        ),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["demo", "--no-netns", "--config"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("world.epoch_s"), "{err}");
     assert!(
         out.stdout.is_empty(),
         "{}",

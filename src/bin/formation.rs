@@ -390,8 +390,12 @@ fn run_passing_on_signals(
         let mut interrupt = signal(SignalKind::interrupt())?;
         let mut terminate = signal(SignalKind::terminate())?;
         // Not started: the caller runs the demo here instead.
-        let Ok(mut child) = command.spawn() else {
-            return Ok(None);
+        let mut child = match command.spawn() {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("formation demo: cannot start `unshare`: {e}");
+                return Ok(None);
+            }
         };
         let Ok(pid) = libc::pid_t::try_from(child.id()) else {
             let _ = child.kill();

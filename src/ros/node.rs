@@ -821,16 +821,19 @@ pub fn catch_stop_signals() {
     let _ = signal_watch();
 }
 
-/// Whether a stop signal has come (see [`catch_stop_signals`]).
+/// Whether a stop signal has come since the handlers were installed (see
+/// [`catch_stop_signals`]); installs nothing itself.
 pub fn stop_requested() -> bool {
-    *signal_watch().borrow()
+    SIGNAL_WATCH.get().is_some_and(|w| *w.borrow())
 }
+
+/// The receiver of the one signal thread (see [`signal_watch`]).
+static SIGNAL_WATCH: std::sync::OnceLock<tokio::sync::watch::Receiver<bool>> =
+    std::sync::OnceLock::new();
 
 /// The receiver of the one signal thread, started on first use.
 fn signal_watch() -> tokio::sync::watch::Receiver<bool> {
-    static WATCH: std::sync::OnceLock<tokio::sync::watch::Receiver<bool>> =
-        std::sync::OnceLock::new();
-    WATCH
+    SIGNAL_WATCH
         .get_or_init(|| {
             let (tx, rx) = tokio::sync::watch::channel(false);
             let (ready, installed) = std::sync::mpsc::sync_channel::<()>(1);
