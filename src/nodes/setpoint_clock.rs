@@ -445,10 +445,13 @@ mod tests {
     async fn ticks_skipped_by_a_late_wake_are_counted() {
         let mut c = SetpointClock::new(Duration::from_millis(10));
         c.tick().await;
+        // Before the tick reads the clock: the next deadline comes after it,
+        // so no more than its elapsed periods can be skipped, however long
+        // this thread waits for a core in between.
+        let held = Instant::now();
         c.tick().await;
         let before = c.missed_ticks();
-        // Held 55 ms (at least) past a tick due within 10 ms of now.
-        let held = Instant::now();
+        // Held 55 ms (at least) past a tick due within 10.5 ms of now.
         std::thread::sleep(Duration::from_millis(55));
         c.tick().await;
         let skipped = c.missed_ticks() - before;
