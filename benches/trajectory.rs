@@ -138,9 +138,25 @@ fn bench_tracker(c: &mut Criterion) {
             &mut checking,
         ),
     ] {
+        // Two targets of the round in turn: the same one again is refused
+        // at once as repeated (`TrackerError::Repeated`), planning nothing.
+        let other = EndpointTarget {
+            target: Point::new(own.target.x, own.target.y + 0.01, 0.0),
+            ..own.clone()
+        };
         tracker.on_target(&own, now_s).expect("clear of the peers");
+        tracker
+            .on_target(&other, now_s)
+            .expect("clear of the peers");
+        let mut flip = false;
         c.bench_function(name, |b| {
-            b.iter(|| tracker.on_target(black_box(&own), black_box(now_s)))
+            b.iter(|| {
+                flip = !flip;
+                let t = if flip { &own } else { &other };
+                tracker
+                    .on_target(black_box(t), black_box(now_s))
+                    .expect("planned")
+            })
         });
     }
 }
