@@ -1288,11 +1288,6 @@ impl PooledCluster {
         self.estimator.reweight(bearing_stddev_rad)
     }
 
-    /// Whether any bearings have been pooled (refused ones too).
-    pub fn has_pooled_bearings(&self) -> bool {
-        self.bearings_pooled
-    }
-
     /// Rounds refused so far (see [`Self::last_refusal_restarted`]).
     pub fn refused_rounds(&self) -> u32 {
         self.refused_rounds

@@ -211,16 +211,7 @@ fn an_interrupted_demo_stops_its_nodes_and_gives_the_summary() {
         .spawn()
         .unwrap();
     let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
-    let mut seen = Vec::new();
-    // Until the first round is reported.
-    for line in lines.by_ref() {
-        let line = line.unwrap();
-        let first_round = line.starts_with("round");
-        seen.push(line);
-        if first_round {
-            break;
-        }
-    }
+    let mut seen = until_the_first_round(&mut lines);
     let interrupted_at = std::time::Instant::now();
     Command::new("kill")
         .args(["-INT", &child.id().to_string()])
@@ -265,15 +256,7 @@ fn a_signal_to_the_demo_reaches_it_in_its_namespace() {
         .spawn()
         .unwrap();
     let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
-    let mut seen = Vec::new();
-    for line in lines.by_ref() {
-        let line = line.unwrap();
-        let first_round = line.starts_with("round");
-        seen.push(line);
-        if first_round {
-            break;
-        }
-    }
+    let mut seen = until_the_first_round(&mut lines);
     let signalled_at = std::time::Instant::now();
     Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
@@ -349,4 +332,18 @@ fn the_demo_takes_its_configuration_from_the_file_unless_a_flag_says_otherwise()
     assert!(stdout.contains("summary: converged"), "{stdout}");
     assert_eq!(code, Some(0));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The demo's output lines up to and with its first round line.
+fn until_the_first_round(lines: &mut impl Iterator<Item = std::io::Result<String>>) -> Vec<String> {
+    let mut seen = Vec::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        let first_round = line.starts_with("round");
+        seen.push(line);
+        if first_round {
+            break;
+        }
+    }
+    seen
 }
