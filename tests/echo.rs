@@ -9,7 +9,7 @@ mod netns;
 use dds_peer::DdsPeer;
 use formation_keeping::nodes::echo::{ros_type_of_dds, topic_type};
 use formation_keeping::ros::qos;
-use formation_keeping::wire::{LeaderAssignment, ListenPlan, Point};
+use formation_keeping::wire::{LeaderAssignment, ListenPlan, Point, TrajectorySetpoint};
 use std::process::Command;
 use std::time::Duration;
 
@@ -111,4 +111,56 @@ fn topics_and_echo_show_a_published_assignment() {
     assert!(printed.contains("round: 42"), "{printed}");
     assert!(printed.contains("receiver_id: 3"), "{printed}");
     assert!(printed.trim_end().ends_with("---"), "{printed}");
+}
+
+#[test]
+fn echo_with_a_type_hears_a_best_effort_stream_on_a_topic_of_no_known_name() {
+    if !netns::enter("echo_with_a_type_hears_a_best_effort_stream_on_a_topic_of_no_known_name") {
+        return;
+    }
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let echo = runtime.block_on(async {
+        let mut peer = DdsPeer::new(27, "publisher");
+        // A remapped setpoint stream: best effort, as every setpoint topic.
+        let publisher = peer.publisher::<TrajectorySetpoint>("/uav3", "sp", &qos::SETPOINT);
+        peer.spin();
+        let echo = tokio::task::spawn_blocking(|| {
+            Command::new(env!("CARGO_BIN_EXE_formation"))
+                .args([
+                    "echo",
+                    "/uav3/sp",
+                    "--type",
+                    "formation_keeping/msg/TrajectorySetpoint",
+                    "--count",
+                    "1",
+                    "--timeout-s",
+                    "5",
+                ])
+                .env("ROS_DOMAIN_ID", "27")
+                .output()
+                .unwrap()
+        });
+        // Best effort keeps no history for a late reader: a stream, as at 50 Hz.
+        while !echo.is_finished() {
+            publisher
+                .publish(TrajectorySetpoint {
+                    uav_id: 3,
+                    round: 7,
+                    ..TrajectorySetpoint::default()
+                })
+                .unwrap();
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        echo.await.unwrap()
+    });
+    let printed = String::from_utf8_lossy(&echo.stdout);
+    assert!(
+        echo.status.success(),
+        "{}",
+        String::from_utf8_lossy(&echo.stderr)
+    );
+    // A reliable reader (the fallback before) never matched this writer: no
+    // sample within the timeout.
+    assert!(printed.contains("uav_id: 3"), "nothing heard: {printed:?}");
+    assert!(printed.contains("round: 7"), "{printed}");
 }

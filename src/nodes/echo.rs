@@ -155,7 +155,11 @@ pub async fn echo(
             ))
         }
     };
-    let q = known.map(|(_, q)| q).unwrap_or(qos::FIXES);
+    // A topic not ours by name (`--type` given): a best-effort, volatile
+    // reader, which matches reliable and best-effort writers alike, as
+    // `ros2 topic echo` adapts to what it finds (a reliable reader would never
+    // match a best-effort stream such as a remapped setpoint topic).
+    let q = known.map(|(_, q)| q).unwrap_or(qos::ECHO_ANY);
     match ros_type.as_str() {
         "formation_keeping/msg/LeaderAssignment" => {
             echo_typed::<LeaderAssignment>(topic, &q, count, timeout, out).await

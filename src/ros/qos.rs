@@ -58,6 +58,16 @@ pub const SETPOINT: QosProfile = QosProfile::publisher_default()
     .durability(Durability::Volatile)
     .history(History::KeepLast { depth: 5 });
 
+/// `formation echo` of a topic whose QoS it cannot know: best effort,
+/// volatile, keep last 100. A best-effort reader matches a reliable writer
+/// as well as a best-effort one, and a volatile reader matches any
+/// durability, so it hears every publisher (without a transient-local
+/// writer's history).
+pub const ECHO_ANY: QosProfile = QosProfile::publisher_default()
+    .reliability_best_effort()
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 100 });
+
 /// `/fyNN/planned_path`: reliable, transient local, keep last 1 — RViz opened
 /// later still draws the current plan.
 pub const PLANNED_PATH: QosProfile = reliable(Durability::TransientLocal, 1);
