@@ -41,6 +41,10 @@ pub const MAX_BEARINGS: usize = 256;
 pub const MAX_TRANSMITTERS: usize = 256;
 /// Default maximum number of plans in a `LeaderAssignment`.
 pub const MAX_PLANS: usize = 256;
+/// Most UAVs in one `FormationTruth`: every UAV number but `UNKNOWN_ID`
+/// (the fake formation's truth names every UAV of the formation, which may be
+/// thousands; the numbers must be distinct anyway).
+pub const MAX_TRUTH_UAVS: usize = u16::MAX as usize;
 /// Slack, rad, allowed beyond `[-pi, pi]` for a bearing.
 pub const BEARING_SLACK: f64 = 1e-9;
 /// Relative tolerance of the covariance symmetry / PSD checks.
@@ -1485,12 +1489,12 @@ impl TrajectorySetpoint {
 }
 
 impl FormationTruth {
-    /// Rejects an invalid stamp, more than [`MAX_PLANS`] UAVs, an unknown or
+    /// Rejects an invalid stamp, more than [`MAX_TRUTH_UAVS`] UAVs, an unknown or
     /// repeated UAV number, `true_positions` not as long as `uav_ids`, and
     /// non-finite or negative errors.
     pub fn validate(&self) -> Result<(), WireError> {
         self.header.validate_at("header")?;
-        check_max_len(self.uav_ids.len(), MAX_PLANS, "uav_ids")?;
+        check_max_len(self.uav_ids.len(), MAX_TRUTH_UAVS, "uav_ids")?;
         for (i, id) in self.uav_ids.iter().enumerate() {
             check_uav_id(*id, || format!("uav_ids[{i}]"))?;
         }

@@ -758,11 +758,34 @@ fn the_fake_formation_refuses_rounds_too_far_ahead() {
         Err(RoundRefused::TooFarAhead { last: 1, .. })
     ));
     assert_eq!(fake.admit_round(0, 2), Ok(true), "the real rounds go on");
+    // An older round (a leader numbering from 1 again) is said, not dropped.
+    assert_eq!(
+        fake.admit_round(0, 1),
+        Err(RoundRefused::Older {
+            cluster_id: 0,
+            got: 1,
+            last: 2
+        })
+    );
+    assert_eq!(fake.admit_round(0, 2), Ok(false), "the last again: once");
     assert_eq!(fake.admit_round(0, 2 + ROUNDS_AHEAD_BELIEVED), Ok(true));
     assert_eq!(fake.admit_round(7, 1), Err(RoundRefused::UnknownCluster(7)));
     // A leader resuming after MAX_RESUMED_ROUND: its first round is taken.
     let mut resumed = FakeFormation::new(&config, "formation").unwrap();
     assert_eq!(resumed.admit_round(0, MAX_RESUMED_ROUND + 2), Ok(true));
+}
+
+/// Test idea: the fake formation's truth names every UAV, but the message's
+/// check allowed 256: the truth of 30 clusters of 10 (300 UAVs) was refused
+/// by every reader that checks it.
+#[test]
+fn the_truth_of_a_large_formation_passes_its_own_check() {
+    let mut config = config(0.0, 0);
+    config.formation.clusters = 30;
+    let fake = FakeFormation::new(&config, "formation").unwrap();
+    let truth = fake.truth(0, 1.0e9);
+    assert_eq!(truth.uav_ids.len(), 300);
+    assert_eq!(truth.validate(), Ok(()));
 }
 
 /// Test idea: the leader weighted the pooled bearings by its own

@@ -61,6 +61,21 @@ pub enum RoundRefused {
         /// The largest first round taken.
         max: u32,
     },
+    /// A round before the last one measured: the fake formation does not go
+    /// back (a leader restarted with every UAV process, numbering from 1
+    /// again, is not followed; restart the fake formation with it).
+    #[error(
+        "round {got} of cluster {cluster_id} is before round {last}, the last measured: \
+         not measured"
+    )]
+    Older {
+        /// The cluster.
+        cluster_id: u16,
+        /// The round.
+        got: u32,
+        /// The last round measured.
+        last: u32,
+    },
     /// A round too far past the last one measured to be real.
     #[error(
         "round {got} of cluster {cluster_id} is more than {limit} rounds past round {last}: \
@@ -112,9 +127,10 @@ impl FakeFormation {
     }
 
     /// Whether to measure round `round` of cluster `cluster_id`: each
-    /// cluster's rounds once and in order (`Ok(false)` for a round measured
-    /// already or older: transient local delivers the latest again), and
-    /// none too far ahead to be real. A crafted round near `u32::MAX` taken as
+    /// cluster's rounds once and in order (`Ok(false)` for the round measured
+    /// last: transient local delivers the latest again; an error for an
+    /// older one, so that a leader numbering from 1 again is not ignored
+    /// without a word), and none too far ahead to be real. A crafted round near `u32::MAX` taken as
     /// the last would make every real round after it older: the cluster
     /// would never be measured again.
     pub fn admit_round(&mut self, cluster_id: u16, round: u32) -> Result<bool, RoundRefused> {
@@ -129,7 +145,14 @@ impl FakeFormation {
             return Err(RoundRefused::UnknownCluster(cluster_id));
         }
         match self.last_round.get(&cluster_id) {
-            Some(&last) if round <= last => return Ok(false),
+            Some(&last) if round == last => return Ok(false),
+            Some(&last) if round < last => {
+                return Err(RoundRefused::Older {
+                    cluster_id,
+                    got: round,
+                    last,
+                })
+            }
             Some(&last) if round - last > ROUNDS_AHEAD_BELIEVED => {
                 return Err(RoundRefused::TooFarAhead {
                     cluster_id,

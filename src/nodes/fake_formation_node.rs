@@ -123,6 +123,8 @@ pub async fn run_until(
         ros.log(LogLevel::Warn, &format!("truth not published: {e:?}"));
     }
     let mut refused_setpoints = 0u64;
+    let mut refused_rounds = 0u64;
+    let mut undecodable = 0u64;
     let uav_ids = fake.uav_ids();
     let mut counted_in = SampleCounts::new();
     let mut counted_out = SampleCounts::new();
@@ -145,7 +147,14 @@ pub async fn run_until(
                         Ok(true) => {}
                         Ok(false) => continue,
                         Err(e) => {
-                            ros.log(LogLevel::Warn, &format!("assignment refused: {e}"));
+                            // A stale or crafted leader's every round: the 1st,
+                            // 2nd, 4th, 8th... refusal is said.
+                            refused_rounds += 1;
+                            if refused_rounds.is_power_of_two() {
+                                ros.log(LogLevel::Warn, &format!(
+                                    "assignment refused ({refused_rounds} so far): {e}"
+                                ));
+                            }
                             continue;
                         }
                     }
@@ -191,7 +200,14 @@ pub async fn run_until(
                     }
                 }
                 Input::Leaders(Err(e)) | Input::Fix(Err(e)) | Input::Setpoint(_, Err(e)) => {
-                    ros.log(LogLevel::Warn, &format!("undecodable message: {e}"));
+                    // A publisher of another layout under our type name, at 50 Hz
+                    // on a setpoint topic: throttled as the refusals are.
+                    undecodable += 1;
+                    if undecodable.is_power_of_two() {
+                        ros.log(LogLevel::Warn, &format!(
+                            "undecodable message ({undecodable} so far): {e}"
+                        ));
+                    }
                 }
             }
         }
