@@ -187,10 +187,24 @@ pub struct FixBoard {
 }
 
 impl FixBoard {
-    /// Keeps `fix` if it is valid, `STATUS_OK`, of a member of `members` and not
-    /// older than the one kept; says why not otherwise.
-    pub fn on_fix(&mut self, fix: &PositionFix, members: &[UavId]) -> Result<(), String> {
+    /// Keeps `fix` if it is valid, `STATUS_OK`, of a member of `members`, of a
+    /// round planned already (not past `newest_round`, the leader's next
+    /// round number) and not older than the one kept; says why not otherwise.
+    /// Without the bound, one crafted fix numbered near `u32::MAX` made every
+    /// real one after it older: the UAV's marker froze until a restart.
+    pub fn on_fix(
+        &mut self,
+        fix: &PositionFix,
+        members: &[UavId],
+        newest_round: u32,
+    ) -> Result<(), String> {
         fix.validate().map_err(|e| e.to_string())?;
+        if fix.round > newest_round {
+            return Err(format!(
+                "FY{:02}: fix of round {}, which is not planned yet (next: {newest_round})",
+                fix.uav_id, fix.round
+            ));
+        }
         if !fix.is_ok() {
             return Err(format!(
                 "FY{:02}: status {} is not OK",
@@ -480,7 +494,7 @@ pub async fn run_until(
             },
             Some(received) = next_or_pending(&mut fix_stream) => match received {
                 // Fixes only feed the markers: a bad one is skipped quietly.
-                Ok((fix, _)) => if let Err(reason) = board.on_fix(&fix, &members) {
+                Ok((fix, _)) => if let Err(reason) = board.on_fix(&fix, &members, leader.next_round_number()) {
                     ros.log(LogLevel::Debug, &format!("fix not drawn: {reason}"));
                 },
                 Err(e) => ros.log(LogLevel::Debug, &format!("undecodable fix: {e:?}")),
@@ -522,6 +536,44 @@ mod tests {
         // The last cluster leaves at least a tenth of the period for answers.
         let last = *publish_offsets_s(1000, 1.5, 0.9).last().unwrap();
         assert!(last < 0.9 * 1.5, "{last}");
+    }
+
+    /// Test idea: one crafted fix of round 4e9 was kept, and every real fix
+    /// after it was older: FY03's marker froze until the leader restarted.
+    #[test]
+    fn a_fix_of_a_round_not_planned_yet_is_not_drawn() {
+        use crate::wire::Point;
+        let fix = |round: u32| PositionFix {
+            uav_id: 3,
+            round,
+            status: PositionFix::STATUS_OK,
+            position: Point::new(1.0, 2.0, 0.0),
+            heading: 0.0,
+            covariance: [1e-4, 0.0, 0.0, 1e-4],
+            residual_rms: 0.0,
+            gdop: 1.0,
+            transmitter_ids: vec![0, 1, 4],
+            ..PositionFix::default()
+        };
+        let members = [0, 1, 2, 3, 4];
+        let mut board = FixBoard::default();
+        fix(2).validate().unwrap();
+        let e = board.on_fix(&fix(4_000_000_000), &members, 3).unwrap_err();
+        assert!(e.contains("not planned yet"), "{e}");
+        assert_eq!(
+            board.on_fix(&fix(2), &members, 3),
+            Ok(()),
+            "the real fix is drawn"
+        );
+        assert_eq!(
+            board.on_fix(&fix(3), &members, 3),
+            Ok(()),
+            "up to the next round"
+        );
+        assert!(
+            board.on_fix(&fix(2), &members, 3).is_err(),
+            "older than the kept one"
+        );
     }
 
     #[test]
