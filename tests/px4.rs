@@ -135,10 +135,55 @@ fn px4_topics_are_relative_unless_a_namespace_is_given() {
         px4_topic("/px4_1/", TRAJECTORY_SETPOINT_TOPIC),
         "/px4_1/fmu/in/trajectory_setpoint"
     );
-    for ok in ["", "/px4_1", "/a/b_2"] {
+    // The root: a single PX4's default topics, from a node in `/fy03`.
+    assert_eq!(
+        px4_topic("/", TRAJECTORY_SETPOINT_TOPIC),
+        "/fmu/in/trajectory_setpoint"
+    );
+    for ok in ["", "/", "/px4_1", "/a/b_2"] {
         assert!(is_valid_namespace(ok), "{ok}");
     }
-    for bad in ["px4_1", "/", "/1abc", "/a//b", "/a-b", "/a b"] {
+    for bad in ["px4_1", "//", "/1abc", "/a//b", "/a-b", "/a b"] {
         assert!(!is_valid_namespace(bad), "{bad}");
+    }
+}
+
+/// Test idea: with PX4 output and a world origin at a UTM northing
+/// (1e7 m), the setpoints went to PX4 as float32, whose step there is 1 m:
+/// the 50 Hz stream moved in metre jumps, without a word. Such an origin is
+/// refused at start; a local one, or the formation frame, is taken.
+#[test]
+fn px4_output_refuses_a_world_origin_where_float32_loses_centimetres() {
+    use formation_keeping::nodes::trajectory_node::{TrajectoryParams, PX4_MAX_ORIGIN_M};
+    use formation_keeping::params::{ParamMap, ParamValue};
+    let params = |origin_m: [f64; 3], frame: &str, px4: bool| {
+        let mut m = ParamMap::new();
+        m.insert("uav_id".into(), ParamValue::Integer(3));
+        m.insert("frame_id".into(), ParamValue::String(frame.into()));
+        m.insert("px4.enabled".into(), ParamValue::Bool(px4));
+        m.insert(
+            "world.origin_m".into(),
+            ParamValue::DoubleArray(origin_m.to_vec()),
+        );
+        TrajectoryParams::from_params(&m).unwrap()
+    };
+    let far = [0.0, 1e7, 0.0];
+    let e = params(far, "world", true)
+        .check_px4_frame(1.7e9)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("world.origin_m") && e.contains("px4.enabled"),
+        "{e}"
+    );
+    assert!(e.contains("step by 1.000 m"), "{e}");
+    // Why: setpoints 0.2 m apart there read the same to PX4.
+    assert_eq!((1e7f64 + 0.2) as f32, (1e7f64 + 0.4) as f32);
+    for ok in [
+        params([0.0, PX4_MAX_ORIGIN_M, 30.0], "world", true),
+        params(far, "world", false),
+        params(far, "formation", true),
+    ] {
+        assert_eq!(ok.check_px4_frame(1.7e9), Ok(()));
     }
 }

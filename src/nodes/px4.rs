@@ -79,9 +79,11 @@ pub fn px4_topic(namespace: &str, name: &str) -> String {
     }
 }
 
-/// Whether `ns` is an absolute ROS namespace (`/px4_1`, `/a/b`) or empty.
+/// Whether `ns` is an absolute ROS namespace (`/`, `/px4_1`, `/a/b`) or
+/// empty. `/`, the root, is where a single PX4's bridge publishes by default
+/// (`/fmu/in/...`), which a trajectory node in `/fy03` reaches no other way.
 pub fn is_valid_namespace(ns: &str) -> bool {
-    if ns.is_empty() {
+    if ns.is_empty() || ns == "/" {
         return true;
     }
     let Some(rest) = ns.strip_prefix('/') else {

@@ -12,7 +12,8 @@
 //! `fmu/in/trajectory_setpoint`, with the `OffboardControlMode` heartbeat on
 //! `fmu/in/offboard_control_mode` at 10 Hz once there is a plan; both in the
 //! node's namespace (`/fy03/fmu/in/...`), or in `px4.namespace` (`/px4_1`, as
-//! PX4's multi-vehicle bridge names them) when set. With
+//! PX4's multi-vehicle bridge names them; `/` for a single PX4's
+//! `/fmu/in/...`) when set. With
 //! `pose_setpoint.enabled`, every setpoint also goes out as a
 //! `geometry_msgs/PoseStamped` on `setpoint_pose`.
 
@@ -103,7 +104,7 @@ impl TrajectoryParams {
             "px4.namespace",
             "",
             is_valid_namespace,
-            "'' (the node's namespace) or an absolute namespace such as '/px4_1'",
+            "'' (the node's namespace) or an absolute namespace such as '/' or '/px4_1'",
         )?;
         let pose_setpoint = r.boolean("pose_setpoint.enabled", false)?;
         let off = |v: f64| if v == 0.0 { f64::INFINITY } else { v };
@@ -234,6 +235,43 @@ pub fn cluster_peers(
     Ok((others.iter().map(|s| s.id).collect(), anchors))
 }
 
+/// Farthest from PX4's local origin, m per axis, that world setpoints go to
+/// PX4: its positions are float32, whose step there is 7.8 mm (1 m at 1e7 m,
+/// where a 50 Hz stream would move in metre jumps).
+pub const PX4_MAX_ORIGIN_M: f64 = 1e5;
+
+impl TrajectoryParams {
+    /// With PX4 output in the world frame, refuses a world origin (at `now_s`)
+    /// beyond [`PX4_MAX_ORIGIN_M`] on an axis: PX4's local NED frame is
+    /// centred at its EKF origin, so such setpoints are both imprecise in
+    /// float32 and far outside any local frame (UTM or Earth-centred
+    /// coordinates, say, meant for another consumer).
+    pub fn check_px4_frame(&self, now_s: f64) -> Result<(), ConfigError> {
+        if self.px4_namespace.is_none() || self.frame_id != "world" {
+            return Ok(());
+        }
+        let origin = self.world.position_to_world(now_s, [0.0; 3]);
+        match origin.iter().find(|v| !(v.abs() <= PX4_MAX_ORIGIN_M)) {
+            None => Ok(()),
+            Some(v) => Err(ConfigError::OutOfRange {
+                name: "world.origin_m".into(),
+                value: format!("{origin:?}"),
+                allowed: format!(
+                    "with px4.enabled, within {PX4_MAX_ORIGIN_M:e} m of PX4's local origin on \
+                     each axis: {v:e} m is where PX4's float32 positions step by {:.3} m",
+                    f64::from(f32_step(*v))
+                ),
+            }),
+        }
+    }
+}
+
+/// The spacing of float32 values at `v`.
+fn f32_step(v: f64) -> f32 {
+    let x = (v.abs() as f32).min(f32::MAX);
+    f32::from_bits(x.to_bits() + 1) - x
+}
+
 /// The node's parameters, and its cluster's other members and anchors, as
 /// it starts with `map` (no DDS): what a composing process checks before it
 /// starts any node.
@@ -245,6 +283,7 @@ pub fn trajectory_from_params(
     params
         .world
         .check_at(now_s())
+        .and_then(|()| params.check_px4_frame(now_s()))
         .map_err(|e| StartError::Config(e.to_string()))?;
     let (peers, anchors) = cluster_peers(map, params.uav_id)?;
     Ok((params, peers, anchors))
