@@ -29,7 +29,9 @@
 //! - **Constraints.** No receiver listens to itself (it is not in `T`), and no
 //!   `L_j` contains a *mirror pair*: two transmitters `a != b` that are mirror
 //!   images about the line through FY00 and receiver `j`, i.e.
-//!   `(a - j) ≡ -(b - j) (mod n)` ([`is_mirror_pair`]). With unsigned angles,
+//!   `(a - j) ≡ -(b - j) (mod n)` on an evenly spaced ring ([`is_mirror_pair`];
+//!   other slots, the cone's, give theirs in
+//!   [`AssignmentProblem::mirror_pairs`]). With unsigned angles,
 //!   or transmitters whose numbers the receiver does not know, such a pair
 //!   leaves the fix ambiguous: the position reflected about that line explains
 //!   the measured angles with the two transmitters swapped. Nor does it contain
@@ -191,6 +193,13 @@ pub struct AssignmentProblem {
     /// pairs its slots give.
     #[serde(default)]
     pub behind_centre: Option<Vec<(UavId, UavId)>>,
+    /// `(receiver, a, b)` triples, `a < b`: the mirror pairs of each receiver
+    /// (see [`Self::exclude_mirror_pairs`]). `None` takes the evenly spaced
+    /// ring's rule, [`is_mirror_pair`]; a caller with other geometry (the
+    /// cone) passes the triples its slots give
+    /// ([`crate::geometry::mirror_pairs`]).
+    #[serde(default)]
+    pub mirror_pairs: Option<Vec<(UavId, UavId, UavId)>>,
 }
 
 fn default_max_ring_transmitters() -> usize {
@@ -214,6 +223,7 @@ impl AssignmentProblem {
             coverage: Coverage::ServeAll,
             exclude_mirror_pairs: true,
             behind_centre: None,
+            mirror_pairs: None,
         }
     }
 
@@ -547,6 +557,18 @@ struct Solver<'p> {
     /// centre). Fixed by the problem, so found once here rather than on every
     /// listen-set search (which is where the solver spends its time).
     excluded: Vec<Vec<usize>>,
+    /// Per ring index `j`, when the problem gives its mirror pairs: those of
+    /// `j` as sorted `(smaller, larger)` ring indices.
+    mirrors: Option<Vec<Vec<(usize, usize)>>>,
+}
+
+/// Whether ring indices `a` and `b` are a mirror pair for receiver `j`: the
+/// evenly spaced ring's rule, or the pairs the problem gives for `j`.
+fn mirrored(mirrors: Option<&[(usize, usize)]>, a: usize, b: usize, j: usize, n: usize) -> bool {
+    match mirrors {
+        None => is_mirror_in_ring(a, b, j, n),
+        Some(pairs) => a != b && pairs.binary_search(&(a.min(b), a.max(b))).is_ok(),
+    }
 }
 
 impl<'p> Solver<'p> {
@@ -577,6 +599,20 @@ impl<'p> Solver<'p> {
                 }
             })
             .collect();
+        let mirrors = problem.mirror_pairs.as_ref().map(|triples| {
+            let index = |id: UavId| problem.ring.iter().position(|u| u.id == id);
+            let mut per: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+            for &(r, a, b) in triples {
+                if let (Some(j), Some(a), Some(b)) = (index(r), index(a), index(b)) {
+                    per[j].push((a.min(b), a.max(b)));
+                }
+            }
+            for pairs in &mut per {
+                pairs.sort_unstable();
+                pairs.dedup();
+            }
+            per
+        });
         let mut solver = Self {
             problem,
             n,
@@ -587,6 +623,7 @@ impl<'p> Solver<'p> {
             costs: None,
             bounds: None,
             excluded,
+            mirrors,
         };
         solver.costs = n
             .checked_mul(n)
@@ -605,6 +642,13 @@ impl<'p> Solver<'p> {
     }
 
     /// `eps_a * xi_aj`: what receiver `j` pays for listening to `a`.
+    /// The mirror pairs the problem gives for receiver `j`, if it gives any.
+    fn mirrors_of(&self, j: usize) -> Option<&[(usize, usize)]> {
+        self.mirrors
+            .as_ref()
+            .map(|per| per.get(j).map_or(&[][..], Vec::as_slice))
+    }
+
     fn cost(&self, a: usize, j: usize) -> f64 {
         match &self.costs {
             Some(costs) => costs[j * self.n + a],
@@ -702,6 +746,7 @@ impl<'p> Solver<'p> {
             n: self.n,
             exclude_mirror_pairs: self.problem.exclude_mirror_pairs,
             excluded: self.excluded.get(j).map_or(&[], Vec::as_slice),
+            mirrors: self.mirrors_of(j),
         };
         choose(members, need, &rules, 0, &mut chosen, 0, 0.0, &mut best);
         best
@@ -729,8 +774,9 @@ impl<'p> Solver<'p> {
             ids[i] = self.problem.ring[a].id;
             allowed[i] = !excluded.contains(&a);
         }
+        let mirrors = self.mirrors_of(j);
         let apart = |x: usize, y: usize| {
-            !(self.problem.exclude_mirror_pairs && is_mirror_in_ring(rings[x], rings[y], j, self.n))
+            !(self.problem.exclude_mirror_pairs && mirrored(mirrors, rings[x], rings[y], j, self.n))
         };
         let mut best: Option<Choice> = None;
         if need == 3 {
@@ -1025,6 +1071,8 @@ struct Rules<'s> {
     exclude_mirror_pairs: bool,
     /// Ring indices this receiver may not listen to (behind the centre).
     excluded: &'s [usize],
+    /// Its mirror pairs when the problem gives them (else the ring's rule).
+    mirrors: Option<&'s [(usize, usize)]>,
 }
 
 /// Depth-first search for the cheapest admissible `need`-subset of `members`
@@ -1083,7 +1131,7 @@ fn choose(
         if rules.exclude_mirror_pairs
             && chosen[..depth]
                 .iter()
-                .any(|&c| is_mirror_in_ring(members[c].ring, ring, j, n))
+                .any(|&c| mirrored(rules.mirrors, members[c].ring, ring, j, n))
         {
             continue;
         }

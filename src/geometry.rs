@@ -602,6 +602,41 @@ pub fn behind_centre_pairs(cluster: &Cluster) -> Vec<(UavId, UavId)> {
     pairs
 }
 
+/// `(receiver, a, b)` triples of ring UAVs, `a < b`, whose slots are mirror
+/// images about the line through the centre and the receiver's slot: with
+/// unsigned angles (or unnumbered transmitters) the position reflected about
+/// that line explains the measurements with `a` and `b` swapped. On an evenly
+/// spaced ring these are the pairs of [`crate::assignment::is_mirror_pair`];
+/// on other slots (the cone) ring indices say nothing about it. Sorted.
+pub fn mirror_pairs(cluster: &Cluster) -> Vec<(UavId, UavId, UavId)> {
+    let mut triples = Vec::new();
+    for r in &cluster.ring {
+        let Some(u) = r.position_m.try_normalize(0.0) else {
+            continue;
+        };
+        for a in &cluster.ring {
+            if a.id == r.id {
+                continue;
+            }
+            // Reflection of `a` about the line through the origin along `u`.
+            let reflected = 2.0 * a.position_m.dot(&u) * u - a.position_m;
+            for b in &cluster.ring {
+                if b.id <= a.id || b.id == r.id {
+                    continue;
+                }
+                // Slots of a regular shape agree to rounding of their sines
+                // and cosines: a billionth of their distance from the centre.
+                let tolerance_m = 1e-9 * (1.0 + a.position_m.norm());
+                if (reflected - b.position_m).norm() <= tolerance_m {
+                    triples.push((r.id, a.id, b.id));
+                }
+            }
+        }
+    }
+    triples.sort_unstable();
+    triples
+}
+
 /// Several clusters flown at once; UAV numbers are unique across all of them.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Formation {

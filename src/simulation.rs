@@ -41,7 +41,8 @@ use crate::cooperative::{
 };
 use crate::fix::{solve, Bearing, FixOptions, FixRequest, Observation, Source, Transmitter};
 use crate::geometry::{
-    behind_centre_pairs, to_polar, wrap_angle_deg, wrap_angle_rad, Cluster, Formation, UavId,
+    behind_centre_pairs, mirror_pairs, to_polar, wrap_angle_deg, wrap_angle_rad, Cluster,
+    Formation, UavId,
 };
 use crate::monte_carlo::{endpoint_target, SampleSource, TargetProblem};
 use crate::weights::{deviation_factors, weights};
@@ -562,6 +563,7 @@ impl Simulation {
                 max_ring_transmitters: self.config.assignment.max_ring_transmitters,
                 strong_deviation_threshold: self.config.assignment.strong_deviation_threshold,
                 behind_centre: Some(behind_centre_pairs(&cluster)),
+                mirror_pairs: Some(mirror_pairs(&cluster)),
                 ..AssignmentProblem::new(cluster.cluster_id, cluster.centre.id, ring)
             };
             let assignment = assign(&problem).map_err(|e| self.assignment_error(&cluster, e))?;

@@ -560,6 +560,7 @@ fn random_problem(
         // Mostly the paper's rule; sometimes the signed-bearing variant without it.
         exclude_mirror_pairs: rng.random_range(0..4) != 0,
         behind_centre: None,
+        mirror_pairs: None,
     }
 }
 
@@ -1186,6 +1187,7 @@ proptest! {
             coverage: if serve_most { Coverage::ServeMost } else { Coverage::ServeAll },
             exclude_mirror_pairs: !serve_most || centre % 2 == 0,
             behind_centre: None,
+            mirror_pairs: None,
         };
         if let Ok(a) = assign(&p) {
             check_constraints(&p, &a);
@@ -1242,4 +1244,121 @@ fn explicit_behind_centre_pairs_replace_the_even_ring_rule() {
             assert!(!p.transmitter_ids.contains(&used), "{p:?}");
         }
     }
+}
+
+/// The ring rule's mirror pairs of `p` as explicit `(receiver, a, b)` triples.
+fn ring_rule_triples(p: &AssignmentProblem) -> Vec<(UavId, UavId, UavId)> {
+    let n = p.ring.len();
+    let mut triples = Vec::new();
+    for j in 0..n {
+        for a in 0..n {
+            for b in a + 1..n {
+                if a != j && b != j && is_mirror_pair(a, b, j, n) {
+                    let (x, y) = (
+                        p.ring[a].id.min(p.ring[b].id),
+                        p.ring[a].id.max(p.ring[b].id),
+                    );
+                    triples.push((p.ring[j].id, x, y));
+                }
+            }
+        }
+    }
+    triples.sort_unstable();
+    triples
+}
+
+/// Test idea: the mirror rule was ring-index arithmetic, true only of evenly
+/// spaced rings; the cone (CUMCM problem 2) admitted true mirror images and
+/// refused pairs that are none. The pairs now come from the slots. On a
+/// circle the geometric pairs are the ring rule's, and a solver given them
+/// explicitly returns what the ring rule gives, bit for bit.
+#[test]
+fn explicit_mirror_pairs_are_the_ring_rule_on_a_circle_and_solve_the_same() {
+    use formation_keeping::geometry::{mirror_pairs, Cluster};
+    for n in 3..=16 {
+        let cluster = Cluster::circle(0, 0, n, 100.0).unwrap();
+        let p = AssignmentProblem::new(
+            0,
+            0,
+            cluster
+                .ring
+                .iter()
+                .map(|s| RingUav::new(s.id, 0.0))
+                .collect(),
+        );
+        assert_eq!(mirror_pairs(&cluster), ring_rule_triples(&p), "ring of {n}");
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    for case in 0..400 {
+        let n = rng.random_range(3..=12);
+        let k = rng.random_range(1..=n.min(4));
+        let coverage = if rng.random_bool(0.5) {
+            Coverage::ServeAll
+        } else {
+            Coverage::ServeMost
+        };
+        let p = random_problem(&mut rng, n, k, coverage);
+        let explicit = AssignmentProblem {
+            mirror_pairs: Some(ring_rule_triples(&p)),
+            ..p.clone()
+        };
+        assert_eq!(assign(&p), assign(&explicit), "case {case}: {p:?}");
+    }
+}
+
+#[test]
+fn the_cone_refuses_its_true_mirror_pairs_not_ring_index_ones() {
+    use formation_keeping::geometry::{behind_centre_pairs, mirror_pairs, Cluster};
+    let cone = Cluster::cone(0, 1, 50.0).unwrap();
+    let triples = mirror_pairs(&cone);
+    let base = AssignmentProblem::new(
+        0,
+        cone.centre.id,
+        cone.ring.iter().map(|s| RingUav::new(s.id, 0.0)).collect(),
+    );
+    let by_index = ring_rule_triples(&base);
+    // The cone is symmetric about its axis: true mirror images exist, and
+    // the ring rule misses some of them and flags some that are none.
+    let missed: Vec<_> = triples.iter().filter(|t| !by_index.contains(t)).collect();
+    assert!(!missed.is_empty(), "{triples:?}");
+    assert!(
+        by_index.iter().any(|t| !triples.contains(t)),
+        "{by_index:?}"
+    );
+    // A receiver that can hear only a true mirror pair (and the centre) is
+    // not served by it; with the ring rule it was.
+    let only =
+        |receiver: UavId, a: UavId, b: UavId, mirrors: Option<Vec<(UavId, UavId, UavId)>>| {
+            AssignmentProblem {
+                ring: base
+                    .ring
+                    .iter()
+                    .map(|u| RingUav {
+                        can_transmit: u.id == a || u.id == b,
+                        needs_fix: u.id == receiver,
+                        ..u.clone()
+                    })
+                    .collect(),
+                behind_centre: Some(behind_centre_pairs(&cone)),
+                mirror_pairs: mirrors,
+                ..base.clone()
+            }
+        };
+    let mut checked = 0;
+    for &&(receiver, a, b) in &missed {
+        let Ok(served) = assign(&only(receiver, a, b, None)) else {
+            continue; // one of them is behind the centre for this receiver
+        };
+        assert!(served.plans.iter().any(|pl| pl.receiver_id == receiver));
+        let geometric = assign(&only(receiver, a, b, Some(triples.clone())));
+        assert!(
+            matches!(geometric, Err(AssignmentError::Unservable { .. })),
+            "FY{receiver:02} from FY{a:02} and FY{b:02}, mirror images: {geometric:?}"
+        );
+        checked += 1;
+    }
+    assert!(
+        checked > 0,
+        "no missed pair the ring rule served: {missed:?}"
+    );
 }
