@@ -644,7 +644,12 @@ impl PlanConfig {
             k1: r.double("target.k1", 0.5, 0.0, 1.0)?,
             k2: r.double("target.k2", 1.0, 0.0, 1.0)?,
             constraint_probability: r.double("target.constraint_probability", 0.9, 0.0, 1.0)?,
-            samples: r.integer("target.samples", 1000, 1, 10_000_000)? as usize,
+            samples: r.integer(
+                "target.samples",
+                1000,
+                1,
+                crate::monte_carlo::MAX_SAMPLES as i64,
+            )? as usize,
         };
         // 0 turns the consistency check off; otherwise at least 1 sigma.
         let max_residual_sigmas = r.double(

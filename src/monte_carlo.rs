@@ -9,9 +9,15 @@
 //! `|theta' - theta*| <= k2 |theta - theta*|` holding with a stated probability.
 //!
 //! Sample `i` of seed `s` is drawn from its own ChaCha stream (`s`, stream `i`), so
-//! the same seed gives the same target bit for bit on any machine, and samples
-//! drawn in several calls and merged give exactly what one call gives. Noise-free,
-//! every sample is the fix itself and the target is the slot.
+//! the same seed gives the same random words on any machine, and samples drawn
+//! in several calls and merged give exactly what one call gives. The target is
+//! the same bit for bit wherever the same build runs on the same platform (OS,
+//! C library, architecture): the normal samples (rand_distr's ziggurat calls
+//! `exp` and `ln`), the polar conversions (`sin`, `cos`, `atan2`) and the
+//! re-solved fixes go through the platform's maths library, whose last bits
+//! differ between, say, glibc, musl and macOS. Across platforms targets agree
+//! to those last bits, not beyond. Noise-free, every sample is the fix itself
+//! and the target is the slot.
 //!
 //! This module knows nothing about rounds, messages or time.
 
@@ -172,9 +178,19 @@ pub struct EndpointTarget {
     pub failed_samples: usize,
 }
 
-/// Draws samples `range` of `seed` from the problem's sample source.
+/// Most samples [`endpoint_target`] draws (`target.samples` is bounded the
+/// same): 10 million, 160 MB of offsets.
+pub const MAX_SAMPLES: usize = 10_000_000;
+
+/// Draws samples `range` of `seed` from the problem's sample source. Memory
+/// is reserved for at most [`MAX_SAMPLES`] up front (a longer range grows as
+/// it is drawn; `Vec::with_capacity` of `u64::MAX` would abort).
 pub fn draw_samples(problem: &TargetProblem, seed: u64, range: Range<u64>) -> SampleSet {
-    let mut offsets_m = Vec::with_capacity((range.end.saturating_sub(range.start)) as usize);
+    let reserved = range
+        .end
+        .saturating_sub(range.start)
+        .min(MAX_SAMPLES as u64);
+    let mut offsets_m = Vec::with_capacity(usize::try_from(reserved).unwrap_or(MAX_SAMPLES));
     let mut failed = 0;
     let mut first_failure = None;
     match &problem.source {
@@ -380,6 +396,13 @@ pub fn endpoint_target(
     samples: usize,
 ) -> Result<EndpointTarget, TargetError> {
     validate(problem)?;
+    if samples > MAX_SAMPLES {
+        return Err(TargetError::OutOfRange {
+            name: "samples",
+            value: samples as f64,
+            allowed: "at most MAX_SAMPLES (10,000,000)",
+        });
+    }
     let set = draw_samples(problem, seed, 0..samples as u64);
     choose_target(problem, &set)
 }
@@ -554,7 +577,15 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
             });
         }
     }
-    if let SampleSource::Gaussian { covariance_m2: c } = &problem.source {
+    if let SampleSource::Gaussian { covariance_m2 } = &problem.source {
+        // Scaled by its largest entry first: the determinant of a valid
+        // covariance of 1e200 m^2 overflowed to NaN and was refused.
+        let scale = covariance_m2.amax();
+        let c = &if scale > 0.0 && scale.is_finite() {
+            covariance_m2 / scale
+        } else {
+            *covariance_m2
+        };
         let symmetric =
             (c[(0, 1)] - c[(1, 0)]).abs() <= 1e-9 * (c[(0, 0)].abs() + c[(1, 1)].abs()).max(1e-300);
         let psd = c[(0, 0)] >= 0.0
@@ -564,7 +595,7 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
         if !c.iter().all(|v| v.is_finite()) || !symmetric || !psd {
             return Err(TargetError::OutOfRange {
                 name: "covariance_m2",
-                value: c.iter().copied().fold(f64::NAN, f64::max),
+                value: covariance_m2.iter().copied().fold(f64::NAN, f64::max),
                 allowed: "finite, symmetric, positive semi-definite",
             });
         }
@@ -579,7 +610,7 @@ fn validate(problem: &TargetProblem) -> Result<(), TargetError> {
 }
 
 /// Lanes of the search's sums: sample `i` adds to lane `i % LANES` and the lanes
-/// are added in a fixed order, so the sums are the same on every machine while
+/// are added in a fixed order, so the sums do not depend on the vector width while
 /// the compiler keeps the lanes in vector registers.
 const LANES: usize = 4;
 

@@ -94,13 +94,25 @@ pub struct TrajectoryRequest {
     pub end_velocity_mps: Vec<f64>,
 }
 
-/// Which boundary velocity an error refers to.
+/// Which boundary velocity (or acceleration) an error refers to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum BoundaryVelocity {
     /// `start_velocity_mps`, imposed at `T_0`.
     Start,
     /// `end_velocity_mps`, imposed at `T_λ`.
     End,
+    /// `start_acceleration_mps2` of [`plan_from_state`], imposed at `T_0`.
+    StartAcceleration,
+}
+
+impl BoundaryVelocity {
+    /// The unit of the values: m/s, or m/s^2 for the acceleration.
+    pub fn unit(&self) -> &'static str {
+        match self {
+            BoundaryVelocity::Start | BoundaryVelocity::End => "m/s",
+            BoundaryVelocity::StartAcceleration => "m/s^2",
+        }
+    }
 }
 
 impl std::fmt::Display for BoundaryVelocity {
@@ -108,6 +120,7 @@ impl std::fmt::Display for BoundaryVelocity {
         match self {
             BoundaryVelocity::Start => f.write_str("start_velocity_mps"),
             BoundaryVelocity::End => f.write_str("end_velocity_mps"),
+            BoundaryVelocity::StartAcceleration => f.write_str("start_acceleration_mps2"),
         }
     }
 }
@@ -178,7 +191,7 @@ pub enum TrajectoryError {
         value: f64,
     },
     /// Boundary velocities must be finite numbers.
-    #[error("{which}[{axis}] = {value} m/s is not finite")]
+    #[error("{which}[{axis}] = {value} {} is not finite", which.unit())]
     NonFiniteVelocity {
         /// Which boundary velocity.
         which: BoundaryVelocity,
@@ -441,7 +454,7 @@ pub fn plan_from_state(
     } else {
         if start_acceleration_mps2.len() != dimension {
             return Err(TrajectoryError::VelocityDimensionMismatch {
-                which: BoundaryVelocity::Start,
+                which: BoundaryVelocity::StartAcceleration,
                 expected: dimension,
                 got: start_acceleration_mps2.len(),
             });
@@ -452,7 +465,7 @@ pub fn plan_from_state(
             .find(|(_, a)| !a.is_finite())
         {
             return Err(TrajectoryError::NonFiniteVelocity {
-                which: BoundaryVelocity::Start,
+                which: BoundaryVelocity::StartAcceleration,
                 axis,
                 value,
             });

@@ -33,7 +33,25 @@ pub enum WeightsError {
         /// y, metres.
         y: f64,
     },
+    /// Positions beyond [`MAX_COORDINATE_M`]: no formation is there, and the
+    /// standard deviations overflow (about 1e154 m) to NaN weights.
+    #[error("position of FY{id:02} is beyond {max} m: ({x}, {y})")]
+    OutOfRange {
+        /// The UAV.
+        id: UavId,
+        /// x, metres.
+        x: f64,
+        /// y, metres.
+        y: f64,
+        /// The bound, metres.
+        max: f64,
+    },
 }
+
+/// The largest coordinate a ring position may have, metres: far beyond any
+/// formation (a million times the Earth's radius is 6e12 m), far below where
+/// the squares of the standard deviations overflow.
+pub const MAX_COORDINATE_M: f64 = 1e12;
 
 /// The standard-deviation weights of one cluster.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -175,6 +193,14 @@ fn check(cluster: &Cluster, ring_positions_m: &[Vector2<f64>]) -> Result<(), Wei
                 id: slot.id,
                 x: p.x,
                 y: p.y,
+            });
+        }
+        if p.x.abs() > MAX_COORDINATE_M || p.y.abs() > MAX_COORDINATE_M {
+            return Err(WeightsError::OutOfRange {
+                id: slot.id,
+                x: p.x,
+                y: p.y,
+                max: MAX_COORDINATE_M,
             });
         }
     }

@@ -376,3 +376,58 @@ fn no_target_near_the_chosen_one_is_better() {
         }
     }
 }
+
+/// Test idea: `endpoint_target(p, seed, usize::MAX)` aborted in
+/// `Vec::with_capacity` ("capacity overflow") instead of answering with an
+/// error; a valid rank-one covariance of 1e200 m^2 overflowed the
+/// determinant of the positive semi-definite check and was refused.
+#[test]
+fn a_sample_count_past_the_bound_and_a_huge_covariance_are_answered() {
+    use formation_keeping::monte_carlo::MAX_SAMPLES;
+    let p = problem(0.0, 0.0);
+    for samples in [usize::MAX, MAX_SAMPLES + 1] {
+        let e = endpoint_target(&p, 0, samples).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                TargetError::OutOfRange {
+                    name: "samples",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
+    let mut p = problem(0.0, 0.0);
+    p.source = SampleSource::Gaussian {
+        covariance_m2: Matrix2::new(1e200, 1e200, 1e200, 1e200),
+    };
+    let r = endpoint_target(&p, 4, 10);
+    assert!(
+        !matches!(
+            r,
+            Err(TargetError::OutOfRange {
+                name: "covariance_m2",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+    // Still refused: an indefinite one, at any scale.
+    for s in [1.0, 1e200] {
+        p.source = SampleSource::Gaussian {
+            covariance_m2: Matrix2::new(s, 2.0 * s, 2.0 * s, s),
+        };
+        let e = endpoint_target(&p, 4, 10).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                TargetError::OutOfRange {
+                    name: "covariance_m2",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
+}

@@ -1449,6 +1449,26 @@ fn a_plan_taken_over_mid_flight_keeps_position_velocity_and_acceleration() {
         plan(&request).unwrap().segments(),
         plan_from_state(&request, &[0.0, 0.0]).unwrap().segments()
     );
-    assert!(plan_from_state(&request, &[f64::NAN, 0.0]).is_err());
-    assert!(plan_from_state(&request, &[0.0]).is_err());
+    // A bad start acceleration is named as such (it read as the velocity,
+    // which was valid, in m/s).
+    let e = plan_from_state(&request, &[f64::NAN, 0.0]).unwrap_err();
+    assert!(matches!(
+        e,
+        TrajectoryError::NonFiniteVelocity {
+            which: BoundaryVelocity::StartAcceleration,
+            axis: 0,
+            ..
+        }
+    ));
+    assert!(
+        e.to_string()
+            .contains("start_acceleration_mps2[0] = NaN m/s^2"),
+        "{e}"
+    );
+    let e = plan_from_state(&request, &[0.0]).unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("start_acceleration_mps2 has 1 axes"),
+        "{e}"
+    );
 }

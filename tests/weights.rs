@@ -102,3 +102,31 @@ fn no_spread_at_all_gives_even_weights() {
     let w = weights(&cluster, &moved).unwrap();
     assert!(w.distance_weight > 0.5, "{w:?}");
 }
+
+/// Test idea: a finite position far enough out (1e155 m) overflowed the
+/// standard deviations: `weights` returned Ok with P1 = 0.5 and a NaN sigma,
+/// and the factors gave that UAV NaN and every other 0. It is refused now.
+#[test]
+fn a_position_beyond_any_formation_is_refused_not_weighted_as_nan() {
+    use formation_keeping::weights::{WeightsError, MAX_COORDINATE_M};
+    let (cluster, mut ring) = table_a1_ring();
+    ring[2] = Vector2::new(1e155, 0.0);
+    let e = weights(&cluster, &ring).unwrap_err();
+    assert!(
+        matches!(e, WeightsError::OutOfRange { id: 3, max, .. } if max == MAX_COORDINATE_M),
+        "{e:?}"
+    );
+    assert!(deviation_factors(
+        &cluster,
+        &ring,
+        &weights(&cluster, &table_a1_ring().1).unwrap()
+    )
+    .is_err());
+    // At the bound itself the weights are finite.
+    ring[2] = Vector2::new(MAX_COORDINATE_M, 0.0);
+    let w = weights(&cluster, &ring).unwrap();
+    assert!(
+        w.sigma_distance_m.is_finite() && w.distance_weight.is_finite(),
+        "{w:?}"
+    );
+}
