@@ -20,7 +20,7 @@ use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
-use std::io::{self, BufRead, Write};
+use std::io::{self, BufRead, Read, Write};
 use thiserror::Error;
 
 /// Errors that end a command (per-line problems of `fix` do not).
@@ -262,20 +262,54 @@ fn fix_error_json(e: &FixError) -> Value {
     v
 }
 
+/// The longest request `formation fix` (a line) or `formation trajectory`
+/// (the whole input) reads: 16 MiB, far above any formation's request.
+pub const MAX_REQUEST_BYTES: usize = 16 << 20;
+
+/// Skips the rest of a line (through its newline) without keeping it.
+fn skip_line(input: &mut impl BufRead) -> io::Result<()> {
+    loop {
+        let buf = input.fill_buf()?;
+        if buf.is_empty() {
+            return Ok(());
+        }
+        if let Some(i) = buf.iter().position(|&b| b == b'\n') {
+            input.consume(i + 1);
+            return Ok(());
+        }
+        let n = buf.len();
+        input.consume(n);
+    }
+}
+
 /// `formation fix`: one response line per request line; blank lines are skipped.
 ///
 /// Each response is flushed as soon as it is written, so a client can send one
-/// request and wait for its answer. A line that is not UTF-8 gets an
+/// request and wait for its answer. A line that is not UTF-8, or longer than
+/// [`MAX_REQUEST_BYTES`] (its rest is skipped, not kept), gets an
 /// `invalid_input` response like any other malformed line.
 pub fn run_fix(mut input: impl BufRead, mut output: impl Write) -> Result<usize, CliError> {
     let mut count = 0;
     let mut raw = Vec::new();
     loop {
         raw.clear();
-        if input.read_until(b'\n', &mut raw)? == 0 {
+        if (&mut input)
+            .take(MAX_REQUEST_BYTES as u64 + 1)
+            .read_until(b'\n', &mut raw)?
+            == 0
+        {
             break;
         }
+        let ended = raw.last() == Some(&b'\n');
+        let too_long = raw.len() - usize::from(ended) > MAX_REQUEST_BYTES;
+        if too_long && !ended {
+            skip_line(&mut input)?;
+        }
         let response = match std::str::from_utf8(&raw) {
+            _ if too_long => json!({
+                "status": FixStatus::InvalidInput.as_str(),
+                "error": format!("the line is longer than {MAX_REQUEST_BYTES} bytes"),
+            }),
             Ok(line) if line.trim().is_empty() => continue,
             Ok(line) => fix_response(line),
             Err(e) => json!({
@@ -311,9 +345,16 @@ fn default_rate_hz() -> f64 {
 }
 
 /// `formation trajectory`: plans the minimum-jerk quintic of one JSON request.
-pub fn run_trajectory(mut input: impl io::Read, mut output: impl Write) -> Result<(), CliError> {
+pub fn run_trajectory(input: impl io::Read, mut output: impl Write) -> Result<(), CliError> {
     let mut text = String::new();
-    input.read_to_string(&mut text)?;
+    input
+        .take(MAX_REQUEST_BYTES as u64 + 1)
+        .read_to_string(&mut text)?;
+    if text.len() > MAX_REQUEST_BYTES {
+        return Err(CliError::Input(format!(
+            "the request is longer than {MAX_REQUEST_BYTES} bytes"
+        )));
+    }
     let req: TrajectoryJson =
         serde_json::from_str(&text).map_err(|e| CliError::Input(e.to_string()))?;
     let dim = req.waypoints.first().map_or(0, Vec::len);
@@ -378,6 +419,10 @@ pub struct PlanOverrides {
 /// The built-in formations `--formation` names.
 pub const FORMATIONS: &[&str] = &["cumcm", "cone", "random"];
 
+/// The node name `formation plan` reads its parameter file as: sections `/**`
+/// and `/formation_plan` apply.
+pub const PLAN_NODE_NAME: &str = "/formation_plan";
+
 /// Reads the plan configuration (the built-in Table A1 without a file) and applies
 /// the flags, validating them as the parameters they stand for.
 pub fn plan_config(
@@ -393,7 +438,15 @@ pub fn plan_config(
     let (text, name) =
         config_text.unwrap_or((crate::config::TABLE_A1_YAML, "config/cumcm_table_a1.yaml"));
     let mut map = ParamMap::new();
-    read_params_yaml(text, name, "/formation_plan", &mut map).map_err(ConfigError::from)?;
+    read_params_yaml(text, name, PLAN_NODE_NAME, &mut map).map_err(ConfigError::from)?;
+    // A file of which no section applies (empty, or only other nodes'
+    // sections) would fly the built-in defaults without a word.
+    if config_text.is_some() && map.is_empty() {
+        return Err(CliError::Input(format!(
+            "{name}: no parameters apply to {PLAN_NODE_NAME} (`formation plan` reads the \
+             sections `/**` and `{PLAN_NODE_NAME}`)"
+        )));
+    }
     let clear_initial =
         |map: &mut ParamMap| map.retain(|k, _| !k.starts_with("formation.initial_"));
     match o.formation.as_deref() {
@@ -493,7 +546,16 @@ impl<'a, 'b> Progress<'a, 'b> {
     }
 
     /// `round k/n  elapsed  rms  max`, prefixed by `what` when it is not empty.
+    /// Best effort: a progress stream that fails (a closed stderr: `2>&1 >f |
+    /// head -1`) is dropped, and the run and its output go on.
     fn line(&mut self, what: &str, k: usize, n: usize, e: &FormationErrors) -> io::Result<()> {
+        if self.try_line(what, k, n, e).is_err() {
+            self.out = None;
+        }
+        Ok(())
+    }
+
+    fn try_line(&mut self, what: &str, k: usize, n: usize, e: &FormationErrors) -> io::Result<()> {
         let Some(out) = self.out.as_mut() else {
             return Ok(());
         };
@@ -777,8 +839,18 @@ pub fn run_seeds(
             "--seeds {count}: a sweep runs 1 to {MAX_SWEEP_SEEDS} seeds"
         )));
     }
-    let mut progress = Progress::new(progress);
     let first = config.simulation.seed;
+    // Every seed reported must replay with `--seed` (at most i64::MAX, the
+    // parameter's range); the sweep's last one included.
+    let last = first.checked_add(count as u64 - 1);
+    if last.is_none_or(|l| l > i64::MAX as u64) {
+        return Err(CliError::Input(format!(
+            "--seed {first} with --seeds {count}: the sweep's seeds run past {}, \
+             beyond what --seed takes",
+            i64::MAX
+        )));
+    }
+    let mut progress = Progress::new(progress);
     let mut finals = Vec::with_capacity(count);
     for k in 0..count as u64 {
         let mut c = config.clone();

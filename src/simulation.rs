@@ -123,8 +123,12 @@ pub struct ReceiverReport {
     pub uav_id: UavId,
     /// Its transmitters (centre first).
     pub transmitter_ids: Vec<UavId>,
-    /// "ok", or the fix or target failure that kept it in place.
+    /// "ok"; "own fix ..." when it moved on the pooled estimate although its
+    /// own fix failed (cooperative scheme); else the fix or target failure
+    /// that kept it in place.
     pub status: String,
+    /// Whether it moved this round.
+    pub moved: bool,
     /// Distance between its fix and its true position, metres (NaN if no fix).
     pub fix_error_m: f64,
 }
@@ -146,7 +150,9 @@ pub struct RoundReport {
     /// Cramer-Rao bound on that RMS for the schedule flown so far (cooperative
     /// scheme with noise; null otherwise), metres.
     pub estimate_rms_bound_m: Option<f64>,
-    /// Receivers whose fix or target failed this round (they stayed in place).
+    /// Receivers whose fix or target failed this round, so that they stayed
+    /// in place (a receiver that moved on the pooled estimate although its own
+    /// fix failed is not counted; see [`ReceiverReport::moved`]).
     pub failed_receivers: usize,
     /// Per-receiver detail.
     pub receivers: Vec<ReceiverReport>,
@@ -400,8 +406,10 @@ impl Simulation {
                     .estimate(receiver)
                     .map_err(estimator_error)?;
                 let truth = self.truth_m[ci][k];
+                let mut moved = false;
                 let status = match self.target(members[k].position_m, receiver, x, p, &w) {
                     Ok(target_m) => {
+                        moved = true;
                         let delta = target_m - x;
                         self.truth_m[ci][k] += delta;
                         self.estimators[ci]
@@ -422,6 +430,7 @@ impl Simulation {
                     uav_id: receiver,
                     transmitter_ids: heard,
                     status,
+                    moved,
                     fix_error_m: own.map(|f| (f - truth).norm()).unwrap_or(f64::NAN),
                 });
             }
@@ -435,7 +444,7 @@ impl Simulation {
                 }
             }
         }
-        let failed_receivers = receivers.iter().filter(|r| r.status != "ok").count();
+        let failed_receivers = receivers.iter().filter(|r| !r.moved).count();
         self.last_bound_m = if bound_ok && bound_count > 0 {
             Some((bound_sum / bound_count as f64).sqrt())
         } else {
@@ -571,8 +580,14 @@ impl Simulation {
             transmitters.extend(assignment.transmitter_ids.iter().copied());
             // Transmitters stand still this round: every receiver measures the same
             // snapshot, then all receivers move.
+            // On a lossy link a receiver's bearings may be lost, as in the
+            // cooperative scheme (the same draws): it does not move this round.
             let mut moves = Vec::new();
-            for plan in &assignment.plans {
+            for plan in assignment
+                .plans
+                .iter()
+                .filter(|p| !bearings_dropped(&self.config, round, p.receiver_id))
+            {
                 let report = self.receive(
                     ci,
                     &cluster,
@@ -588,6 +603,7 @@ impl Simulation {
                             uav_id: plan.receiver_id,
                             transmitter_ids: plan.transmitter_ids.clone(),
                             status: "ok".into(),
+                            moved: true,
                             fix_error_m,
                         });
                     }
@@ -595,6 +611,7 @@ impl Simulation {
                         uav_id: plan.receiver_id,
                         transmitter_ids: plan.transmitter_ids.clone(),
                         status,
+                        moved: false,
                         fix_error_m: f64::NAN,
                     }),
                 }
@@ -604,7 +621,7 @@ impl Simulation {
                 self.belief_m[ci][k] = target_m;
             }
         }
-        let failed_receivers = receivers.iter().filter(|r| r.status != "ok").count();
+        let failed_receivers = receivers.iter().filter(|r| !r.moved).count();
         Ok(RoundReport {
             round,
             transmitters,

@@ -211,6 +211,62 @@ fn plan_flags_are_validated_as_the_parameters_they_set() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // A file of which no section applies to `formation plan` flew the
+    // built-in defaults without a word.
+    let dir = std::env::temp_dir().join(format!("formation_cli_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (file, text) in [
+        ("empty.yaml", ""),
+        (
+            "other_node.yaml",
+            "/fake_formation_node:\n  ros__parameters:\n    formation:\n      ring_size: 5\n",
+        ),
+    ] {
+        let path = dir.join(file);
+        std::fs::write(&path, text).unwrap();
+        let out = formation(&["plan", "--config", path.to_str().unwrap(), "--quiet"], "");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{file}: {err}");
+        assert!(err.contains("/formation_plan"), "{file}: {err}");
+    }
+    let path = dir.join("own.yaml");
+    std::fs::write(
+        &path,
+        "/formation_plan:\n  ros__parameters:\n    formation:\n      ring_size: 5\n",
+    )
+    .unwrap();
+    let out = formation(
+        &[
+            "plan",
+            "--config",
+            path.to_str().unwrap(),
+            "--rounds",
+            "1",
+            "--quiet",
+        ],
+        "",
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    // A sweep's seeds must replay with --seed: none past i64::MAX.
+    let out = formation(
+        &[
+            "plan",
+            "--seed",
+            "9223372036854775807",
+            "--seeds",
+            "3",
+            "--quiet",
+        ],
+        "",
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("9223372036854775807"), "{err}");
     // A seed count is a count of whole simulations, not an allocation size.
     for n in ["0", "100001", "18446744073709551615"] {
         let out = formation(&["plan", "--seeds", n, "--quiet"], "");
@@ -355,4 +411,96 @@ fn trajectory_refuses_other_than_two_or_three_dimensions() {
     let out = formation(&["trajectory"], r#"{"times":[0,1],"waypoints":[[0],[1]]}"#);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("2 or 3 dimensions"));
+}
+
+/// Test idea: the progress lines on stderr failed the run when stderr was
+/// closed (`plan --json 2>&1 >out | head -1`): the JSON on stdout lost its
+/// summary and the exit was 0. And `plan --svg f | head` exited 0 without
+/// drawing `f`. Progress is best effort now; a picture not drawn is an error.
+#[test]
+fn a_closed_stream_neither_cuts_the_output_nor_passes_for_a_picture() {
+    let dir = std::env::temp_dir().join(format!("formation_pipes_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // stderr's reading end closed at once: every progress line fails.
+    let json = dir.join("out.jsonl");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["plan", "--json", "--rounds", "30"])
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&json).unwrap())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    let text = std::fs::read_to_string(&json).unwrap();
+    assert!(status.success(), "{status:?}");
+    assert!(
+        text.lines()
+            .last()
+            .is_some_and(|l| l.starts_with("{\"summary\"")),
+        "the summary is written: {}",
+        text.lines().last().unwrap_or("")
+    );
+    // stdout's reading end closed: the picture is not drawn, and says so.
+    let svg = dir.join("run.svg");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .args(["plan", "--json", "--rounds", "30", "--quiet", "--svg"])
+        .arg(&svg)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("not written"), "{err}");
+    assert!(!svg.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Test idea: `formation fix` kept a line without a newline in memory however
+/// long (`< /dev/zero` grew until the OOM killer). A line past 16 MiB is
+/// answered `invalid_input` and its rest skipped; the next line is served.
+#[test]
+fn an_endless_request_line_is_answered_not_kept() {
+    let mut input = "x".repeat(17 << 20);
+    input.push('\n');
+    input.push_str("not json\n");
+    let out = formation(&["fix"], &input);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    assert!(
+        lines[0].contains("invalid_input") && lines[0].contains("longer than"),
+        "{}",
+        lines[0]
+    );
+    assert!(
+        lines[1].contains("invalid_input") && !lines[1].contains("longer than"),
+        "{}",
+        lines[1]
+    );
+    // `trajectory` stops reading past the bound: the rest of the write fails.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .arg("trajectory")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _ = child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all("x".repeat(17 << 20).as_bytes());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("longer than"));
 }

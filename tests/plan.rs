@@ -64,3 +64,51 @@ fn a_seed_replays_a_noisy_run_exactly() {
     assert_eq!(json(&a), json(&b));
     assert_ne!(json(&a), json(&c));
 }
+
+/// Test idea: `plan --scheme paper --drop 0.9` gave the run of `--drop 0`
+/// byte for byte (the paper scheme never drew the drops), so `--compare`
+/// set a lossy cooperative run against a lossless paper one. A receiver
+/// whose bearings are lost now neither measures nor moves, with the same
+/// draws as the cooperative scheme.
+#[test]
+fn the_paper_scheme_loses_bearings_as_the_cooperative_one_does() {
+    use formation_keeping::simulation::bearings_dropped;
+    let lossy = |p: f64| {
+        let mut c = PlanConfig::table_a1().unwrap();
+        c.simulation.rounds = 3;
+        c.simulation.scheme = "paper".into();
+        c.simulation.bearing_drop_probability = p;
+        let config = c.clone();
+        let mut sim = Simulation::new(c).unwrap();
+        let mut reports = Vec::new();
+        sim.run(|r| reports.push(r.clone())).unwrap();
+        (config, reports)
+    };
+    let (_, whole) = lossy(0.0);
+    let (config, dropped) = lossy(0.9);
+    // Round 1 starts from the same state: the same receivers, less the lost.
+    let mut lost = 0;
+    for r in &whole[0].receivers {
+        let gone = bearings_dropped(&config, 1, r.uav_id);
+        let heard = dropped[0].receivers.iter().any(|x| x.uav_id == r.uav_id);
+        assert_eq!(heard, !gone, "round 1 FY{:02}", r.uav_id);
+        lost += usize::from(gone);
+    }
+    assert!(lost > 0);
+    // Later rounds: no receiver whose bearings were lost is in the report.
+    for d in &dropped {
+        for r in &d.receivers {
+            assert!(
+                !bearings_dropped(&config, d.round, r.uav_id),
+                "round {} FY{:02}",
+                d.round,
+                r.uav_id
+            );
+        }
+    }
+    assert_ne!(
+        whole.last().unwrap().errors,
+        dropped.last().unwrap().errors,
+        "the lost receivers did not move"
+    );
+}

@@ -42,7 +42,8 @@ enum Command {
     /// node per UAV, and the fake formation, on the built-in CUMCM data set.
     /// Exits 0 when the formation converged.
     Demo {
-        /// ROS 2 parameter YAML file describing the formation (see config/).
+        /// ROS 2 parameter YAML file describing the formation (see config/); its
+        /// `/**` and `/formation_plan` sections apply.
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// Rounds each cluster flies at most (a round held back while the
@@ -275,8 +276,15 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        // A closed pipe (`formation plan | head`) is the reader's choice, not a failure.
-        Err(CliError::Io(e)) if e.kind() == io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        // A closed pipe (`formation plan | head`) is the reader's choice, not a
+        // failure; but a demo cut short has not converged (status 1).
+        Err(CliError::Io(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
+            if name == "demo" {
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
         Err(e) => {
             eprintln!("formation {name}: {e}");
             ExitCode::from(2)
@@ -515,7 +523,20 @@ fn plan(
                 progress,
                 record_plot: svg.is_some(),
             };
-            let plot = run_plan_with(cfg, json, &mut extras, out)?;
+            let plot = match run_plan_with(cfg, json, &mut extras, out) {
+                // `| head`: the reader's choice, but the picture asked for
+                // is not drawn, and an older one would be taken for it.
+                Err(CliError::Io(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
+                    return Err(match &svg {
+                        Some(path) => CliError::Input(format!(
+                            "standard output closed before the run ended: {} not written",
+                            path.display()
+                        )),
+                        None => CliError::Io(e),
+                    })
+                }
+                other => other?,
+            };
             match (svg, plot) {
                 (Some(path), Some(data)) => write_plot(&path, &data),
                 _ => Ok(()),
