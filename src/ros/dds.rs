@@ -3,8 +3,11 @@
 //!
 //! - `ROS_DOMAIN_ID` picks the DDS domain.
 //! - `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` restricts RustDDS to 127.0.0.1:
-//!   multicast and discovery advertisements use the loopback interface only, so
-//!   nothing leaves the machine. `OFF` is treated the same way (RustDDS cannot
+//!   multicast and discovery advertisements use the loopback interface only,
+//!   the multicast listeners hear only the groups they joined there, and the
+//!   sender drops any datagram to an address off this host (the vendored
+//!   RustDDS, vendor/rustdds/PATCHED.md), so nothing leaves the machine even
+//!   when another host's participant is heard. `OFF` is treated the same way (RustDDS cannot
 //!   disable discovery altogether; loopback-only is the closest safe reading),
 //!   with a warning. `SUBNET` and `SYSTEM_DEFAULT` use every interface.
 //! - `ROS_STATIC_PEERS` needs unicast discovery locators that RustDDS 0.15 does not
