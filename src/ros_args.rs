@@ -175,14 +175,6 @@ pub enum ArgsError {
         /// What is wrong.
         reason: String,
     },
-    /// A bad `ROS_AUTOMATIC_DISCOVERY_RANGE`.
-    #[error(
-        "ROS_AUTOMATIC_DISCOVERY_RANGE '{value}' is not one of OFF, LOCALHOST, SUBNET, SYSTEM_DEFAULT"
-    )]
-    DiscoveryRange {
-        /// The variable's value.
-        value: String,
-    },
     /// A bad entry of `ROS_STATIC_PEERS`.
     #[error("ROS_STATIC_PEERS entry '{peer}': {reason}")]
     StaticPeer {
@@ -1382,11 +1374,11 @@ const LOCALHOST_ONLY_DEPRECATED: &str = "ROS_LOCALHOST_ONLY is deprecated but st
      it is enabled. Use ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS instead.";
 
 /// As [`discovery_from_env`], with `ROS_LOCALHOST_ONLY` read as Jazzy's rcl
-/// still reads it (deprecated, `rcl_get_localhost_only`): a value starting
-/// with `1` forces the `LOCALHOST` range and drops the static peers,
+/// still reads it (deprecated, `rcl_get_localhost_only`): exactly `1`
+/// (`strcmp`) forces the `LOCALHOST` range and drops the static peers,
 /// whatever the other two variables say (they are not read); any other
-/// non-empty value leaves them in charge. Either way rcl's warnings are
-/// kept in [`Discovery::warnings`].
+/// non-empty value (`10`, `1 `) leaves them in charge. Either way rcl's
+/// warnings are kept in [`Discovery::warnings`].
 pub fn discovery_from_env_vars(
     range: Option<&str>,
     static_peers: Option<&str>,
@@ -1394,7 +1386,7 @@ pub fn discovery_from_env_vars(
 ) -> Result<Discovery, ArgsError> {
     match localhost_only.filter(|v| !v.is_empty()) {
         None => discovery_from_env(range, static_peers),
-        Some(v) if v.starts_with('1') => Ok(Discovery {
+        Some("1") => Ok(Discovery {
             range: DiscoveryRange::Localhost,
             static_peers: Vec::new(),
             warnings: vec![
@@ -1406,12 +1398,14 @@ pub fn discovery_from_env_vars(
         }),
         Some(_) => {
             let mut d = discovery_from_env(range, static_peers)?;
+            let range_warnings = std::mem::take(&mut d.warnings);
             d.warnings = vec![
                 LOCALHOST_ONLY_DEPRECATED.to_owned(),
                 "'localhost_only' is disabled, 'automatic_discovery_range' and 'static_peers' \
                  will be used."
                     .to_owned(),
             ];
+            d.warnings.extend(range_warnings);
             Ok(d)
         }
     }
@@ -1420,11 +1414,11 @@ pub fn discovery_from_env_vars(
 /// Reads `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_STATIC_PEERS`
 /// (`rcl_get_automatic_discovery_range`, `rcl_get_discovery_static_peers`).
 ///
-/// The range is read case-insensitively (surrounding whitespace ignored);
-/// unset or empty means [`DiscoveryRange::SystemDefault`]. rcl compares case
-/// sensitively and falls back to `LOCALHOST` with only a warning on anything
-/// else; a typo here is an error instead, because a node that silently stops
-/// seeing its peers is hard to diagnose in the field.
+/// The range is read as rcl reads it: exactly `OFF`, `LOCALHOST`, `SUBNET`
+/// or `SYSTEM_DEFAULT` (case and whitespace count); unset or empty means
+/// [`DiscoveryRange::SystemDefault`]; anything else (`subnet`, `LAN`) is
+/// `LOCALHOST` with rcl's warning, so that a node of ours never discovers
+/// wider than a C++ node beside it would (reading `subnet` as SUBNET did).
 ///
 /// Static peers are `;`-separated; entries are trimmed and empty ones ignored.
 /// An entry longer than [`MAX_STATIC_PEER_LEN`] is an error (rcl skips it with
@@ -1433,19 +1427,19 @@ pub fn discovery_from_env(
     range: Option<&str>,
     static_peers: Option<&str>,
 ) -> Result<Discovery, ArgsError> {
-    let range = match range.map(str::trim).unwrap_or("") {
-        "" => DiscoveryRange::SystemDefault,
-        v => match v.to_ascii_uppercase().as_str() {
-            "OFF" => DiscoveryRange::Off,
-            "LOCALHOST" => DiscoveryRange::Localhost,
-            "SUBNET" => DiscoveryRange::Subnet,
-            "SYSTEM_DEFAULT" => DiscoveryRange::SystemDefault,
-            _ => {
-                return Err(ArgsError::DiscoveryRange {
-                    value: v.to_owned(),
-                })
-            }
-        },
+    let mut warnings = Vec::new();
+    let range = match range.unwrap_or("") {
+        "" | "SYSTEM_DEFAULT" => DiscoveryRange::SystemDefault,
+        "OFF" => DiscoveryRange::Off,
+        "LOCALHOST" => DiscoveryRange::Localhost,
+        "SUBNET" => DiscoveryRange::Subnet,
+        v => {
+            warnings.push(format!(
+                "Invalid value '{v}' specified for 'ROS_AUTOMATIC_DISCOVERY_RANGE', assuming \
+                 localhost only"
+            ));
+            DiscoveryRange::Localhost
+        }
     };
     let mut peers = Vec::new();
     for peer in static_peers.unwrap_or("").split(';').map(str::trim) {
@@ -1463,7 +1457,7 @@ pub fn discovery_from_env(
     Ok(Discovery {
         range,
         static_peers: peers,
-        warnings: Vec::new(),
+        warnings,
     })
 }
 

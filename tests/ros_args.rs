@@ -960,25 +960,44 @@ fn domain_id_edge_cases() {
     assert!(e.to_string().contains("232"), "{e}");
 }
 
+/// Test idea: the range was read case-insensitively, so `subnet` discovered
+/// on every interface where a C++ node beside it (rcl: exact match, anything
+/// else LOCALHOST with a warning) stays on the machine; and a typo stopped
+/// the node where rcl goes on. It is read as rcl reads it now.
 #[test]
-fn discovery_range_is_read_case_insensitively() {
-    let range = |v: Option<&str>| discovery_from_env(v, None).map(|d| d.range);
-    assert_eq!(range(None), Ok(DiscoveryRange::SystemDefault));
-    assert_eq!(range(Some("")), Ok(DiscoveryRange::SystemDefault));
-    assert_eq!(range(Some("OFF")), Ok(DiscoveryRange::Off));
-    assert_eq!(range(Some("localhost")), Ok(DiscoveryRange::Localhost));
-    assert_eq!(range(Some("Subnet")), Ok(DiscoveryRange::Subnet));
-    assert_eq!(
-        range(Some("system_default")),
-        Ok(DiscoveryRange::SystemDefault)
-    );
-    for bad in ["LAN", "local host", "1"] {
-        let e = range(Some(bad)).expect_err(bad);
-        assert!(
-            matches!(e, ArgsError::DiscoveryRange { .. }),
-            "{bad}: {e:?}"
+fn discovery_range_is_read_as_rcl_reads_it() {
+    let range = |v: Option<&str>| discovery_from_env(v, None).unwrap();
+    for (value, want) in [
+        (None, DiscoveryRange::SystemDefault),
+        (Some(""), DiscoveryRange::SystemDefault),
+        (Some("OFF"), DiscoveryRange::Off),
+        (Some("LOCALHOST"), DiscoveryRange::Localhost),
+        (Some("SUBNET"), DiscoveryRange::Subnet),
+        (Some("SYSTEM_DEFAULT"), DiscoveryRange::SystemDefault),
+    ] {
+        let d = range(value);
+        assert_eq!(d.range, want, "{value:?}");
+        assert!(d.warnings.is_empty(), "{value:?}: {:?}", d.warnings);
+    }
+    for bad in [
+        "subnet",
+        "Subnet",
+        " SUBNET",
+        "SUBNET ",
+        "LAN",
+        "local host",
+        "1",
+    ] {
+        let d = range(Some(bad));
+        assert_eq!(d.range, DiscoveryRange::Localhost, "{bad:?}");
+        assert_eq!(
+            d.warnings,
+            vec![format!(
+                "Invalid value '{bad}' specified for 'ROS_AUTOMATIC_DISCOVERY_RANGE', \
+                 assuming localhost only"
+            )],
+            "{bad:?}"
         );
-        assert!(e.to_string().contains(bad), "{e}");
     }
 }
 
@@ -989,7 +1008,7 @@ fn discovery_range_is_read_case_insensitively() {
 #[test]
 fn ros_localhost_only_is_honoured_as_jazzy_does() {
     use formation_keeping::ros_args::discovery_from_env_vars;
-    for on in ["1", "1x", "10"] {
+    for on in ["1"] {
         let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some(on)).unwrap();
         assert_eq!(d.range, DiscoveryRange::Localhost, "{on}");
         assert!(d.static_peers.is_empty(), "{on}");
@@ -1002,11 +1021,16 @@ fn ros_localhost_only_is_honoured_as_jazzy_does() {
         // Not read at all: a range rcl would not know is no error either.
         assert!(discovery_from_env_vars(Some("LAN"), None, Some(on)).is_ok());
     }
+    // rcl's strcmp: only exactly "1" enables it ("10", "1 " do not).
+    for off in ["0", "10", "1 ", "1x", "true"] {
+        let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some(off)).unwrap();
+        assert_eq!(
+            (d.range, d.static_peers.clone()),
+            (DiscoveryRange::Subnet, vec!["10.0.0.1".to_owned()]),
+            "{off:?}"
+        );
+    }
     let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some("0")).unwrap();
-    assert_eq!(
-        (d.range, d.static_peers.clone()),
-        (DiscoveryRange::Subnet, vec!["10.0.0.1".to_owned()])
-    );
     assert!(
         d.warnings.iter().any(|w| w.contains("will be used")),
         "{:?}",
@@ -1017,7 +1041,14 @@ fn ros_localhost_only_is_honoured_as_jazzy_does() {
         assert_eq!(d, discovery_from_env(Some("SUBNET"), None).unwrap());
         assert!(d.warnings.is_empty());
     }
-    assert!(discovery_from_env_vars(Some("LAN"), None, Some("0")).is_err());
+    // Disabled: the range is read, its own warning kept with rcl's.
+    let d = discovery_from_env_vars(Some("LAN"), None, Some("0")).unwrap();
+    assert_eq!(d.range, DiscoveryRange::Localhost);
+    assert!(
+        d.warnings.iter().any(|w| w.contains("Invalid value 'LAN'")),
+        "{:?}",
+        d.warnings
+    );
     // The warnings reach the node's log with the context's.
     let notes = formation_keeping::ros::dds::plan_networks(
         &discovery_from_env_vars(None, None, Some("1")).unwrap(),
