@@ -412,6 +412,28 @@ fn a_node_that_cannot_finish_starting_exits_and_one_that_starts_runs_on() {
     let ended = procs.stop_one(starting, Duration::from_secs(15));
     let log = procs.log(starting);
     assert!(ended.success(), "{ended:?}: {log}");
+
+    // The same for uav_nodes stopped while it makes its shared participant:
+    // its handlers came only with its nodes' start.
+    let composing = procs.spawn(
+        "fy06+fy07 uav_nodes",
+        env!("CARGO_BIN_EXE_uav_nodes"),
+        &[
+            "--ros-args".to_string(),
+            "-p".into(),
+            "uav_ids:=[6, 7]".into(),
+            "-p".into(),
+            "pooled:=false".into(),
+        ],
+        &[
+            ("ROS_DOMAIN_ID", "26"),
+            ("FORMATION_KEEPING_TEST_STALL_CONTEXT_S", "60"),
+        ],
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    let ended = procs.stop_one(composing, Duration::from_secs(15));
+    let log = procs.log(composing);
+    assert!(ended.success(), "{ended:?}: {log}");
 }
 
 /// Test idea: the follower refused `frame_id: world`, a trajectory node's

@@ -85,6 +85,21 @@ fn main() -> ExitCode {
         eprintln!("uav_nodes: no UAV to run");
         return ExitCode::from(2);
     };
+    // Ctrl-C and SIGTERM are handled from here on, as in every node (and as
+    // rclcpp::init installs its handlers before any node exists): a stop
+    // while the shared participant is made (seconds when secured or under a
+    // discovery burst) killed the process by the signal, its queued log
+    // lines lost, where it now stops within SHUTDOWN_GRACE with status 0.
+    formation_keeping::ros::node::catch_stop_signals();
+    // Test hook, never set in use: stall before the shared context this long
+    // (tests/follower_node.rs stops the process there).
+    if let Some(stall_s) = std::env::var("FORMATION_KEEPING_TEST_STALL_CONTEXT_S")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s > 0.0)
+    {
+        std::thread::sleep(std::time::Duration::from_secs_f64(stall_s.min(3600.0)));
+    }
     // The process's log file before the shared context, so that its
     // warnings are in it (each node reports a file it could not make).
     if first.follower.args.external_lib_logs {
