@@ -99,6 +99,48 @@ fn two_nodes_talk_over_loopback_in_a_private_namespace() {
     });
 }
 
+/// Test idea: on a stock Linux host `lo` has no MULTICAST flag, so under
+/// LOCALHOST two participants find each other only by the unicast SPDP that
+/// RustDDS sends to the first participant ids' ports on 127.0.0.1: 12 of
+/// them, so two participants both past the 12th never met (the 20 processes
+/// of launch_notes.md among them). 32 now, as Jazzy's Fast DDS probes under
+/// LOCALHOST.
+#[test]
+fn participants_past_the_twelfth_meet_without_loopback_multicast() {
+    if !netns::enter("participants_past_the_twelfth_meet_without_loopback_multicast") {
+        return;
+    }
+    // As on a stock host: no multicast on lo, no route for it.
+    for args in ["link set lo multicast off", "route del 224.0.0.0/4 dev lo"] {
+        let status = std::process::Command::new("ip")
+            .args(args.split_whitespace())
+            .status()
+            .unwrap();
+        assert!(status.success(), "ip {args}");
+    }
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        // Participant ids 0..=11 taken by idle participants.
+        let idle: Vec<DdsPeer> = (0..12)
+            .map(|k| DdsPeer::with(18, &localhost_discovery(), "/", &format!("idle_{k}")))
+            .collect();
+        let mut talker = DdsPeer::with(18, &localhost_discovery(), "/fy01", "talker");
+        let mut listener = DdsPeer::with(18, &localhost_discovery(), "/fy02", "listener");
+        let publisher = talker.publisher::<Probe>("/formation", "probe", &qos::LEADERS);
+        let subscription = listener.subscription::<Probe>("/formation", "probe", &qos::LEADERS);
+        talker.spin();
+        listener.spin();
+        publisher
+            .publish(Probe {
+                round: 12,
+                value: 0.5,
+            })
+            .unwrap();
+        assert_eq!(first_sample(&subscription).await.round, 12);
+        drop(idle);
+    });
+}
+
 /// Open file descriptors of this process.
 fn open_fds() -> usize {
     std::fs::read_dir("/proc/self/fd")
