@@ -504,3 +504,28 @@ fn an_endless_request_line_is_answered_not_kept() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("longer than"));
 }
+
+/// Test idea: `plan --svg` into a folder that does not exist ran the whole
+/// simulation first (a million rounds) and failed only then.
+#[test]
+fn an_svg_path_with_no_folder_is_refused_before_the_run() {
+    let started = std::time::Instant::now();
+    let out = formation(
+        &[
+            "plan",
+            "--rounds",
+            "100000000",
+            "--quiet",
+            "--svg",
+            "/nonexistent/run.svg",
+        ],
+        "",
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--svg /nonexistent/run.svg"), "{err}");
+    // Refused at once, not after 1e8 rounds.
+    assert!(started.elapsed() < std::time::Duration::from_secs(60));
+    let out = formation(&["plan", "--rounds", "1", "--quiet", "--svg", "/tmp"], "");
+    assert_eq!(out.status.code(), Some(2), "a folder is no file to write");
+}

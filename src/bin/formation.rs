@@ -143,7 +143,10 @@ enum Command {
         /// Run N seeds from --seed on and summarise them (median, worst case).
         #[arg(long, value_name = "N")]
         seeds: Option<usize>,
-        /// JSON Lines output: one object per round, then {"summary":...}.
+        /// JSON Lines output: one object per round, then {"summary":...};
+        /// with --seeds one {"seed_summary":...} per seed, then {"sweep":...};
+        /// with --compare {"cooperative":...,"paper":...} per round, then
+        /// both summaries.
         #[arg(long)]
         json: bool,
         /// Draw the run into this SVG file: the formation plane (slots, initial
@@ -472,14 +475,19 @@ fn demo(
     options: DemoOptions,
     svg: Option<PathBuf>,
 ) -> Result<(), CliError> {
+    check_svg_path(svg.as_deref())?;
     let file = read_config(config.as_ref())?;
     let outcome = run_demo(
         file.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
         &options,
         io::stdout().lock(),
     )?;
+    // A demo stopped before its first report has nothing to draw: it has
+    // not converged (status 1), which an error here would hide as 2.
     if let (Some(path), Some(data)) = (svg, outcome.plot.as_ref()) {
-        write_plot(&path, data)?;
+        if outcome.converged || data.tracks.iter().all(|t| !t.positions_m.is_empty()) {
+            write_plot(&path, data)?;
+        }
     }
     if outcome.converged {
         Ok(())
@@ -493,6 +501,26 @@ fn write_plot(
     data: &formation_keeping::plot::PlotData,
 ) -> Result<(), CliError> {
     Ok(formation_keeping::plot::write_svg(path, data)?)
+}
+
+/// Refuses, before anything runs, an `--svg` path whose folder does not
+/// exist (a million rounds ran first, then the picture failed).
+fn check_svg_path(path: Option<&std::path::Path>) -> Result<(), CliError> {
+    let Some(path) = path else {
+        return Ok(());
+    };
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => std::path::Path::new("."),
+    };
+    if folder.is_dir() && !path.is_dir() {
+        Ok(())
+    } else {
+        Err(CliError::Input(format!(
+            "--svg {}: no folder to write it in, or a folder by that name",
+            path.display()
+        )))
+    }
 }
 
 enum Mode {
@@ -509,6 +537,7 @@ fn plan(
     progress: bool,
     svg: Option<PathBuf>,
 ) -> Result<(), CliError> {
+    check_svg_path(svg.as_deref())?;
     let file = read_config(config.as_ref())?;
     let cfg = plan_config(
         file.as_ref().map(|(t, n)| (t.as_str(), n.as_str())),
