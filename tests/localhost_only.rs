@@ -88,7 +88,7 @@ fn count_udp(ifname: &str, span: Duration) -> (u32, u32) {
             if buf[9] != libc::IPPROTO_UDP as u8 {
                 continue;
             }
-            if from.sll_pkttype == libc::PACKET_OUTGOING as u8 {
+            if from.sll_pkttype == libc::PACKET_OUTGOING {
                 sent += 1;
             } else if buf[12..16] == [10, 78, 0, 2] {
                 heard += 1;

@@ -1002,25 +1002,24 @@ fn discovery_range_is_read_as_rcl_reads_it() {
 }
 
 /// Test idea: Jazzy's rcl still honours the deprecated ROS_LOCALHOST_ONLY:
-/// a value starting with 1 forces LOCALHOST and drops the static peers,
+/// exactly 1 (rcl's strcmp) forces LOCALHOST and drops the static peers,
 /// whatever ROS_AUTOMATIC_DISCOVERY_RANGE says. Ignored, it let a node the
 /// user meant to keep on the machine discover over every interface.
 #[test]
 fn ros_localhost_only_is_honoured_as_jazzy_does() {
     use formation_keeping::ros_args::discovery_from_env_vars;
-    for on in ["1"] {
-        let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some(on)).unwrap();
-        assert_eq!(d.range, DiscoveryRange::Localhost, "{on}");
-        assert!(d.static_peers.is_empty(), "{on}");
-        assert!(
-            d.warnings.iter().any(|w| w.contains("deprecated"))
-                && d.warnings.iter().any(|w| w.contains("will be ignored")),
-            "{:?}",
-            d.warnings
-        );
-        // Not read at all: a range rcl would not know is no error either.
-        assert!(discovery_from_env_vars(Some("LAN"), None, Some(on)).is_ok());
-    }
+    let on = "1";
+    let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some(on)).unwrap();
+    assert_eq!(d.range, DiscoveryRange::Localhost, "{on}");
+    assert!(d.static_peers.is_empty(), "{on}");
+    assert!(
+        d.warnings.iter().any(|w| w.contains("deprecated"))
+            && d.warnings.iter().any(|w| w.contains("will be ignored")),
+        "{:?}",
+        d.warnings
+    );
+    // Not read at all: a range rcl would not know is no error either.
+    assert!(discovery_from_env_vars(Some("LAN"), None, Some(on)).is_ok());
     // rcl's strcmp: only exactly "1" enables it ("10", "1 " do not).
     for off in ["0", "10", "1 ", "1x", "true"] {
         let d = discovery_from_env_vars(Some("SUBNET"), Some("10.0.0.1"), Some(off)).unwrap();

@@ -251,7 +251,10 @@ impl TrajectoryParams {
             return Ok(());
         }
         let origin = self.world.position_to_world(now_s, [0.0; 3]);
-        match origin.iter().find(|v| !(v.abs() <= PX4_MAX_ORIGIN_M)) {
+        match origin
+            .iter()
+            .find(|v| v.is_nan() || v.abs() > PX4_MAX_ORIGIN_M)
+        {
             None => Ok(()),
             Some(v) => Err(ConfigError::OutOfRange {
                 name: "world.origin_m".into(),
