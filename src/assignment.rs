@@ -641,7 +641,6 @@ impl<'p> Solver<'p> {
         solver
     }
 
-    /// `eps_a * xi_aj`: what receiver `j` pays for listening to `a`.
     /// The mirror pairs the problem gives for receiver `j`, if it gives any.
     fn mirrors_of(&self, j: usize) -> Option<&[(usize, usize)]> {
         self.mirrors
@@ -649,6 +648,7 @@ impl<'p> Solver<'p> {
             .map(|per| per.get(j).map_or(&[][..], Vec::as_slice))
     }
 
+    /// `eps_a * xi_aj`: what receiver `j` pays for listening to `a`.
     fn cost(&self, a: usize, j: usize) -> f64 {
         match &self.costs {
             Some(costs) => costs[j * self.n + a],

@@ -302,9 +302,6 @@ pub fn run_fix(mut input: impl BufRead, mut output: impl Write) -> Result<usize,
         }
         let ended = raw.last() == Some(&b'\n');
         let too_long = raw.len() - usize::from(ended) > MAX_REQUEST_BYTES;
-        if too_long && !ended {
-            skip_line(&mut input)?;
-        }
         let response = match std::str::from_utf8(&raw) {
             _ if too_long => json!({
                 "status": FixStatus::InvalidInput.as_str(),
@@ -321,6 +318,11 @@ pub fn run_fix(mut input: impl BufRead, mut output: impl Write) -> Result<usize,
         output.write_all(b"\n")?;
         output.flush()?;
         count += 1;
+        // Answered first: a line that never ends (`< /dev/zero`) is skipped
+        // for as long as it lasts, but its client has its answer.
+        if too_long && !ended {
+            skip_line(&mut input)?;
+        }
     }
     Ok(count)
 }
@@ -346,15 +348,17 @@ fn default_rate_hz() -> f64 {
 
 /// `formation trajectory`: plans the minimum-jerk quintic of one JSON request.
 pub fn run_trajectory(input: impl io::Read, mut output: impl Write) -> Result<(), CliError> {
-    let mut text = String::new();
+    let mut bytes = Vec::new();
     input
         .take(MAX_REQUEST_BYTES as u64 + 1)
-        .read_to_string(&mut text)?;
-    if text.len() > MAX_REQUEST_BYTES {
+        .read_to_end(&mut bytes)?;
+    if bytes.len() > MAX_REQUEST_BYTES {
         return Err(CliError::Input(format!(
             "the request is longer than {MAX_REQUEST_BYTES} bytes"
         )));
     }
+    let text = String::from_utf8(bytes)
+        .map_err(|e| CliError::Input(format!("the request is not UTF-8: {e}")))?;
     let req: TrajectoryJson =
         serde_json::from_str(&text).map_err(|e| CliError::Input(e.to_string()))?;
     let dim = req.waypoints.first().map_or(0, Vec::len);

@@ -444,7 +444,8 @@ fn a_closed_stream_neither_cuts_the_output_nor_passes_for_a_picture() {
     // stdout's reading end closed: the picture is not drawn, and says so.
     let svg = dir.join("run.svg");
     let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
-        .args(["plan", "--json", "--rounds", "30", "--quiet", "--svg"])
+        // Far more output than a pipe holds: the child writes after the drop.
+        .args(["plan", "--json", "--rounds", "2000", "--quiet", "--svg"])
         .arg(&svg)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -487,6 +488,27 @@ fn an_endless_request_line_is_answered_not_kept() {
         "{}",
         lines[1]
     );
+    // A line that never ends (`< /dev/zero`) is answered at once, then
+    // skipped for as long as it lasts.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
+        .arg("fix")
+        .stdin(std::fs::File::open("/dev/zero").unwrap())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = std::io::BufRead::read_line(&mut std::io::BufReader::new(stdout), &mut line);
+        let _ = tx.send(line);
+    });
+    let answer = rx.recv_timeout(std::time::Duration::from_secs(60));
+    let _ = child.kill();
+    let _ = child.wait();
+    let answer = answer.expect("an answer while the line goes on");
+    assert!(answer.contains("longer than"), "{answer}");
     // `trajectory` stops reading past the bound: the rest of the write fails.
     let mut child = Command::new(env!("CARGO_BIN_EXE_formation"))
         .arg("trajectory")

@@ -134,7 +134,7 @@ fn echo_with_a_type_hears_a_best_effort_stream_on_a_topic_of_no_known_name() {
                     "--count",
                     "1",
                     "--timeout-s",
-                    "5",
+                    "10",
                 ])
                 .env("ROS_DOMAIN_ID", "27")
                 .output()

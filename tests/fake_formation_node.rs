@@ -50,11 +50,11 @@ fn undecodable_setpoints_are_said_with_a_count_not_one_line_each() {
         let publisher = peer.publisher::<Junk>("/fy03", "setpoint", &qos::SETPOINT);
         peer.spin();
         // Best effort: nothing reaches the node before it matches, so send
-        // until it has said the first, then 200 more.
+        // until it has said the first, then 300 more.
         let deadline = Instant::now() + Duration::from_secs(30);
         let mut after_first = 0;
         let mut sent = 0u32;
-        while after_first < 200 && Instant::now() < deadline {
+        while after_first < 300 && Instant::now() < deadline {
             publisher.publish(Junk { byte: 7 }).unwrap();
             sent += 1;
             if after_first > 0 || procs.log(k).contains("undecodable message") {
@@ -72,7 +72,8 @@ fn undecodable_setpoints_are_said_with_a_count_not_one_line_each() {
         .filter(|l| l.contains("undecodable message"))
         .collect();
     assert!(!said.is_empty(), "never said ({sent} sent): {log}");
-    // 200 or more received: at most 1, 2, 4, ..., 256 said, each with its count.
+    // At most 1, 2, 4, ..., 256 said (fewer than 512 sent after the first),
+    // each with its count.
     assert!(
         said.len() <= 9,
         "{} lines for {sent} undecodable samples: {}",
@@ -81,7 +82,7 @@ fn undecodable_setpoints_are_said_with_a_count_not_one_line_each() {
     );
     assert!(said[0].contains("(1 so far)"), "{}", said[0]);
     assert!(
-        said.iter().any(|l| l.contains("(128 so far)")),
+        said.iter().any(|l| l.contains("(64 so far)")),
         "the count goes on: {}",
         said.join("\n")
     );

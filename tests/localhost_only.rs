@@ -36,8 +36,11 @@ fn count_udp(ifname: &str, span: Duration) -> (u32, u32) {
     // buffer outlives the call it is passed to.
     unsafe {
         // ETH_P_ALL: outgoing packets reach only the taps of every protocol.
+        // The socket is made with protocol 0 (it hears nothing) and given
+        // ETH_P_ALL with the interface by bind: made with ETH_P_ALL it would
+        // queue every interface's packets until bound (loopback's included).
         let proto = (libc::ETH_P_ALL as u16).to_be();
-        let fd = libc::socket(libc::AF_PACKET, libc::SOCK_DGRAM, i32::from(proto));
+        let fd = libc::socket(libc::AF_PACKET, libc::SOCK_DGRAM, 0);
         assert!(
             fd >= 0,
             "packet socket: {}",
@@ -81,7 +84,10 @@ fn count_udp(ifname: &str, span: Duration) -> (u32, u32) {
                 std::ptr::addr_of_mut!(from).cast(),
                 &mut len,
             );
-            if n < 20 || from.sll_protocol != (libc::ETH_P_IP as u16).to_be() {
+            if n < 20
+                || from.sll_ifindex != index as i32
+                || from.sll_protocol != (libc::ETH_P_IP as u16).to_be()
+            {
                 continue;
             }
             // IPv4: protocol at byte 9, source at 12..16.

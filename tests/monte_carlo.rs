@@ -404,13 +404,7 @@ fn a_sample_count_past_the_bound_and_a_huge_covariance_are_answered() {
     };
     let r = endpoint_target(&p, 4, 10);
     assert!(
-        !matches!(
-            r,
-            Err(TargetError::OutOfRange {
-                name: "covariance_m2",
-                ..
-            })
-        ),
+        matches!(&r, Ok(t) if t.target_m.iter().all(|v| v.is_finite())),
         "{r:?}"
     );
     // Still refused: an indefinite one, at any scale.

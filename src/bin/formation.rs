@@ -482,11 +482,17 @@ fn demo(
         &options,
         io::stdout().lock(),
     )?;
-    // A demo stopped before its first report has nothing to draw: it has
-    // not converged (status 1), which an error here would hide as 2.
+    // A demo stopped before every UAV was reported has no track to draw for
+    // some: it has not converged (status 1), which an error here would hide
+    // as 2; it says the picture is not written.
     if let (Some(path), Some(data)) = (svg, outcome.plot.as_ref()) {
-        if outcome.converged || data.tracks.iter().all(|t| !t.positions_m.is_empty()) {
-            write_plot(&path, data)?;
+        match data.tracks.iter().find(|t| t.positions_m.is_empty()) {
+            Some(t) if !outcome.converged => eprintln!(
+                "formation demo: {} not written: no report of FY{:02}",
+                path.display(),
+                t.uav_id
+            ),
+            _ => write_plot(&path, data)?,
         }
     }
     if outcome.converged {

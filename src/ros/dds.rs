@@ -4,8 +4,7 @@
 //! - `ROS_DOMAIN_ID` picks the DDS domain.
 //! - `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` restricts RustDDS to 127.0.0.1:
 //!   multicast and discovery advertisements use the loopback interface only,
-//!   the multicast listeners hear only the groups they joined there, and the
-//!   sender drops any datagram to an address off this host (the vendored
+//!   and the sender drops any datagram to an address off this host (the vendored
 //!   RustDDS, vendor/rustdds/PATCHED.md), so nothing leaves the machine even
 //!   when another host's participant is heard. `OFF` is treated the same way (RustDDS cannot
 //!   disable discovery altogether; loopback-only is the closest safe reading),
