@@ -552,11 +552,10 @@ impl<'a, 'b> Progress<'a, 'b> {
     /// `round k/n  elapsed  rms  max`, prefixed by `what` when it is not empty.
     /// Best effort: a progress stream that fails (a closed stderr: `2>&1 >f |
     /// head -1`) is dropped, and the run and its output go on.
-    fn line(&mut self, what: &str, k: usize, n: usize, e: &FormationErrors) -> io::Result<()> {
+    fn line(&mut self, what: &str, k: usize, n: usize, e: &FormationErrors) {
         if self.try_line(what, k, n, e).is_err() {
             self.out = None;
         }
-        Ok(())
     }
 
     fn try_line(&mut self, what: &str, k: usize, n: usize, e: &FormationErrors) -> io::Result<()> {
@@ -683,7 +682,7 @@ pub fn run_plan_with(
         let report = sim.step()?;
         write_round(&report, &mut output)?;
         output.flush()?;
-        progress.line("round", report.round, rounds, &report.errors)?;
+        progress.line("round", report.round, rounds, &report.errors);
         if let Some(plot) = plot.as_mut() {
             plot_round(plot, &sim, &report);
         }
@@ -732,14 +731,10 @@ pub fn run_compare(
         let total = c.simulation.rounds;
         let mut sim = Simulation::new(c)?;
         let mut rounds = Vec::new();
-        let mut failed = Ok(());
         let summary = sim.run(|r| {
             rounds.push(r.errors);
-            if failed.is_ok() {
-                failed = progress.line(&format!("{scheme} round"), r.round, total, &r.errors);
-            }
+            progress.line(&format!("{scheme} round"), r.round, total, &r.errors);
         })?;
-        failed?;
         runs.push((scheme, rounds, summary));
     }
     let (cooperative, paper) = (&runs[0], &runs[1]);
@@ -866,7 +861,7 @@ pub fn run_seeds(
             k as usize + 1,
             count,
             &summary.final_errors,
-        )?;
+        );
         if json_lines {
             serde_json::to_writer(&mut output, &json!({"seed_summary": summary}))
                 .map_err(io::Error::other)?;
